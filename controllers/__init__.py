@@ -1,0 +1,87 @@
+"""Discrete-time sliding-mode controllers (DSTA, DSMR) with time-delay estimation, as slaves.
+
+>>> from controllers import make_controller
+>>> ctrl = make_controller("ga-dsta", reference="causal")      # Table 3 preset
+>>> ctrl = make_controller("tuned.toml")                        # a gains file (with [options])
+
+Modules: :mod:`~controllers.design_model` (eq. 7), :mod:`~controllers.tde` (eqs. 14-16),
+:mod:`~controllers.base` (ports, shared solve), :mod:`~controllers.dsta` (eqs. 11-13, 17),
+:mod:`~controllers.dsmr` (Gao's reaching law), :mod:`~controllers.gains` (Table 3, TOML files).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from cosim.errors import ConfigError
+from cosim.vessel import VesselParameters
+
+from .base import REFERENCE_OPTIONS, SlidingModeController
+from .design_model import DesignModel
+from .dsmr import DSMR
+from .dsta import DSTA
+from .gains import (GAINS_TYPES, PRESETS, DSMRGains, DSTAGains, Gains, check_options, load_gains,
+                    save_gains)
+from .tde import TDE_ORDERS, TimeDelayEstimator
+
+__all__ = [
+    "CONTROLLER_NAMES", "CONTROLLERS", "DEFAULT_OPTIONS", "DSMR", "DSMRGains", "DSTA", "DSTAGains",
+    "DesignModel", "PRESETS", "REFERENCE_OPTIONS", "SlidingModeController", "TDE_ORDERS",
+    "TimeDelayEstimator", "load_gains", "make_controller", "save_gains",
+]
+
+CONTROLLER_NAMES: tuple[str, ...] = tuple(PRESETS)
+"""Preset names of the paper's three controllers: ``("ga-dsta", "dsta", "dsmr")``."""
+
+CONTROLLERS: dict[str, type[SlidingModeController]] = {cls.law: cls for cls in (DSTA, DSMR)}
+"""Control-law name -> controller class (the registry; a gains object's ``law`` selects it)."""
+
+DEFAULT_OPTIONS: dict[str, Any] = {"nominal": "paper", "tde_order": 2, "reference": "preview"}
+"""Options used when neither a gains file nor a keyword sets them."""
+
+
+def _resolve(spec: str | Path | Gains) -> tuple[Gains, dict[str, Any]]:
+    """-> (gains, options from a gains file)."""
+    if isinstance(spec, tuple(GAINS_TYPES.values())):
+        return spec, {}
+    if isinstance(spec, str) and spec in PRESETS:
+        return PRESETS[spec], {}
+    if isinstance(spec, Path) or (isinstance(spec, str)
+                                  and (spec.endswith(".toml") or Path(spec).is_file())):
+        _law, gains, options = load_gains(spec)
+        return gains, options
+    raise ConfigError(f"unknown controller {spec!r}; choose a preset ({', '.join(CONTROLLER_NAMES)}), "
+                      "a gains .toml file, or a DSTAGains/DSMRGains object")
+
+
+def make_controller(spec: str | Path | Gains, *, params: VesselParameters | None = None,
+                    T: float = 0.01, nominal: str | None = None, tde_order: int | None = None,
+                    reference: str | None = None, name: str = "ctrl") -> SlidingModeController:
+    """Build a controller slave from a preset name, a gains TOML file, or a gains object.
+
+    Options are resolved in the order :data:`DEFAULT_OPTIONS` < the file's ``[options]`` <
+    keywords that are not None.
+
+    Parameters
+    ----------
+    spec : str | Path | DSTAGains | DSMRGains
+        ``"ga-dsta"``, ``"dsta"``, ``"dsmr"`` (Table 3), a path to a gains file, or gains.
+    params : VesselParameters, optional
+        Source of the nominal model; default Table 2.
+    T : float
+        Sampling time, s.
+    nominal, tde_order, reference : optional
+        ``paper|diagonal|full``, ``0|1|2``, ``preview|causal`` (SPEC §3).
+    name : str
+        Slave name.
+
+    Raises
+    ------
+    ConfigError
+        Unknown preset or option value (the message lists the valid ones), or a bad gains file.
+    """
+    gains, options = _resolve(spec)
+    explicit = {"nominal": nominal, "tde_order": tde_order, "reference": reference}
+    options = {**DEFAULT_OPTIONS, **options,
+               **check_options({k: v for k, v in explicit.items() if v is not None})}
+    return CONTROLLERS[gains.law](gains, params=params, T=T, name=name, **options)

@@ -1,0 +1,152 @@
+"""Time-delay estimation of the lumped perturbation Gamma (paper eqs. 14-16), shared by all laws.
+
+From the design model (eq. 7) the perturbation of the *previous* sample is known exactly once
+v(k) is measured:
+
+    Gamma(k-1) = v(k) - A v(k-1) - B tau(k-1)                                  (eq. 14)
+
+and the TDE uses it as the estimate of the current one:
+
+* order 1: ``Gamma_hat(k) = Gamma(k-1)``                                         (eq. 14)
+* order 2: ``Gamma_hat(k) = 2 Gamma(k-1) - Gamma(k-2)``, a linear extrapolation  (eqs. 15-16,
+  the paper's default)
+* order 0: ``Gamma_hat(k) = 0`` (TDE off, for ablations).
+
+The histories v(k-1), tau(k-1) and Gamma(k-2) start at zero (SPEC §3), so at k = 0 the estimate
+is Gamma(-1) = v(0), which is 0 for a vessel starting at rest.
+
+Per sample, call :meth:`TimeDelayEstimator.estimate` with v(k), compute tau(k), then
+:meth:`~TimeDelayEstimator.update` with v(k) and tau(k). The ``*_uvr`` variants take and return
+plain floats; they are the allocation-free path used inside the controllers' ``step``.
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from cosim.errors import ConfigError
+
+from .design_model import DesignModel, row_major
+
+__all__ = ["TDE_ORDERS", "TimeDelayEstimator"]
+
+TDE_ORDERS = (0, 1, 2)
+"""Valid TDE orders: 0 (off), 1 (eq. 14), 2 (eqs. 15-16)."""
+
+_ZERO3 = (0.0, 0.0, 0.0)
+_ZERO9 = (0.0,) * 9
+
+
+class TimeDelayEstimator:
+    """TDE of order 0, 1 or 2 on a :class:`~controllers.design_model.DesignModel`.
+
+    Parameters
+    ----------
+    model : DesignModel
+        Supplies A and B of eq. 7.
+    order : int
+        0, 1 or 2 (see module doc).
+
+    Units: v in (m/s, m/s, rad/s), tau in (N, N, N m), Gamma in (m/s, m/s, rad/s) per sample.
+    """
+
+    __slots__ = ("model", "order", "diagonal", "estimate_uvr", "_ab", "_h", "_gp")
+
+    def __init__(self, model: DesignModel, order: int = 2) -> None:
+        if isinstance(order, bool) or order not in TDE_ORDERS:
+            raise ConfigError(f"unknown TDE order {order!r}; choose one of "
+                              f"{', '.join(map(str, TDE_ORDERS))}")
+        self.model = model
+        self.order = int(order)
+        A, B = model.A, model.B
+        self.diagonal = not (np.any(A - np.diag(np.diag(A))) or np.any(B - np.diag(np.diag(B))))
+        # estimate_uvr is bound per instance to a kernel that skips the zeros of a diagonal
+        # model (``paper``, ``diagonal``): the GA runs it ~1.5e7 times.
+        if self.diagonal:
+            self._ab = tuple(float(x) for x in np.concatenate([np.diag(A), np.diag(B)]))
+            self.estimate_uvr = self._estimate_diagonal
+        else:
+            self._ab = row_major(A) + row_major(B)
+            self.estimate_uvr = self._estimate_full
+        # _h = v(k-1) (3), tau(k-1) (3), Gamma(k-2) (3); _gp = Gamma(k-1) computed by the
+        # latest estimate, cached so that update does not recompute it.
+        self._h = _ZERO9
+        self._gp = _ZERO3
+
+    # -- the float-only path ----------------------------------------------------------------
+    # estimate_uvr(u, v, r) -> Gamma_hat(k): Gamma_hat(k) from the measured v(k) = (u, v, r)
+    # (eqs. 14-16); caches Gamma(k-1) for update_uvr. Bound in __init__ to one of:
+
+    def _estimate_full(self, u: float, v: float, r: float) -> tuple[float, float, float]:
+        a11, a12, a13, a21, a22, a23, a31, a32, a33, \
+            b11, b12, b13, b21, b22, b23, b31, b32, b33 = self._ab
+        p1, p2, p3, q1, q2, q3, h1, h2, h3 = self._h
+        g1 = u - (a11 * p1 + a12 * p2 + a13 * p3) - (b11 * q1 + b12 * q2 + b13 * q3)
+        g2 = v - (a21 * p1 + a22 * p2 + a23 * p3) - (b21 * q1 + b22 * q2 + b23 * q3)
+        g3 = r - (a31 * p1 + a32 * p2 + a33 * p3) - (b31 * q1 + b32 * q2 + b33 * q3)
+        gp = self._gp = (g1, g2, g3)
+        order = self.order
+        if order == 2:
+            return (2.0 * g1 - h1, 2.0 * g2 - h2, 2.0 * g3 - h3)
+        if order == 1:
+            return gp
+        return _ZERO3
+
+    def _estimate_diagonal(self, u: float, v: float, r: float) -> tuple[float, float, float]:
+        a1, a2, a3, b1, b2, b3 = self._ab
+        p1, p2, p3, q1, q2, q3, h1, h2, h3 = self._h
+        g1 = u - a1 * p1 - b1 * q1
+        g2 = v - a2 * p2 - b2 * q2
+        g3 = r - a3 * p3 - b3 * q3
+        gp = self._gp = (g1, g2, g3)
+        order = self.order
+        if order == 2:
+            return (2.0 * g1 - h1, 2.0 * g2 - h2, 2.0 * g3 - h3)
+        if order == 1:
+            return gp
+        return _ZERO3
+
+    def update_uvr(self, u: float, v: float, r: float, X: float, Y: float, N: float) -> None:
+        """Shift the histories after tau(k) = (X, Y, N) was applied at v(k) = (u, v, r).
+
+        Must follow :meth:`estimate_uvr` with the same v(k) (it reuses the cached Gamma(k-1)).
+        """
+        g1, g2, g3 = self._gp
+        self._h = (u, v, r, X, Y, N, g1, g2, g3)
+
+    # -- the array-friendly API --------------------------------------------------------------
+    def estimate(self, v: Sequence[float]) -> tuple[float, float, float]:
+        """Gamma_hat(k) for the measured v(k) (length 3), m/s, m/s, rad/s."""
+        return self.estimate_uvr(float(v[0]), float(v[1]), float(v[2]))
+
+    def update(self, v: Sequence[float], tau: Sequence[float]) -> None:
+        """Record v(k) and the applied tau(k) (N, N, N m); safe without a preceding estimate."""
+        u_, v_, r_ = float(v[0]), float(v[1]), float(v[2])
+        self.estimate_uvr(u_, v_, r_)  # refresh the cached Gamma(k-1) for this v(k)
+        self.update_uvr(u_, v_, r_, float(tau[0]), float(tau[1]), float(tau[2]))
+
+    @property
+    def gamma_prev(self) -> tuple[float, float, float]:
+        """Gamma(k-1) from the latest estimate (eq. 14), for diagnostics."""
+        return self._gp
+
+    def reset(self) -> None:
+        """Zero the histories v(k-1), tau(k-1), Gamma(k-2)."""
+        self._h = _ZERO9
+        self._gp = _ZERO3
+
+    def get_state(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """Snapshot (immutable tuples of floats)."""
+        return (self._h, self._gp)
+
+    def set_state(self, state: tuple[Sequence[float], Sequence[float]]) -> None:
+        """Restore a snapshot from :meth:`get_state`."""
+        h, gp = state
+        self._h = tuple(float(x) for x in h)
+        self._gp = tuple(float(x) for x in gp)
+        if len(self._h) != 9 or len(self._gp) != 3:
+            raise ValueError("TDE state must be (9 floats, 3 floats)")
+
+    def __repr__(self) -> str:
+        return f"TimeDelayEstimator(order={self.order}, model={self.model.option!r})"

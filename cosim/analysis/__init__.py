@@ -1,0 +1,20 @@
+"""Linearised analyses beside the closed-loop runs (SPEC §7), with python-control and cvxpy.
+
+* :mod:`~cosim.analysis.linearize` -- plant FMU linearisation about an operating point, from
+  model-exchange derivatives (continuous) and from the co-simulation one-step map (discrete),
+  compared with the controllers' design model (eq. 7) and with ``control.c2d``;
+* :mod:`~cosim.analysis.closed_loop` -- the controllers' linear part as a discrete LTI system
+  and the TDE + DSTA/DSMR loops built by ``control.interconnect``: poles, spectral radius,
+  margins, sensitivities;
+* :mod:`~cosim.analysis.lmi` -- Theorem 1 (paper §3.2) restated as an LMI and solved with cvxpy.
+
+The CLI ``vessel-cosim analyze`` (:mod:`cosim.commands.analyze`) runs all three and writes
+``analysis.json``, figures and ``summary.md``; ``docs/analysis.md`` explains the derivations.
+"""
+from __future__ import annotations
+
+from .linearize import (NU, TAU, PlantLinearization, cs_linearize, design_mismatch, equilibrium_force_me,
+                        linearize_plant, me_linearize)
+
+__all__ = ["NU", "TAU", "PlantLinearization", "cs_linearize", "design_mismatch", "equilibrium_force_me",
+           "linearize_plant", "me_linearize"]

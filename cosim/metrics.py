@@ -1,0 +1,141 @@
+"""Performance metrics of a closed-loop run (SPEC §5, paper eqs. 42, 46, 47).
+
+All metrics are sums or norms over the N recorded samples k = 0..N-1 (the paper's 4000 samples
+of 0 <= t < 40 s); pass the record's rows 0..N-1, not the final row N that only holds the
+end state. Everything is vectorised over samples.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+__all__ = ["Metrics", "compute_metrics", "METRIC_COLUMNS", "DEFAULT_Q", "DEFAULT_R"]
+
+DEFAULT_Q = (1.5, 1.5, 1.5)
+"""Diagonal of the error weight Q of eq. (42) (SPEC §5: Q = 1.5 I)."""
+
+DEFAULT_R = (0.01, 0.01, 0.01)
+"""Diagonal of the control weight R of eq. (42) (SPEC §5: R = 0.01 I)."""
+
+METRIC_COLUMNS = ("u_rmse", "v_rmse", "r_rmse", "energy_fro", "cost_J", "chattering", "peak_tau")
+"""The metrics written as CSV columns, in column order."""
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Metrics of one run.
+
+    Attributes
+    ----------
+    u_rmse, v_rmse, r_rmse : float
+        RMSE of the tracking error per DOF, eq. (46): m/s, m/s, rad/s.
+    energy_fro : float
+        Control energy ||U||_F, Frobenius norm of the 3 x N matrix of tau, eq. (47), in the
+        units of tau (N-ish: the DOFs are mixed as the paper does).
+    cost_J : float
+        J = sum_k e_k^T Q e_k + tau_k^T R tau_k, eq. (42).
+    chattering : float
+        Total variation of tau, sum_k sum_i |tau_i(k+1) - tau_i(k)| (beyond the paper).
+    peak_tau : float
+        max over k and i of |tau_i(k)|.
+    peak_tau_X, peak_tau_Y, peak_tau_N : float
+        max_k |tau_i(k)| per DOF: N, N, N m.
+    saturation_time : float
+        Time with at least one actuator saturated, s (step x saturated samples); nan when
+        saturation does not apply (plants without actuator limits).
+    """
+
+    u_rmse: float
+    v_rmse: float
+    r_rmse: float
+    energy_fro: float
+    cost_J: float
+    chattering: float
+    peak_tau: float
+    peak_tau_X: float
+    peak_tau_Y: float
+    peak_tau_N: float
+    saturation_time: float = math.nan
+
+    def as_dict(self) -> dict[str, float]:
+        """All metrics by field name (the first seven are :data:`METRIC_COLUMNS`)."""
+        return dataclasses.asdict(self)
+
+
+def _weight(w: Sequence[float] | np.ndarray, name: str) -> np.ndarray:
+    """A weight as a 3x3 matrix: a length-3 diagonal or a full 3x3 matrix."""
+    a = np.asarray(w, dtype=float)
+    if a.shape == (3,):
+        return np.diag(a)
+    if a.shape == (3, 3):
+        return a
+    raise ValueError(f"{name} must be a length-3 diagonal or a 3x3 matrix, got shape {a.shape}")
+
+
+def _samples(a: np.ndarray, name: str) -> np.ndarray:
+    a = np.asarray(a, dtype=float)
+    if a.ndim != 2 or a.shape[1] != 3 or a.shape[0] == 0:
+        raise ValueError(f"{name} must have shape (N, 3) with N >= 1, got {a.shape}")
+    return a
+
+
+def compute_metrics(e: np.ndarray, tau: np.ndarray, step: float,
+                    Q: Sequence[float] | np.ndarray = DEFAULT_Q,
+                    R: Sequence[float] | np.ndarray = DEFAULT_R,
+                    saturated: np.ndarray | None = None) -> Metrics:
+    """Compute the run metrics of SPEC §5.
+
+    Parameters
+    ----------
+    e : ndarray, shape (N, 3)
+        Tracking error e(k) = v_d(k) - v(k) for k = 0..N-1: m/s, m/s, rad/s.
+    tau : ndarray, shape (N, 3)
+        Control tau(k) (N, N, N m; or rpm for thruster commands, as the paper's tables).
+    step : float
+        Sample time T, s (only used for ``saturation_time``).
+    Q, R : length-3 diagonal or 3x3 matrix
+        Weights of eq. (42); default 1.5 I and 0.01 I.
+    saturated : ndarray, shape (N,) or (N, n_actuators), bool, optional
+        Which samples have an actuator at its limit; a sample counts once if any actuator is
+        saturated. ``None`` gives ``saturation_time = nan``.
+
+    Returns
+    -------
+    Metrics
+
+    Notes
+    -----
+    RMSE, eq. (46): sqrt(1/N sum_k e_i(k)^2). ||U||_F, eq. (47): sqrt(sum_i sum_k tau_i(k)^2).
+    J, eq. (42): sum_k (e_k^T Q e_k + tau_k^T R tau_k), summed over the same N samples.
+    """
+    e = _samples(e, "e")
+    tau = _samples(tau, "tau")
+    if e.shape != tau.shape:
+        raise ValueError(f"e and tau must have the same shape, got {e.shape} and {tau.shape}")
+    Qm, Rm = _weight(Q, "Q"), _weight(R, "R")
+
+    rmse = np.sqrt(np.mean(e ** 2, axis=0))
+    energy = float(np.sqrt(np.sum(tau ** 2)))
+    # Quadratic forms for all samples at once: sum_k e_k^T Q e_k.
+    cost = float(np.einsum("ki,ij,kj->", e, Qm, e) + np.einsum("ki,ij,kj->", tau, Rm, tau))
+    chattering = float(np.sum(np.abs(np.diff(tau, axis=0))))
+    peaks = np.max(np.abs(tau), axis=0)
+
+    if saturated is None:
+        sat_time = math.nan
+    else:
+        s = np.asarray(saturated, dtype=bool)
+        if s.shape[0] != e.shape[0] or s.ndim not in (1, 2):
+            raise ValueError(f"saturated must have shape (N,) or (N, n) with N = {e.shape[0]}, got {s.shape}")
+        per_sample = s if s.ndim == 1 else np.any(s, axis=1)
+        sat_time = float(step * np.count_nonzero(per_sample))
+
+    return Metrics(u_rmse=float(rmse[0]), v_rmse=float(rmse[1]), r_rmse=float(rmse[2]),
+                   energy_fro=energy, cost_J=cost, chattering=chattering,
+                   peak_tau=float(np.max(peaks)), peak_tau_X=float(peaks[0]),
+                   peak_tau_Y=float(peaks[1]), peak_tau_N=float(peaks[2]),
+                   saturation_time=sat_time)

@@ -1,0 +1,116 @@
+"""Figures for run results, in the layout of the paper's Figs. 6-17 (PNG, Agg backend).
+
+Each function returns a matplotlib Figure; :func:`save` writes it atomically.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .io import atomic_path  # noqa: E402
+
+#: one colour and line style per controller, the same in every figure
+STYLE = {
+    "ga-dsta": dict(color="#0072B2", ls="-", lw=1.3),
+    "dsta": dict(color="#D55E00", ls="--", lw=1.2),
+    "dsmr": dict(color="#009E73", ls="-.", lw=1.1),
+}
+_FALLBACK = ["#CC79A7", "#E69F00", "#56B4E9", "#F0E442", "#000000"]
+
+DOFS = (("u", "u_d", "surge speed u (m/s)"), ("v", "v_d", "sway speed v (m/s)"),
+        ("r", "r_d", "yaw rate r (rad/s)"))
+TAUS = (("tau_X", "surge force X (N)"), ("tau_Y", "sway force Y (N)"), ("tau_N", "yaw moment N (N m)"))
+
+plt.rcParams.update({"figure.dpi": 120, "savefig.dpi": 150, "font.size": 9, "axes.grid": True,
+                     "grid.alpha": 0.3, "legend.fontsize": 8, "axes.titlesize": 10})
+
+
+def style(name: str, i: int = 0) -> dict:
+    return STYLE.get(name, dict(color=_FALLBACK[i % len(_FALLBACK)], ls="-", lw=1.1))
+
+
+def tracking_figure(series: Mapping[str, "pd.DataFrame"], title: str) -> plt.Figure:  # noqa: F821
+    """Figs. 6-8 / 12-14: reference and response per DOF, one line per controller."""
+    fig, axes = plt.subplots(3, 1, figsize=(7.0, 7.2), sharex=True)
+    for ax, (dof, ref, label) in zip(axes, DOFS):
+        first = next(iter(series.values()))
+        ax.plot(first.index, first[ref], color="k", lw=1.0, alpha=0.6, label="reference")
+        for i, (name, df) in enumerate(series.items()):
+            ax.plot(df.index, df[dof], label=name.upper(), **style(name, i))
+        ax.set_ylabel(label)
+    axes[0].legend(loc="best", ncol=4)
+    axes[-1].set_xlabel("time t (s)")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def control_figure(series: Mapping[str, "pd.DataFrame"], title: str) -> plt.Figure:  # noqa: F821
+    """Figs. 11 / 17: control signals per DOF, one line per controller."""
+    fig, axes = plt.subplots(3, 1, figsize=(7.0, 7.2), sharex=True)
+    for ax, (col, label) in zip(axes, TAUS):
+        for i, (name, df) in enumerate(series.items()):
+            ax.plot(df.index[:-1], df[col].to_numpy()[:-1], label=name.upper(), **style(name, i))
+        ax.set_ylabel(label)
+    axes[0].legend(loc="best", ncol=3)
+    axes[-1].set_xlabel("time t (s)")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def rmse_bar_figure(ours: Mapping[str, Sequence[float]], paper: Mapping[str, Sequence[float]] | None,
+                    title: str) -> plt.Figure:
+    """Figs. 9 / 15: RMSE per DOF and controller; hatched bars are the paper's values."""
+    fig, axes = plt.subplots(1, 3, figsize=(8.0, 3.0))
+    names = list(ours)
+    x = np.arange(len(names))
+    w = 0.38 if paper else 0.6
+    for j, (ax, (dof, _, label)) in enumerate(zip(axes, DOFS)):
+        vals = [ours[n][j] for n in names]
+        ax.bar(x - (w / 2 if paper else 0), vals, w, color=[style(n, i)["color"] for i, n in enumerate(names)],
+               label="this work")
+        if paper:
+            ax.bar(x + w / 2, [paper[n][j] for n in names], w, color="white",
+                   edgecolor=[style(n, i)["color"] for i, n in enumerate(names)], hatch="///", label="paper")
+        ax.set_xticks(x, [n.upper() for n in names], rotation=0)
+        ax.set_title(f"RMSE of {dof}")
+        ax.set_ylabel(label.replace(dof, "").replace("  ", " ").strip())
+    axes[0].legend()
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def energy_bar_figure(ours: Mapping[str, float], paper: Mapping[str, float] | None, title: str) -> plt.Figure:
+    """Figs. 10 / 16: ||U||_F per controller (log scale), beside the paper's values."""
+    fig, ax = plt.subplots(figsize=(4.8, 3.2))
+    names = list(ours)
+    x = np.arange(len(names))
+    w = 0.38 if paper else 0.6
+    ax.bar(x - (w / 2 if paper else 0), [ours[n] for n in names], w,
+           color=[style(n, i)["color"] for i, n in enumerate(names)], label="this work (N, N m)")
+    if paper:
+        ax.bar(x + w / 2, [paper[n] for n in names], w, color="white", hatch="///",
+               edgecolor=[style(n, i)["color"] for i, n in enumerate(names)], label="paper (as printed)")
+    ax.set_yscale("log")
+    ax.set_xticks(x, [n.upper() for n in names])
+    ax.set_ylabel(r"$\|U\|_F$")
+    ax.legend()
+    ax.set_title(title)
+    fig.tight_layout()
+    return fig
+
+
+def save(fig: plt.Figure, path: str | Path) -> Path:
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format=path.suffix.lstrip(".") or "png")
+    plt.close(fig)
+    return path

@@ -1,0 +1,83 @@
+"""Test helpers: a plant that *is* the design model, and a hand-closed loop without the master.
+
+``DesignModelPlant`` implements v(k+1) = A v(k) + B tau(k) + Gamma(k) (paper eq. 7) exactly, so
+that the closed-loop identities of the reaching laws (eq. 11, Gao's law) can be checked to
+machine precision.
+"""
+from __future__ import annotations
+
+import ctypes
+from typing import Callable, Sequence
+
+import numpy as np
+
+from cosim.slave import Port, Slave
+
+
+class DesignModelPlant(Slave):
+    """Discrete plant v(k+1) = A v(k) + B tau(k) + Gamma(k) (m/s, m/s, rad/s; N, N, N m).
+
+    ``Gamma`` is a constant 3-vector or a callable ``Gamma(k) -> 3-vector``.
+    """
+
+    inputs = (Port("tau_X", "N"), Port("tau_Y", "N"), Port("tau_N", "N.m"))
+    outputs = (Port("u", "m/s"), Port("v", "m/s"), Port("r", "rad/s"))
+    feedthrough: dict = {}
+
+    def __init__(self, A: np.ndarray, B: np.ndarray,
+                 Gamma: Sequence[float] | Callable[[int], Sequence[float]] = (0.0, 0.0, 0.0),
+                 v0: Sequence[float] = (0.0, 0.0, 0.0), name: str = "plant") -> None:
+        self.name = name
+        self.A = np.asarray(A, dtype=float)
+        self.B = np.asarray(B, dtype=float)
+        self.Gamma = Gamma if callable(Gamma) else (lambda k, g=np.asarray(Gamma, float): g)
+        self.v0 = np.asarray(v0, dtype=float)
+
+    def start(self, start_time: float) -> None:
+        self.k = 0
+        self.v = self.v0.copy()
+        self.y[0], self.y[1], self.y[2] = self.v
+
+    def step(self, t: float, dt: float) -> None:
+        tau = np.array([self.u[0], self.u[1], self.u[2]])
+        self.v = self.A @ self.v + self.B @ tau + np.asarray(self.Gamma(self.k), dtype=float)
+        self.k += 1
+        self.y[0], self.y[1], self.y[2] = self.v
+
+
+def run_loop(ctrl: Slave, plant: Slave, vd: np.ndarray, T: float = 0.01,
+             probe: Callable[[Slave], Sequence[float]] | None = None) -> dict[str, np.ndarray]:
+    """Close the loop by hand for ``len(vd) - 1`` steps: controller step, then plant step.
+
+    ``vd`` has shape (N + 1, 3): the reference at t_0..t_N (v_d(k+1) is fed as the preview).
+    Returns ``v`` (N + 1, 3), ``vd``, ``tau`` (N, 3) and, with ``probe``, ``probe`` (N, ...)
+    holding ``probe(ctrl)`` after each controller step.
+    """
+    vd = np.asarray(vd, dtype=float)
+    N = len(vd) - 1
+    cu, cy = (ctypes.c_double * 9)(), (ctypes.c_double * 3)()
+    pu, py = (ctypes.c_double * 3)(), (ctypes.c_double * 3)()
+    ctrl.bind(cu, cy)
+    plant.bind(pu, py)
+    ctrl.start(0.0)
+    plant.start(0.0)
+    v = np.empty((N + 1, 3))
+    tau = np.empty((N, 3))
+    probes = []
+    v[0] = py[:]
+    for k in range(N):
+        t = k * T
+        cu[0:3] = vd[k].tolist()
+        cu[3:6] = vd[k + 1].tolist()
+        cu[6:9] = py[:]
+        ctrl.step(t, T)
+        tau[k] = cy[:]
+        if probe is not None:
+            probes.append(probe(ctrl))
+        pu[:] = cy[:]
+        plant.step(t, T)
+        v[k + 1] = py[:]
+    out = {"v": v, "vd": vd, "tau": tau}
+    if probe is not None:
+        out["probe"] = np.asarray(probes, dtype=float)
+    return out

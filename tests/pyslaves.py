@@ -1,0 +1,70 @@
+"""Small Python slaves for master tests: exact discrete systems whose trajectories are known."""
+from __future__ import annotations
+
+import math
+
+from cosim.slave import Port, Slave
+
+
+class Integrator(Slave):
+    """x(k+1) = x(k) + dt * u(k); output x (no feedthrough)."""
+
+    def __init__(self, name: str, x0: float = 0.0):
+        self.name = name
+        self.inputs = (Port("u"),)
+        self.outputs = (Port("x"),)
+        self.feedthrough = {}
+        self.x0 = x0
+        self.calls: list[tuple[float, float]] = []
+
+    def start(self, start_time):
+        self.x = self.x0
+        self.y[0] = self.x
+        self.calls = []
+
+    def step(self, t, dt):
+        self.calls.append((t, dt))
+        self.x += dt * self.u[0]
+        self.y[0] = self.x
+
+    def get_state(self):
+        return self.x
+
+    def set_state(self, state):
+        self.x = state
+        self.y[0] = state
+
+
+class Gain(Slave):
+    """y(k) = gain * u(k) (direct feedthrough)."""
+
+    def __init__(self, name: str, gain: float, feedthrough: bool = True):
+        self.name = name
+        self.inputs = (Port("u"),)
+        self.outputs = (Port("y"),)
+        self.feedthrough = {"y": ("u",)} if feedthrough else {}
+        self.gain = gain
+
+    def start(self, start_time):
+        self.y[0] = 0.0
+
+    def step(self, t, dt):
+        self.y[0] = self.gain * self.u[0]
+
+
+class Clock(Slave):
+    """Outputs its step time; optionally NaN from a given time on (no feedthrough)."""
+
+    def __init__(self, name: str, nan_from: float = math.inf):
+        self.name = name
+        self.inputs = ()
+        self.outputs = (Port("t", "s"),)
+        self.feedthrough = {}
+        self.nan_from = nan_from
+
+    def start(self, start_time):
+        self.y[0] = start_time
+
+    def step(self, t, dt):
+        t1 = t + dt
+        self.y[0] = math.nan if t1 >= self.nan_from - 1e-12 else t1

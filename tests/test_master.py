@@ -1,0 +1,170 @@
+"""The master algorithm against exact discrete-time trajectories."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cosim.errors import AlgebraicLoopError, ConnectionError_, CosimError, DivergenceError
+from cosim.master import Master
+from pyslaves import Clock, Gain, Integrator
+
+T = 0.01
+A = 3.0      # loop gain: x(k+1) = x(k) - T A x(.)
+
+
+def feedback_loop(method: str, add_order=("plant", "ctrl")) -> Master:
+    m = Master(T, method=method)
+    parts = {"plant": Integrator("plant", x0=1.0), "ctrl": Gain("ctrl", -A)}
+    for n in add_order:
+        m.add(parts[n])
+    m.connect("plant.x", "ctrl.u")
+    m.connect("ctrl.y", "plant.u")
+    return m
+
+
+@pytest.mark.parametrize("add_order", [("plant", "ctrl"), ("ctrl", "plant")])
+def test_gauss_seidel_orders_feedthrough_slave_first(add_order):
+    assert feedback_loop("gauss-seidel", add_order).order() == ["ctrl", "plant"]
+
+
+def test_chain_of_feedthrough_slaves_is_ordered_by_dependency():
+    m = Master(T)
+    m.add(Integrator("plant"))
+    m.add(Gain("g2", 2.0))
+    m.add(Gain("g1", 1.0))
+    m.connect("plant.x", "g1.u")
+    m.connect("g1.y", "g2.u")
+    m.connect("g2.y", "plant.u")
+    assert m.order() == ["g1", "g2", "plant"]
+
+
+def test_gauss_seidel_has_no_delay():
+    res = feedback_loop("gauss-seidel").run(1.0)
+    k = np.arange(101)
+    np.testing.assert_allclose(res["plant.x"], (1 - T * A) ** k, rtol=1e-13)
+    # the control in row k is computed from the state in row k
+    np.testing.assert_allclose(res["ctrl.y"][:-1], -A * res["plant.x"][:-1], rtol=1e-13)
+
+
+def test_jacobi_delays_feedthrough_by_one_step():
+    res = feedback_loop("jacobi").run(1.0)
+    x = np.empty(101)
+    x[0] = 1.0
+    x[1] = 1.0        # the plant's first step sees the controller's initial output 0
+    for k in range(1, 100):
+        x[k + 1] = x[k] - T * A * x[k - 1]
+    np.testing.assert_allclose(res["plant.x"], x, rtol=1e-13)
+
+
+def test_time_comes_from_the_step_counter():
+    m = Master(0.1)
+    plant = m.add(Integrator("plant"))
+    res = m.run(1000.0)
+    passed = np.array([t for t, dt in plant.calls])
+    # t_k = t_0 + k T exactly; accumulating t += T would drift by ~1e-10 over 10^4 steps
+    np.testing.assert_array_equal(passed, np.arange(10000) * 0.1)
+    np.testing.assert_array_equal(res.time, np.arange(10001) * 0.1)
+    acc = 0.0
+    for _ in range(9999):
+        acc += 0.1
+    assert acc != passed[-1]
+
+
+def test_multirate_slave_steps_every_multiple_and_holds():
+    m = Master(T)
+    plant = m.add(Integrator("plant"), multiple=5)
+    m.add(Clock("clk"))
+    m.connect("clk.t", "plant.u")
+    res = m.run(0.2)
+    ts = [round(t / T) for t, dt in plant.calls]
+    assert ts == list(range(0, 20, 5))
+    assert all(dt == pytest.approx(5 * T) for _, dt in plant.calls)
+    x = res["plant.x"]
+    # held between its steps; the integral of u sampled every 5 steps
+    np.testing.assert_array_equal(x[1:5], x[1])
+    expected = np.cumsum([5 * T * (k * T) for k in range(0, 20, 5)])
+    np.testing.assert_allclose(x[[5, 10, 15, 20]], expected, rtol=1e-12)
+
+
+def test_algebraic_loop_names_its_members():
+    m = Master(T)
+    m.add(Gain("a", 0.5))
+    m.add(Gain("b", 0.5))
+    m.connect("a.y", "b.u")
+    m.connect("b.y", "a.u")
+    with pytest.raises(AlgebraicLoopError, match=r"a\.y -> b\.u -> b\.y -> a\.u -> a\.y|b\.y -> a\.u -> a\.y -> b\.u -> b\.y"):
+        m.run(0.1)
+
+
+def test_loop_through_a_state_is_not_algebraic():
+    m = Master(T)
+    m.add(Gain("a", 0.5, feedthrough=False))
+    m.add(Gain("b", 0.5))
+    m.connect("a.y", "b.u")
+    m.connect("b.y", "a.u")
+    m.run(0.1)
+
+
+def test_nan_output_stops_with_slave_signal_and_time():
+    m = Master(T)
+    m.add(Clock("clk", nan_from=0.37))
+    with pytest.raises(DivergenceError) as err:
+        m.run(1.0)
+    e = err.value
+    assert (e.slave, e.signal) == ("clk", "t")
+    assert e.time == pytest.approx(0.37)
+    assert "clk.t" in str(e) and "0.37" in str(e)
+    assert len(e.partial.data) == 38 and math.isnan(e.partial["clk.t"][-1])
+
+
+def test_limits_stop_a_run_that_leaves_its_bound():
+    m = Master(T)
+    m.add(Clock("clk"))
+    with pytest.raises(DivergenceError, match=r"clk\.t .*bound.*t = 0\.5100"):
+        m.run(1.0, limits={"clk.t": 0.505})
+
+
+@pytest.mark.parametrize("src,dst,bad", [
+    ("plant.x", "ctrl.nope", "nope"),
+    ("plant.nope", "ctrl.u", "nope"),
+    ("nobody.x", "ctrl.u", "nobody"),
+    ("plantx", "ctrl.u", "plantx"),
+])
+def test_unknown_variable_in_a_connection_is_named(src, dst, bad):
+    m = Master(T)
+    m.add(Integrator("plant"))
+    m.add(Gain("ctrl", 1.0))
+    m.connect(src, dst)
+    with pytest.raises(ConnectionError_, match=bad):
+        m.run(0.1)
+
+
+def test_an_input_connected_twice_is_refused():
+    m = Master(T)
+    m.add(Integrator("plant"))
+    m.add(Clock("c1"))
+    m.add(Clock("c2"))
+    m.connect("c1.t", "plant.u")
+    m.connect("c2.t", "plant.u")
+    with pytest.raises(ConnectionError_, match="plant.u is connected twice"):
+        m.run(0.1)
+
+
+def test_reruns_reset_the_slaves_and_give_the_same_result():
+    m = feedback_loop("gauss-seidel")
+    a = m.run(0.5)["plant.x"]
+    b = m.run(0.5)["plant.x"]
+    np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("stop", [0.0, -1.0, 0.105])
+def test_stop_time_must_be_whole_steps(stop):
+    with pytest.raises(CosimError, match="whole number of master steps"):
+        feedback_loop("gauss-seidel").run(stop)
+
+
+def test_record_selects_columns():
+    res = feedback_loop("gauss-seidel").run(0.1, record=["plant.x"])
+    assert list(res.data.columns) == ["plant.x"]
