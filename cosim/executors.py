@@ -527,8 +527,8 @@ class DaskExecutor(Executor):
     Notes
     -----
     The local cluster's scheduler is told not to retry a task whose worker died
-    (``distributed.scheduler.allowed-failures = 0``) and to give a worker only as many tasks as
-    it has threads (``worker-saturation = 1.0``), so the first death comes back as
+    (``distributed.scheduler.allowed-failures = 0``) and every task needs the one "slot"
+    resource of a worker (so a worker holds only the task it runs); the first death comes back as
     ``KilledWorker`` for the task that was running and this executor applies the same policy as
     :class:`LocalExecutor`. A remote scheduler keeps its own settings (default: 3 retries, and
     tasks queued on a dying worker may be blamed too, then retried once and succeed). Chunks
@@ -554,14 +554,13 @@ class DaskExecutor(Executor):
             if n < 1:
                 raise ConfigError(f"n_workers must be >= 1, got {n}")
             try:
-                # allowed-failures 0: the first death comes back to us (KilledWorker);
-                # worker-saturation 1.0: a worker holds only the task it runs, so a death
-                # blames that task alone, not a queued bystander.
-                with dask.config.set({"distributed.scheduler.allowed-failures": 0,
-                                      "distributed.scheduler.worker-saturation": 1.0}):
+                # allowed-failures 0: the first death comes back to us (KilledWorker). One
+                # "slot" resource per worker, one per task: the scheduler hands a worker only
+                # the task it runs, so a death blames that task alone, not a queued bystander.
+                with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
                     self._cluster = distributed.LocalCluster(
                         n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                        dashboard_address=None, silence_logs=logging.CRITICAL)
+                        dashboard_address=None, silence_logs=logging.CRITICAL, resources={_SLOT: 1})
                     self.client = distributed.Client(self._cluster)
             except Exception as e:
                 raise ExecutorError(f"cannot start a Dask LocalCluster: {e}") from None
@@ -573,9 +572,12 @@ class DaskExecutor(Executor):
             except Exception as e:
                 raise ExecutorError(f"cannot connect to the Dask scheduler at {address}: {e}") from None
         self._id = 0
+        self._n_local = n if address == "local" else None
 
     @property
     def workers(self) -> int:  # type: ignore[override]
+        if self._n_local:
+            return self._n_local       # configured count (a restarting worker still counts)
         info = self.client.scheduler_info()
         return max(1, sum(w.get("nthreads", 1) for w in info.get("workers", {}).values()))
 
@@ -589,8 +591,9 @@ class DaskExecutor(Executor):
 
     def _submit(self, job, tasks, idx):
         self._id += 1
+        extra = {"resources": {_SLOT: 1}} if self._n_local else {}
         return self.client.submit(run_chunk, job, [tasks[i] for i in idx], pure=False,
-                                  key=f"vessel-cosim-{os.getpid()}-{self._id}")
+                                  key=f"vessel-cosim-{os.getpid()}-{self._id}", **extra)
 
     def map(self, job: Job, tasks: Sequence[Any], progress: Progress | None = None) -> list[Any]:
         from distributed import as_completed
@@ -631,7 +634,7 @@ class DaskExecutor(Executor):
                     i = idx[0]
                     attempts[i] += 1
                     final = attempts[i] > self.retries
-                    message = f"{type(exc).__name__}: {exc}"
+                    message = _dask_death_message(exc)
                     self._report(WorkerEvent(i, job.describe(tasks[i]), message, attempts[i], final))
                     if not final:
                         f = self._submit(job, tasks, [i])
@@ -650,6 +653,15 @@ class DaskExecutor(Executor):
             self.client.cancel(list(futures))
             raise
         return results
+
+
+_SLOT = "vessel-cosim-slot"
+
+
+def _dask_death_message(exc: BaseException) -> str:
+    last = getattr(exc, "last_worker", None)
+    where = f" {getattr(last, 'address', last)}" if last else ""
+    return f"Dask worker{where} died ({type(exc).__name__})"
 
 
 def _is_worker_death(exc: BaseException | None) -> bool:

@@ -1,4 +1,4 @@
-"""Co-simulation FMUs behind the slave protocol, on top of fmpy.
+"""Co-simulation FMUs (FMI 1.0, 2.0, 3.0) behind the slave protocol, on top of fmpy.
 
 fmpy loads the FMU, reads its modelDescription and runs the life cycle (instantiate, set up,
 initialise, reset, terminate). The per-step path does not use fmpy's list-building
@@ -6,8 +6,8 @@ initialise, reset, terminate). The per-step path does not use fmpy's list-buildi
 each step makes three raw ctypes calls (set inputs from the bus, do step, get outputs into the
 bus) whose status codes are checked inline.
 
-FMI versions differ only in a small :class:`_Api` table (function names, argument shapes); the
-slave itself is shared.
+FMI versions differ only in a small :class:`_Api` table (function names, argument shapes, how an
+instance is created and initialised); the slave itself is shared.
 """
 from __future__ import annotations
 
@@ -47,7 +47,8 @@ def check_platform(path: Path, md: ModelDescription) -> None:
     """FMUError unless the FMU carries a binary for this platform (or sources only)."""
     platforms = fmpy.supported_platforms(str(path))
     here = fmpy.platform if md.fmiVersion.startswith(("1", "2")) else fmpy.platform_tuple
-    if here not in platforms:
+    # fmpy lists FMI 3 binaries under FMI 2 style names too (x86_64-linux -> linux64)
+    if fmpy.platform not in platforms and fmpy.platform_tuple not in platforms:
         raise FMUError(f"{path}: no binary for this platform ({here}); the FMU has "
                        f"{', '.join(p for p in platforms if p != 'c-code') or 'no binaries'}"
                        f"{' and C sources (compile them with fmpy.util.compile_platform_binary)' if 'c-code' in platforms else ''}")
@@ -75,11 +76,63 @@ def feedthrough_of(md: ModelDescription, outputs: list, inputs: list) -> dict[st
     return deps
 
 
+def _instantiate2(slave: "FMUSlave", fmu) -> None:
+    cb = fmpy.fmi2.fmi2CallbackFunctions()
+    cb.logger = fmpy.fmi2.fmi2CallbackLoggerTYPE(slave._logger)
+    cb.allocateMemory = fmpy.fmi2.fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
+    cb.freeMemory = fmpy.fmi2.fmi2CallbackFreeMemoryTYPE(fmpy.free)
+    try:
+        from fmpy.logging import addLoggerProxy
+        addLoggerProxy(ctypes.byref(cb))
+    except Exception:  # pragma: no cover - proxy only formats varargs messages
+        pass
+    slave._callbacks = cb
+    fmu.instantiate(callbacks=cb)
+
+
+def _instantiate3(slave: "FMUSlave", fmu) -> None:
+    fmu.instantiate(logMessage=slave._logger3)
+
+
+def _instantiate1(slave: "FMUSlave", fmu) -> None:
+    # FMI 1.0 passes the callback structure by value; the FMU copies it, the slave keeps the
+    # ctypes function objects alive
+    cb = fmpy.fmi1.fmi1CallbackFunctions()
+    cb.logger = fmpy.fmi1.fmi1CallbackLoggerTYPE(slave._logger)
+    cb.allocateMemory = fmpy.fmi1.fmi1CallbackAllocateMemoryTYPE(fmpy.calloc)
+    cb.freeMemory = fmpy.fmi1.fmi1CallbackFreeMemoryTYPE(fmpy.free)
+    cb.stepFinished = None
+    slave._callbacks = cb
+    fmu.instantiate(functions=cb)
+
+
+def _initialize2(fmu, start_time: float, set_inputs: Callable[[], None]) -> None:
+    fmu.setupExperiment(startTime=start_time)
+    fmu.enterInitializationMode()
+    set_inputs()
+    fmu.exitInitializationMode()
+
+
+def _initialize3(fmu, start_time: float, set_inputs: Callable[[], None]) -> None:
+    fmu.enterInitializationMode(startTime=start_time)
+    set_inputs()
+    fmu.exitInitializationMode()
+
+
+def _initialize1(fmu, start_time: float, set_inputs: Callable[[], None]) -> None:
+    # FMI 1.0: inputs are set before the single fmiInitializeSlave call
+    set_inputs()
+    fmu.initialize(tStart=start_time)
+
+
 @dataclass(frozen=True)
 class _Api:
     """What differs between FMI versions for a co-simulation slave.
 
-    ``cdef`` declares the three per-step functions for cffi (see :func:`_hot_functions`).
+    ``set_real``, ``get_real`` and ``do_step`` are the keys of fmpy's function table; ``cdef``
+    declares the three per-step C functions for cffi (see :func:`_hot_functions`), with
+    ``{p}`` where FMI 1.0 puts the ``<modelIdentifier>_`` prefix, and ``c_names`` are their C
+    names without it.
     """
 
     slave_class: Callable[..., Any]
@@ -87,25 +140,42 @@ class _Api:
     get_real: str
     do_step: str
     cdef: str
+    instantiate: Callable[["FMUSlave", Any], None]
+    initialize: Callable[[Any, float, Callable[[], None]], None]
+    c_names: tuple[str, str, str] | None = None   # default: the fmpy keys
+    prefixed: bool = False           # FMI 1.0: C names carry the model identifier
     status_ok_max: int = 1           # OK or Warning
     counted: bool = False            # FMI 3 array functions take an extra nValues argument
 
+    def c_functions(self, model_identifier: str) -> tuple[str, str, str]:
+        """C names of (set real, get real, do step) in the FMU's library."""
+        names = self.c_names or (self.set_real, self.get_real, self.do_step)
+        prefix = f"{model_identifier}_" if self.prefixed else ""
+        return tuple(prefix + n for n in names)
+
 
 _API = {
+    # fmiBoolean is a C char in FMI 1.0: 'unsigned char' makes cffi take an int for newStep
+    "1": _Api(fmpy.fmi1.FMU1Slave, "fmi1SetReal", "fmi1GetReal", "fmi1DoStep", """
+        int {p}fmiSetReal(void*, const unsigned int*, size_t, const double*);
+        int {p}fmiGetReal(void*, const unsigned int*, size_t, double*);
+        int {p}fmiDoStep(void*, double, double, unsigned char);""",
+              _instantiate1, _initialize1, ("fmiSetReal", "fmiGetReal", "fmiDoStep"), prefixed=True),
     "2": _Api(fmpy.fmi2.FMU2Slave, "fmi2SetReal", "fmi2GetReal", "fmi2DoStep", """
         int fmi2SetReal(void*, const unsigned int*, size_t, const double*);
         int fmi2GetReal(void*, const unsigned int*, size_t, double*);
-        int fmi2DoStep(void*, double, double, int);"""),
+        int fmi2DoStep(void*, double, double, int);""", _instantiate2, _initialize2),
     "3": _Api(fmpy.fmi3.FMU3Slave, "fmi3SetFloat64", "fmi3GetFloat64", "fmi3DoStep", """
         int fmi3SetFloat64(void*, const uint32_t*, size_t, const double*, size_t);
         int fmi3GetFloat64(void*, const uint32_t*, size_t, double*, size_t);
-        int fmi3DoStep(void*, double, double, bool, bool*, bool*, bool*, double*);""", counted=True),
+        int fmi3DoStep(void*, double, double, bool, bool*, bool*, bool*, double*);""",
+              _instantiate3, _initialize3, counted=True),
 }
 
 _FFI: dict[str, Any] = {}
 
 
-def _hot_functions(api: _Api, library_path: str):
+def _hot_functions(api: _Api, library_path: str, model_identifier: str = ""):
     """The per-step FMI functions through cffi's ABI mode.
 
     Why not fmpy's ctypes functions: on the machines we measured, one ctypes foreign call costs
@@ -113,16 +183,17 @@ def _hot_functions(api: _Api, library_path: str):
     them. cffi opens the library fmpy already loaded (same handle, same instance pointer).
     """
     import cffi
-    ffi = _FFI.get(api.cdef)
+    cdef = api.cdef.format(p=f"{model_identifier}_" if api.prefixed else "")
+    ffi = _FFI.get(cdef)
     if ffi is None:
-        ffi = _FFI[api.cdef] = cffi.FFI()
-        ffi.cdef(api.cdef)
+        ffi = _FFI[cdef] = cffi.FFI()
+        ffi.cdef(cdef)
     lib = ffi.dlopen(library_path)
     return ffi, lib
 
 
 class FMUSlave(Slave):
-    """A co-simulation FMU (FMI 2.0 or 3.0) as a slave.
+    """A co-simulation FMU (FMI 1.0, 2.0 or 3.0) as a slave.
 
     Parameters
     ----------
@@ -149,7 +220,7 @@ class FMUSlave(Slave):
         major = md.fmiVersion.split(".")[0]
         if major not in _API:
             raise FMUError(f"{self.path}: FMI {md.fmiVersion} co-simulation is not supported here "
-                           f"(supported: 2.0, 3.0)")
+                           f"(supported: 1.0, 2.0, 3.0)")
         if md.coSimulation is None:
             raise FMUError(f"{self.path}: the FMU has no co-simulation interface "
                            f"(model exchange only)")
@@ -191,20 +262,7 @@ class FMUSlave(Slave):
                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName=self.name)
         try:
             fmu = self._api.slave_class(**kw)
-            if self._api is _API["2"]:
-                cb = fmpy.fmi2.fmi2CallbackFunctions()
-                cb.logger = fmpy.fmi2.fmi2CallbackLoggerTYPE(self._logger)
-                cb.allocateMemory = fmpy.fmi2.fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
-                cb.freeMemory = fmpy.fmi2.fmi2CallbackFreeMemoryTYPE(fmpy.free)
-                try:
-                    from fmpy.logging import addLoggerProxy
-                    addLoggerProxy(ctypes.byref(cb))
-                except Exception:  # pragma: no cover - proxy only formats varargs messages
-                    pass
-                self._callbacks = cb
-                fmu.instantiate(callbacks=cb)
-            else:
-                fmu.instantiate(logMessage=self._logger3)
+            self._api.instantiate(self, fmu)
         except OSError as e:
             raise FMUError(f"{self.path}: cannot load the FMU's binary ({e})") from None
         except Exception as e:
@@ -215,7 +273,7 @@ class FMUSlave(Slave):
         self._set = f[self._api.set_real]
         self._get = f[self._api.get_real]
         self._do = f[self._api.do_step]
-        self._ffi, self._lib = _hot_functions(self._api, fmu.dll._name)
+        self._ffi, self._lib = _hot_functions(self._api, fmu.dll._name, md.coSimulation.modelIdentifier)
         if hasattr(self, "u"):
             self._build_step()
 
@@ -245,7 +303,9 @@ class FMUSlave(Slave):
         u = ffi.cast("double *", ctypes.addressof(self.u)) if len(self.u) else ffi.NULL
         y = ffi.cast("double *", ctypes.addressof(self.y))
         self._keep = (self.u, self.y, self._in_vr, self._out_vr)   # the memory the pointers see
-        set_, get, do = (getattr(lib, n) for n in (api.set_real, api.get_real, api.do_step))
+        c_names = api.c_functions(self.model_description.coSimulation.modelIdentifier)
+        set_, get, do = (getattr(lib, n) for n in c_names)
+        n_set, n_get, n_do = c_names     # for the error message only
         ni, no = len(self._in_vr), len(self._out_vr)
         fail = self._fail
         if api.counted:
@@ -270,13 +330,13 @@ class FMUSlave(Slave):
                 if ni:
                     s = set_(c, in_vr, ni, u)
                     if s > 1:
-                        fail("fmi2SetReal", s, t)
+                        fail(n_set, s, t)
                 s = do(c, t, dt, 1)
                 if s > 1:
-                    fail("fmi2DoStep", s, t)
+                    fail(n_do, s, t)
                 s = get(c, out_vr, no, y)
                 if s > 1:
-                    fail("fmi2GetReal", s, t)
+                    fail(n_get, s, t)
         self.step = step          # instance attribute shadows the method: the master binds it once
 
     def bind(self, u, y) -> None:
@@ -308,15 +368,7 @@ class FMUSlave(Slave):
         fmu = self._fmu
         try:
             self._apply_start_values()
-            if self._api is _API["2"]:
-                fmu.setupExperiment(startTime=start_time)
-                fmu.enterInitializationMode()
-                self._set_inputs()
-                fmu.exitInitializationMode()
-            else:
-                fmu.enterInitializationMode(startTime=start_time)
-                self._set_inputs()
-                fmu.exitInitializationMode()
+            self._api.initialize(fmu, start_time, self._set_inputs)
         except FMUError:
             raise
         except Exception as e:
@@ -400,7 +452,7 @@ class FMUSlave(Slave):
         var = self._vars.get(name)
         if var is None:
             raise ConnectionError_(f"{self.path}: no variable named {name!r}")
-        getter = "getReal" if self._api is _API["2"] else "getFloat64"
+        getter = "getFloat64" if self._api is _API["3"] else "getReal"
         return float(getattr(self._fmu, getter)([var.valueReference])[0])
 
 

@@ -108,9 +108,61 @@ def energy_bar_figure(ours: Mapping[str, float], paper: Mapping[str, float] | No
     return fig
 
 
+def bars_figure(rmse: Mapping[str, Sequence[float]], energy: Mapping[str, float],
+                paper_rmse: Mapping[str, Sequence[float]] | None, paper_energy: Mapping[str, float] | None,
+                title: str) -> plt.Figure:
+    """Figs. 9-10 / 15-16 in one figure: RMSE per DOF and ||U||_F per controller; hatched bars are
+    the paper's values."""
+    fig, axes = plt.subplots(1, 4, figsize=(10.0, 3.0), gridspec_kw={"width_ratios": [1, 1, 1, 1.1]})
+    names = list(rmse)
+    x = np.arange(len(names))
+    w = 0.38 if paper_rmse else 0.6
+    colours = [style(n, i)["color"] for i, n in enumerate(names)]
+    labels = [n.upper() for n in names]
+    for j, (ax, (dof, _, label)) in enumerate(zip(axes[:3], DOFS)):
+        ax.bar(x - (w / 2 if paper_rmse else 0), [rmse[n][j] for n in names], w, color=colours, label="this work")
+        if paper_rmse:
+            ax.bar(x + w / 2, [paper_rmse[n][j] for n in names], w, color="white", edgecolor=colours,
+                   hatch="///", label="paper")
+        ax.set_xticks(x, labels)
+        ax.set_title(f"RMSE of {dof} ({label.split('(')[-1].rstrip(')')})")
+    ax = axes[3]
+    ax.bar(x - (w / 2 if paper_energy else 0), [energy[n] for n in names], w, color=colours, label="this work")
+    if paper_energy:
+        ax.bar(x + w / 2, [paper_energy[n] for n in names], w, color="white", edgecolor=colours, hatch="///",
+               label="paper")
+    ax.set_yscale("log")
+    ax.set_xticks(x, labels)
+    ax.set_title(r"energy $\|U\|_F$")
+    axes[0].legend(loc="best")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
 def save(fig: plt.Figure, path: str | Path) -> Path:
     path = Path(path)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format=path.suffix.lstrip(".") or "png")
     plt.close(fig)
     return path
+
+
+def _render(spec) -> Path:
+    name, args, path = spec
+    return save(globals()[name](*args), path)
+
+
+def render_all(specs, workers: int | None = None) -> list[Path]:
+    """Render ``(function name, args, path)`` figure specs, in worker processes when there are
+    several cores (Agg rendering is CPU-bound: two cores halve the report's figure time)."""
+    import os
+    specs = list(specs)
+    n = min(workers or os.cpu_count() or 1, len(specs))
+    if n <= 1:
+        return [_render(s) for s in specs]
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    method = "fork" if "fork" in multiprocessing.get_all_start_methods() else None
+    with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context(method)) as pool:
+        return list(pool.map(_render, specs, chunksize=max(1, len(specs) // (2 * n))))

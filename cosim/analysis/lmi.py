@@ -79,7 +79,9 @@ CLARABEL (SCS as fallback), Phi is then replaced by the largest admissible
 """
 from __future__ import annotations
 
+import functools
 import math
+import warnings
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
@@ -165,8 +167,17 @@ def solve_lmi(K1: float, K2: float, r: float, *, alpha: float = ALPHA, phi_min: 
               solver: str | None = None) -> tuple[str, np.ndarray | None, np.ndarray | None]:
     """Solve the SDP of the module doc at decay rate r -> (status, L, Y).
 
-    ``status`` is cvxpy's (``optimal``, ``infeasible``, ...); L and Y are None unless optimal.
+    ``status`` is cvxpy's (``optimal``, ``infeasible``, ...); L and Y are None unless the solver
+    found a solution and the LMI, re-evaluated with numpy, holds (largest eigenvalue of its
+    left-hand side <= 1e-7 relative to ||L||). Results are cached: the SDP depends on
+    (K1, K2, r, alpha, phi_min) only, not on the plant.
     """
+    status, L, Y = _solve_lmi_cached(float(K1), float(K2), float(r), float(alpha), float(phi_min), solver)
+    return status, (None if L is None else np.array(L)), (None if Y is None else np.array(Y))
+
+
+@functools.lru_cache(maxsize=1024)
+def _solve_lmi_cached(K1, K2, r, alpha, phi_min, solver):
     import cvxpy as cp
 
     Psi = psi_matrix(K1, K2)
@@ -184,14 +195,20 @@ def solve_lmi(K1: float, K2: float, r: float, *, alpha: float = ALPHA, phi_min: 
     status = "solver_error"
     for name in ([solver] if solver else ["CLARABEL", "SCS"]):
         try:
-            prob.solve(solver=name)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")     # "solution may be inaccurate": checked below
+                prob.solve(solver=name)
             status = prob.status
             break
         except (cp.error.SolverError, ValueError):
             continue
-    if status not in ("optimal", "optimal_inaccurate"):
+    if status not in ("optimal", "optimal_inaccurate") or L.value is None:
         return status, None, None
-    return status, np.asarray(L.value), np.asarray(Y.value)
+    Lv, Yv, Pv = (np.asarray(x.value) for x in (L, Y, Phi))
+    Mv = np.block([[Psi.T @ Lv @ Psi - (1.0 - r) * Lv + Pv, Psi.T @ Lv], [Lv @ Psi, -Yv]])
+    if np.linalg.eigvalsh((Mv + Mv.T) / 2)[-1] > 1e-7 * np.linalg.norm(Lv, 2):
+        return "not_certified", None, None
+    return status, Lv, Yv
 
 
 def _sigma(L: np.ndarray, Y: np.ndarray, Phi: np.ndarray, lam3: float, *, T: float, Omega1: float,

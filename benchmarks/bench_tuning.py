@@ -1,0 +1,200 @@
+"""Tuning throughput: the paper's GA budget with the F2 FMU in the loop (a benchmark, not a test).
+
+1. Budget: 3750 Scenario-1 runs (250 x 15, the paper's GA budget) of DSTA candidates drawn
+   uniformly in the documented bounds (cosim.tuning.space), F2 ``nonlinear`` plant FMU, through
+   ``LocalExecutor(2)``: wall time (target <= 120 s on the 2-core machine).
+2. Speed-up of 2 workers over 1 on ``--speedup-runs`` runs, each timed ``--repeat`` times
+   alternately (1, 2, 1, 2, ...), best of each (target >= 1.8x).
+3. Where one run's time goes: the same closed loop's components timed in isolation for 4000
+   steps -- controller step, FMU step (set inputs, doStep, get outputs), reference source step --
+   and the master's share as the rest of ``Master.run``; plus the per-run overhead (reset and
+   start, result DataFrame, metrics) as ``ClosedLoop.run`` minus the step loop.
+
+The controllers use ``--nominal full`` by default: with the ``paper`` or ``diagonal`` nominal model
+every Table 3 gain set diverges on F2 within ~1 s (the yaw inertia of the design model, I_z =
+1.5 kg m^2, is 20x below the plant's I_z - N_rdot), so those runs would stop early and measure
+nothing. The machine's load average is printed before and after each part (the machine is shared).
+
+Run: ``python benchmarks/bench_tuning.py [--runs 3750] [--speedup-runs 400] [--repeat 2] [--ga]``.
+``--ga`` also times a real GA tuning of the paper's budget (population 250, 15 generations).
+"""
+from __future__ import annotations
+
+import argparse
+import ctypes
+import os
+import time
+
+import numpy as np
+
+from cosim.executors import ClosedLoopJob, LocalExecutor, LoopSpec, LoopTask
+from cosim.tuning import space_for
+
+T = 0.01
+
+
+def load() -> str:
+    a, b, c = os.getloadavg()
+    return f"load average {a:.2f} {b:.2f} {c:.2f} ({os.cpu_count()} cores)"
+
+
+def candidates(n: int, seed: int):
+    space = space_for("dsta")
+    unit = np.random.default_rng(seed).uniform(size=(n, space.size))
+    return [LoopTask(space.gains(u)) for u in unit]
+
+
+def timed_map(workers: int, job, tasks, warm) -> tuple[float, list]:
+    with LocalExecutor(workers) as ex:
+        ex.map(job, warm)                 # start the workers and build their loops
+        t0 = time.perf_counter()
+        res = ex.map(job, tasks)
+        return time.perf_counter() - t0, res
+
+
+def profile_one_run(spec: LoopSpec, repeat: int = 5) -> dict[str, float]:
+    """Seconds per 4000-step run of each component, in isolation, and of the whole run."""
+    from controllers import make_controller
+    from cosim.closed_loop import TAU
+
+    def best(fn):
+        fn()
+        ts = []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            fn()
+            ts.append(time.perf_counter() - t0)
+        return min(ts)
+
+    loop = spec.build("ga-dsta")
+    sc = loop.scenario
+    n = sc.n_steps
+    run = best(lambda: loop.run())
+    sim = best(lambda: loop.simulate())
+    res = loop.run()
+    ser = res.series
+
+    # controller alone, fed the recorded inputs of the same run
+    ctrl = make_controller("ga-dsta", T=T, **spec.controller_options())
+    u = (ctypes.c_double * len(ctrl.inputs))()
+    y = (ctypes.c_double * len(ctrl.outputs))()
+    ctrl.bind(u, y)
+    names = [p.name for p in ctrl.inputs]
+    ref = {**{k: ser[k].to_numpy() for k in ("u_d", "v_d", "r_d", "u", "v", "r")}}
+    for k in ("u_d", "v_d", "r_d"):
+        ref[k + "_next"] = np.append(ref[k][1:], ref[k][-1])
+    rows = np.column_stack([ref[k] for k in names]).tolist()
+
+    def ctrl_run():
+        ctrl.reset()
+        ctrl.start(0.0)
+        step = ctrl.step
+        for k in range(n):
+            u[:] = rows[k]
+            step(k * T, T)
+
+    def copy_only():
+        for k in range(n):
+            u[:] = rows[k]
+    t_ctrl = best(ctrl_run) - best(copy_only)
+
+    # FMU alone, fed the recorded tau of the same run
+    plant = loop.plant
+    taus = ser[list(TAU)].to_numpy()
+    idx = [plant.input_index(k) for k in TAU]
+
+    def fmu_run():
+        plant.reset()
+        plant.start(0.0)
+        pu, step = plant.u, plant.step
+        i0, i1, i2 = idx
+        for k in range(n):
+            tx, ty, tn = taus[k]
+            pu[i0] = tx
+            pu[i1] = ty
+            pu[i2] = tn
+            step(k * T, T)
+
+    def fmu_copy_only():
+        pu = plant.u
+        i0, i1, i2 = idx
+        for k in range(n):
+            tx, ty, tn = taus[k]
+            pu[i0] = tx
+            pu[i1] = ty
+            pu[i2] = tn
+    t_fmu = best(fmu_run) - best(fmu_copy_only)
+
+    src = loop.master.slave("ref")
+
+    def src_run():
+        src.start(0.0)
+        step = src.step
+        for k in range(n):
+            step(k * T, T)
+    t_src = best(src_run)
+    loop.close()
+    return {"run": run, "simulate": sim, "controller": t_ctrl, "fmu": t_fmu, "source": t_src,
+            "master": sim - t_ctrl - t_fmu - t_src, "per_run_overhead": run - sim, "steps": n}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=3750, help="runs of the budget part (default 3750)")
+    ap.add_argument("--speedup-runs", type=int, default=400, help="runs of the speed-up part (default 400)")
+    ap.add_argument("--repeat", type=int, default=2, help="timings per worker count in the speed-up part")
+    ap.add_argument("--nominal", default="full", choices=("paper", "diagonal", "full"))
+    ap.add_argument("--plant", default="nonlinear")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--ga", action="store_true", help="also time a full GA tuning (250 x 15)")
+    ap.add_argument("--skip-budget", action="store_true")
+    args = ap.parse_args()
+
+    spec = LoopSpec.create("paper_s1", args.plant, disturbance=False, nominal=args.nominal).resolved()
+    job = ClosedLoopJob(spec, keep_series=False)
+    warm = candidates(4, args.seed + 100)
+    print(f"plant {spec.plant}, scenario paper_s1 without disturbance, DSTA candidates uniform in the bounds, "
+          f"nominal={args.nominal}")
+
+    print(f"\n[3] one run ({load()})")
+    p = profile_one_run(spec)
+    us = 1e6 / p["steps"]
+    for k in ("controller", "fmu", "source", "master"):
+        print(f"  {k:18s}: {p[k] * 1e3:7.2f} ms/run  {p[k] * us:6.2f} us/step  {100 * p[k] / p['run']:5.1f} %")
+    print(f"  {'per-run overhead':18s}: {p['per_run_overhead'] * 1e3:7.2f} ms/run  "
+          f"{'':15s}{100 * p['per_run_overhead'] / p['run']:5.1f} %   (reset/start, DataFrame, metrics)")
+    print(f"  {'ClosedLoop.run':18s}: {p['run'] * 1e3:7.2f} ms/run  {p['run'] * us:6.2f} us/step")
+
+    print(f"\n[2] speed-up, {args.speedup_runs} runs ({load()})")
+    tasks = candidates(args.speedup_runs, args.seed)
+    times = {1: [], 2: []}
+    for _ in range(args.repeat):
+        for w in (1, 2):
+            dt, _res = timed_map(w, job, tasks, warm)
+            times[w].append(dt)
+            print(f"  workers={w}: {dt:7.2f} s  ({dt / len(tasks) * 1e3:.1f} ms/run)  {load()}")
+    t1, t2 = min(times[1]), min(times[2])
+    print(f"  speed-up 2 workers / 1 worker: {t1 / t2:.2f}x (best of {args.repeat}; target >= 1.8x)")
+
+    if not args.skip_budget:
+        print(f"\n[1] budget, {args.runs} runs with LocalExecutor(2) ({load()})")
+        tasks = candidates(args.runs, args.seed + 1)
+        dt, res = timed_map(2, job, tasks, warm)
+        div = sum(1 for r in res if getattr(r, "diverged", True))
+        print(f"  wall time {dt:.1f} s for {args.runs} runs ({dt / args.runs * 1e3:.1f} ms/run, "
+              f"{args.runs / dt:.1f} runs/s; {div} diverged); target <= 120 s   {load()}")
+
+    if args.ga:
+        import tempfile
+        from cosim.tuning import GASettings, tune
+        print(f"\n[GA] population 250, 15 generations, LocalExecutor(2) ({load()})")
+        with tempfile.TemporaryDirectory() as d, LocalExecutor(2) as ex:
+            t0 = time.perf_counter()
+            r = tune(spec, "dsta", GASettings(seed=args.seed), executor=ex, out=d)
+            dt = time.perf_counter() - t0
+        print(f"  wall time {dt:.1f} s: {r.evaluations} candidates, {r.runs} runs, best J {r.best_J:.10g}, "
+              f"stop {r.stop_reason}   {load()}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,71 @@
+"""FMU-side script of an exported controller (PythonFMU, FMI 2.0 co-simulation).
+
+:func:`cosim.export.export_controller` bundles this script with the ``controllers`` package and
+the parts of ``cosim`` it imports, plus two resource files that configure it:
+
+* ``controller_gains.toml``: a gains file (:func:`controllers.save_gains`: law, gains, options);
+* ``controller_export.json``: ``{"step": T}`` and free-text provenance.
+
+Variables (value references in this order)
+------------------------------------------
+* inputs ``u_d v_d r_d`` (m/s, m/s, rad/s; reference at t_k), ``u_d_next v_d_next r_d_next``
+  (reference at t_k+1, used by ``reference = "preview"``), ``u v r`` (measured): exactly
+  :attr:`controllers.SlidingModeController.inputs`;
+* outputs ``tau_X tau_Y tau_N`` (N, N, N.m), each depending directly on all nine inputs;
+* parameters (fixed): the gains' diagonals in gene order (DSTA: ``K_p_u .. Omega_2_r``, 15 reals;
+  DSMR: ``K_p_u .. epsilon_r``, 9 reals), ``T`` (s), ``nominal`` (``paper|diagonal|full``),
+  ``tde_order`` (0, 1, 2), ``reference`` (``preview|causal``). Their start values are the
+  exported configuration.
+
+``doStep(t_k, T)`` calls the controller's own ``step`` (:mod:`controllers.base`): it reads the
+inputs at t_k and writes tau(k), held over [t_k, t_k+1) (see :mod:`cosim.export.slave_fmu`).
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from controllers import CONTROLLERS, GAINS_TYPES, load_gains, make_controller
+from cosim.export.slave_fmu import SlaveFMU
+
+GAINS_FILE = "controller_gains.toml"
+EXPORT_FILE = "controller_export.json"
+
+# units of each gain field (the gains' docstrings in controllers/gains.py); "" = dimensionless
+_GAIN_UNITS = {"Omega_1": "1/s", "Omega_2": "1/s", "q": "1/s"}
+
+
+class VesselController(SlaveFMU):
+    """A TDE-based discrete sliding-mode controller (DSTA or DSMR) as an FMI 2.0 CS FMU."""
+
+    author = "vessel-cosim"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        resources = Path(self.resources)
+        law, gains, options = load_gains(resources / GAINS_FILE)
+        export = json.loads((resources / EXPORT_FILE).read_text(encoding="utf-8"))
+        self.law = law
+        self.step_size = float(export["step"])
+        self.description = (f"{law.upper()} with TDE (vessel-cosim controllers package, SPEC §3), "
+                            f"exported as {export.get('label', law)!r}")
+        cls = CONTROLLERS[law]
+        self.declare_ports(cls.inputs, cls.outputs, cls.feedthrough)
+        gtype = GAINS_TYPES[law]
+        self._genes = gtype.GENE_NAMES
+        for gene, value in zip(gtype.GENE_NAMES, gains.to_vector()):
+            field = gene.rsplit("_", 1)[0]
+            self.parameter(gene, float(value), _GAIN_UNITS.get(field, ""),
+                           f"diagonal entry of {field} for DOF {gene.rsplit('_', 1)[1]}")
+        self.parameter("T", self.step_size, "s", "sampling time (the only accepted communication step)")
+        self.parameter("nominal", options["nominal"], description="nominal model (M_hat, D_hat): paper|diagonal|full")
+        self.parameter("tde_order", int(options["tde_order"]), description="TDE order: 0 (off), 1, 2")
+        self.parameter("reference", options["reference"], description="v_d+ in the law: preview (v_d(k+1)) or causal (v_d(k))")
+
+    def build_slave(self):
+        # T may have been changed by the master: the doStep check follows it
+        self.step_size = float(self.T)
+        gains = GAINS_TYPES[self.law].from_vector([getattr(self, g) for g in self._genes])
+        return make_controller(gains, T=self.step_size, nominal=self.nominal,
+                               tde_order=int(self.tde_order), reference=self.reference,
+                               name=self.instance_name)
