@@ -86,6 +86,12 @@ class RunResult:
         return base
 
 
+def _error_time(message: str) -> float | None:
+    import re
+    m = re.search(r"at t = ([-+0-9.eE]+) s", message)
+    return float(m.group(1)) if m else None
+
+
 def make_plant(plant: str | Path, *, fmi_version: int = 2, parameters: Mapping[str, float] | None = None,
                mapping: str | Path | None = None, name: str = "plant") -> Slave:
     """A plant slave: a fidelity name (our FMU, built on demand) or a path to an FMU.
@@ -125,10 +131,13 @@ class ClosedLoop:
         A controller slave (see :mod:`controllers`) named ``ctrl``.
     scenario : Scenario
     method : master method ("gauss-seidel" default).
+    plant_parameters : FMU start values applied at every run (besides the scenario's initial state).
+    disturbance_source : bool, optional
+        Force (True) or suppress (False) the disturbance source; default: when the scenario has one.
     """
 
     def __init__(self, plant: Slave, controller: Slave, scenario: Scenario, *, method: str = "gauss-seidel",
-                 plant_parameters: Mapping[str, float] | None = None):
+                 plant_parameters: Mapping[str, float] | None = None, disturbance_source: bool | None = None):
         self.plant = plant
         self.controller = controller
         self.scenario = scenario
@@ -161,7 +170,9 @@ class ClosedLoop:
             raise ConfigError(f"plant {plant.name!r}: needs inputs tau_X tau_Y tau_N or n_port n_stbd n_bow "
                               f"(inputs: {', '.join(sorted(in_names)) or 'none'}); map it with --mapping")
         self.disturbance = None
-        if scenario.has_disturbance:
+        # a disturbance source only where there is a disturbance (it costs a copy per step), unless
+        # asked for one (Monte Carlo adds random disturbances to scenarios that have none)
+        if scenario.has_disturbance if disturbance_source is None else disturbance_source:
             names = CHANNEL_INPUTS[scenario.disturbance_channel]
             lacking = [n for n in names if n not in in_names]
             if lacking:
@@ -209,8 +220,11 @@ class ClosedLoop:
                              message=str(err), **meta)
         except FMUError as err:
             # the plant refused a step without a visible divergence first (e.g. an external
-            # FMU's own error): a failed run, reported with the FMU's message
-            return RunResult(series=pd.DataFrame(), metrics=None, failed=True, message=str(err), **meta)
+            # FMU's own error): a failed run, reported with the FMU's message. The instance may be
+            # unusable now: free it, so that the next run instantiates a fresh one.
+            self.plant.terminate()
+            return RunResult(series=pd.DataFrame(), metrics=None, failed=True, message=str(err),
+                             diverged_at=_error_time(str(err)), **meta)
         series = self._series(sim)
         return RunResult(series=series, metrics=self._metrics(series), **meta)
 

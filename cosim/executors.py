@@ -527,11 +527,11 @@ class DaskExecutor(Executor):
     Notes
     -----
     The local cluster's scheduler is told not to retry a task whose worker died
-    (``distributed.scheduler.allowed-failures = 0``) and every task needs the one "slot"
-    resource of a worker (so a worker holds only the task it runs); the first death comes back as
-    ``KilledWorker`` for the task that was running and this executor applies the same policy as
-    :class:`LocalExecutor`. A remote scheduler keeps its own settings (default: 3 retries, and
-    tasks queued on a dying worker may be blamed too, then retried once and succeed). Chunks
+    (``distributed.scheduler.allowed-failures = 0``), and no more chunks are in flight than
+    the cluster has worker threads (so a worker holds only the chunk it runs); the first death
+    comes back as ``KilledWorker`` for the chunk that was running and this executor applies the
+    same policy as :class:`LocalExecutor`. A remote scheduler keeps its own retry setting
+    (default 3) before we see the death. Chunks
     report as a whole, so a death inside a chunk of several tasks is first narrowed down by
     re-running its tasks one per Dask task; the one that dies again is named, retried once and
     then marked failed. Files named by the job (scenario TOML, FMU) must exist at the same path
@@ -554,13 +554,11 @@ class DaskExecutor(Executor):
             if n < 1:
                 raise ConfigError(f"n_workers must be >= 1, got {n}")
             try:
-                # allowed-failures 0: the first death comes back to us (KilledWorker). One
-                # "slot" resource per worker, one per task: the scheduler hands a worker only
-                # the task it runs, so a death blames that task alone, not a queued bystander.
+                # allowed-failures 0: the first death comes back to us (KilledWorker)
                 with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
                     self._cluster = distributed.LocalCluster(
                         n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                        dashboard_address=None, silence_logs=logging.CRITICAL, resources={_SLOT: 1})
+                        dashboard_address=None, silence_logs=logging.CRITICAL)
                     self.client = distributed.Client(self._cluster)
             except Exception as e:
                 raise ExecutorError(f"cannot start a Dask LocalCluster: {e}") from None
@@ -591,9 +589,13 @@ class DaskExecutor(Executor):
 
     def _submit(self, job, tasks, idx):
         self._id += 1
-        extra = {"resources": {_SLOT: 1}} if self._n_local else {}
         return self.client.submit(run_chunk, job, [tasks[i] for i in idx], pure=False,
-                                  key=f"vessel-cosim-{os.getpid()}-{self._id}", **extra)
+                                  key=f"vessel-cosim-{os.getpid()}-{self._id}")
+
+    def _capacity(self) -> int:
+        """Threads of the workers alive now (a restarting worker does not count)."""
+        info = self.client.scheduler_info()
+        return max(1, sum(w.get("nthreads", 1) for w in info.get("workers", {}).values()))
 
     def map(self, job: Job, tasks: Sequence[Any], progress: Progress | None = None) -> list[Any]:
         from distributed import as_completed
@@ -604,16 +606,24 @@ class DaskExecutor(Executor):
         if self.client is None:
             raise ExecutorError("the Dask executor is closed")
         size = self._chunk(n)
+        pending: collections.deque[list[int]] = collections.deque(
+            list(range(a, min(a + size, n))) for a in range(0, n, size))
         results: list[Any] = [None] * n
         attempts = [0] * n          # attributed deaths of single-task chunks
-        futures = {}
-        for a in range(0, n, size):
-            idx = list(range(a, min(a + size, n)))
-            futures[self._submit(job, tasks, idx)] = idx
+        futures: dict[Any, list[int]] = {}
+        ac = as_completed()
         done = 0
-        ac = as_completed(list(futures))
+        capacity = self._capacity()
         try:
-            for fut in ac:
+            while done < n:
+                # No more chunks in flight than worker threads: a worker then holds only the
+                # chunk it runs, and a death blames that chunk, not one queued behind it.
+                while pending and len(futures) < capacity:
+                    idx = pending.popleft()
+                    f = self._submit(job, tasks, idx)
+                    futures[f] = idx
+                    ac.add(f)
+                fut = next(ac)
                 idx = futures.pop(fut)
                 try:
                     # result() rather than status: a finished chunk whose worker died before we
@@ -624,12 +634,10 @@ class DaskExecutor(Executor):
                         if isinstance(exc, CosimError):
                             raise CosimError(str(exc)) from None
                         raise ExecutorError(f"a task raised on a Dask worker: {type(exc).__name__}: {exc}") from None
+                    capacity = self._capacity()
                     if len(idx) > 1:
                         # who died? run the chunk's tasks one per Dask task (not counted as a retry)
-                        for i in idx:
-                            f = self._submit(job, tasks, [i])
-                            futures[f] = [i]
-                            ac.add(f)
+                        pending.extendleft([i] for i in reversed(idx))
                         continue
                     i = idx[0]
                     attempts[i] += 1
@@ -637,9 +645,7 @@ class DaskExecutor(Executor):
                     message = _dask_death_message(exc)
                     self._report(WorkerEvent(i, job.describe(tasks[i]), message, attempts[i], final))
                     if not final:
-                        f = self._submit(job, tasks, [i])
-                        futures[f] = [i]
-                        ac.add(f)
+                        pending.appendleft([i])
                         continue
                     values = [TaskFailure(i, job.describe(tasks[i]), message, attempts[i])]
                 finally:
@@ -649,13 +655,12 @@ class DaskExecutor(Executor):
                 done += len(idx)
                 if progress is not None:
                     progress(done, n)
+                if pending and len(futures) < capacity - 1:
+                    capacity = self._capacity()      # a restarted worker is back
         except BaseException:
             self.client.cancel(list(futures))
             raise
         return results
-
-
-_SLOT = "vessel-cosim-slot"
 
 
 def _dask_death_message(exc: BaseException) -> str:

@@ -140,6 +140,79 @@ def bars_figure(rmse: Mapping[str, Sequence[float]], energy: Mapping[str, float]
     return fig
 
 
+FIDELITY_ORDER = ("nominal", "linear", "nonlinear", "actuated")
+
+
+def _order(values, preferred) -> list:
+    vals = list(dict.fromkeys(values))
+    return [v for v in preferred if v in vals] + [v for v in vals if v not in preferred]
+
+
+def heatmap_figure(df, metric: str) -> plt.Figure:
+    """Median ``metric`` per (plant, controller), one panel per scenario; diverged cells marked."""
+    scen = list(dict.fromkeys(df.scenario))
+    plants = _order(df.plant, FIDELITY_ORDER)
+    ctrls = _order(df.controller, tuple(STYLE))
+    fig, axes = plt.subplots(1, len(scen), figsize=(3.2 * len(scen) + 1.2, 0.55 * len(plants) + 1.6), squeeze=False)
+    lost = df.diverged.astype(bool) | df.failed.astype(bool)
+    for ax, sc in zip(axes[0], scen):
+        M = np.full((len(plants), len(ctrls)), np.nan)
+        L = np.zeros_like(M)
+        for i, pl in enumerate(plants):
+            for j, c in enumerate(ctrls):
+                sel = (df.scenario == sc) & (df.plant == pl) & (df.controller == c)
+                ok = sel & ~lost
+                if ok.any():
+                    M[i, j] = float(df.loc[ok, metric].median())
+                L[i, j] = float(lost[sel].mean()) if sel.any() else np.nan
+        data = np.log10(M) if metric in ("energy_fro", "cost_J", "chattering") else M
+        im = ax.imshow(data, cmap="viridis_r", aspect="auto")
+        for i in range(len(plants)):
+            for j in range(len(ctrls)):
+                txt = "diverged" if np.isnan(M[i, j]) else f"{M[i, j]:.3g}" + (f"\n({L[i, j]:.0%} lost)" if L[i, j] > 0 else "")
+                ax.text(j, i, txt, ha="center", va="center", fontsize=7,
+                        color="k" if np.isnan(M[i, j]) else "w")
+        ax.set_xticks(range(len(ctrls)), [c.upper() for c in ctrls])
+        ax.set_yticks(range(len(plants)), plants)
+        ax.set_title(sc)
+        ax.grid(False)
+        fig.colorbar(im, ax=ax, shrink=0.8, label=("log10 " if data is not M else "") + metric)
+    fig.suptitle(f"median {metric} per plant fidelity and controller")
+    fig.tight_layout()
+    return fig
+
+
+def grouped_bar_figure(df, metric: str) -> plt.Figure:
+    """Median ``metric`` per plant, bars per controller, IQR as error bars; one panel per scenario."""
+    scen = list(dict.fromkeys(df.scenario))
+    plants = _order(df.plant, FIDELITY_ORDER)
+    ctrls = _order(df.controller, tuple(STYLE))
+    lost = df.diverged.astype(bool) | df.failed.astype(bool)
+    fig, axes = plt.subplots(1, len(scen), figsize=(4.2 * len(scen), 3.2), squeeze=False)
+    w = 0.8 / max(len(ctrls), 1)
+    x = np.arange(len(plants))
+    for ax, sc in zip(axes[0], scen):
+        for j, c in enumerate(ctrls):
+            med, lo, hi = [], [], []
+            for pl in plants:
+                v = df.loc[(df.scenario == sc) & (df.plant == pl) & (df.controller == c) & ~lost, metric]
+                m = float(v.median()) if len(v) else np.nan
+                med.append(m)
+                lo.append(m - float(v.quantile(0.25)) if len(v) else 0.0)
+                hi.append(float(v.quantile(0.75)) - m if len(v) else 0.0)
+            ax.bar(x + (j - (len(ctrls) - 1) / 2) * w, med, w, yerr=[lo, hi], capsize=2,
+                   label=c.upper(), color=style(c, j)["color"])
+        ax.set_xticks(x, plants)
+        ax.set_title(sc)
+        ax.set_ylabel(metric)
+        if metric in ("energy_fro", "cost_J", "chattering"):
+            ax.set_yscale("log")
+    axes[0][0].legend()
+    fig.suptitle(f"{metric}: median and inter-quartile range (missing bar: diverged)")
+    fig.tight_layout()
+    return fig
+
+
 def save(fig: plt.Figure, path: str | Path) -> Path:
     path = Path(path)
     with atomic_path(path) as tmp:

@@ -13,8 +13,14 @@ The CLI ``vessel-cosim analyze`` (:mod:`cosim.commands.analyze`) runs all three 
 """
 from __future__ import annotations
 
-from .linearize import (NU, TAU, PlantLinearization, cs_linearize, design_mismatch, equilibrium_force_me,
-                        linearize_plant, me_linearize)
+from .closed_loop import LoopAnalysis, analyze_loop, closed_loop_system, controller_lti, reference_block
+from .linearize import (NU, TAU, TAU_EXT, PlantLinearization, cs_linearize, design_mismatch,
+                        equilibrium_force_me, linearize_plant, me_linearize)
+from .lmi import GainSetLMI, LMIResult, lipschitz_from_series, solve_lmi, theorem1, theorem1_gains
 
-__all__ = ["NU", "TAU", "PlantLinearization", "cs_linearize", "design_mismatch", "equilibrium_force_me",
-           "linearize_plant", "me_linearize"]
+__all__ = [
+    "NU", "TAU", "TAU_EXT", "PlantLinearization", "linearize_plant", "me_linearize", "cs_linearize",
+    "equilibrium_force_me", "design_mismatch",
+    "controller_lti", "reference_block", "closed_loop_system", "analyze_loop", "LoopAnalysis",
+    "theorem1", "theorem1_gains", "solve_lmi", "lipschitz_from_series", "LMIResult", "GainSetLMI",
+]

@@ -50,7 +50,7 @@ def linearization_figure(lins: Sequence, params: VesselParameters | None = None)
     from .linearize import design_mismatch
 
     params = params or VesselParameters()
-    fig, axes = plt.subplots(1, 3, figsize=(11.0, 3.6))
+    fig, axes = plt.subplots(1, 3, figsize=(12.0, 4.4))
     ax = axes[0]
     cmap = plt.get_cmap("viridis")
     n = max(len(lins), 1)
@@ -70,8 +70,8 @@ def linearization_figure(lins: Sequence, params: VesselParameters | None = None)
     ax.set_xlabel("Re(lambda) (1/s)")
     ax.set_ylabel("Im(lambda) (1/s)")
     c2d = [design_mismatch(lin, params).get("cs_vs_c2d", {}).get("dA", np.nan) for lin in lins]
-    ax.set_title(f"(a) continuous eigenvalues; max ||Phi_CS - c2d||_2 = {np.nanmax(c2d) if c2d else np.nan:.1e}")
-    ax.legend(loc="best", ncol=1)
+    ax.set_title(f"(a) continuous eigenvalues\n(max ||Phi_CS - c2d(A_c)||_2 = {np.nanmax(c2d) if c2d else np.nan:.1e})")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2, fontsize=6.5)
     x = np.arange(len(lins))
     w = 0.8 / len(NOMINAL_OPTIONS)
     mis = [design_mismatch(lin, params) for lin in lins]
@@ -85,7 +85,8 @@ def linearization_figure(lins: Sequence, params: VesselParameters | None = None)
         ax.set_xlabel("operating point (u0 m/s, v0 m/s, r0 rad/s)")
         ax.set_ylabel(label)
         ax.set_title(f"({'bc'[k]}) CS map vs design model")
-        ax.legend(title="nominal option")
+        if k == 1:
+            ax.legend(title="nominal option", loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.suptitle(f"Plant linearisation: {lins[0].plant}" if lins else "Plant linearisation")
     fig.tight_layout()
     return fig
@@ -102,9 +103,9 @@ def stability_map_figure(rho: Mapping[tuple, float], controller: str, plants: Se
     fig, axes = plt.subplots(1, len(tde_orders), figsize=(2.4 + 0.95 * len(points) * len(tde_orders) + 1.2,
                                                          1.6 + 0.3 * len(rows)), squeeze=False,
                              sharey=True, layout="constrained")
-    vals_all = [v for v in rho.values() if np.isfinite(v)]
-    vmax = max(2.0, max(vals_all) if vals_all else 2.0)
-    norm = TwoSlopeNorm(vmin=0.0, vcenter=1.0, vmax=vmax)
+    # colour saturates at rho = 1.5 so that the interesting band around 1 has contrast; the
+    # printed numbers carry the values beyond it
+    norm = TwoSlopeNorm(vmin=0.0, vcenter=1.0, vmax=1.5)
     im = None
     for ax, order in zip(axes[0], tde_orders):
         grid = np.array([[rho.get((p, i, o, order), np.nan) for i in range(len(points))] for p, o in rows])
@@ -121,7 +122,7 @@ def stability_map_figure(rho: Mapping[tuple, float], controller: str, plants: Se
         ax.set_title(f"TDE order {order}")
         ax.grid(False)
     axes[0][0].set_ylabel("plant / nominal option")
-    cb = fig.colorbar(im, ax=list(axes[0]), shrink=0.9, pad=0.02)
+    cb = fig.colorbar(im, ax=list(axes[0]), shrink=0.9, pad=0.02, extend="max")
     cb.set_label("spectral radius rho (-); unstable if >= 1")
     fig.suptitle(f"Linearised closed loop, controller {controller}: spectral radius")
     return fig

@@ -434,7 +434,10 @@ def linearize_plant(plant: str | Path, nu0: Sequence[float], *, T: float = 0.01,
     label = plant_label(plant)
     params = dict(parameters or {})
     notes: list[str] = []
-    slave = make_plant(plant, fmi_version=fmi_version, mapping=mapping, parameters=params or None)
+    try:
+        slave = make_plant(plant, fmi_version=fmi_version, mapping=mapping, parameters=params or None)
+    except ModuleNotFoundError as e:     # the plant-mapping module is optional (external-FMU issue)
+        raise ConfigError(f"plant {label!r}: plant mappings are not available here ({e})") from None
     force, thrusters = _force_channel([p.name for p in slave.inputs], f"plant {label!r}")
     T_motor = None
     if thrusters:
@@ -452,6 +455,8 @@ def linearize_plant(plant: str | Path, nu0: Sequence[float], *, T: float = 0.01,
             notes.append("no model-exchange interface: ME linearisation skipped")
         if thrusters:
             T_motor = float(params.get("T_motor", _start_value(md, "T_motor")))
+            layout_values = {**{v.name: float(v.start) for v in md.modelVariables
+                                if v.causality == "parameter" and v.start not in (None, "")}, **params}
     elif thrusters:
         raise ConfigError(f"plant {label!r}: thruster-driven external plants are not supported by the "
                           f"linear analysis; map the force inputs {' '.join(TAU)}")
@@ -478,8 +483,26 @@ def linearize_plant(plant: str | Path, nu0: Sequence[float], *, T: float = 0.01,
         slave.terminate()
         if model is not None:
             model.terminate()
+    if T_motor is not None:
+        notes.extend(_thrust_limit_notes(np.asarray(tau0, float), layout_values))
     return PlantLinearization(label, nu0, np.asarray(tau0, float), method, res, float(T), tuple(force),
                               cont, cont_all, disc, T_motor, notes)
+
+
+def _thrust_limit_notes(tau0: np.ndarray, values: Mapping[str, float]) -> list[str]:
+    """F3: whether the thrusters can deliver tau0 (allocation of cosim.allocation, limits T_max)."""
+    import dataclasses
+
+    from ..vessel import ThrusterLayout
+    names = {f.name for f in dataclasses.fields(ThrusterLayout)}
+    layout = ThrusterLayout(**{k: float(v) for k, v in values.items() if k in names})
+    f = np.linalg.solve(layout.B_thr, tau0)   # B_thr is square and regular: the allocation is exact
+    over = [f"{n} {abs(x):.0f} N > {lim:.0f} N" for n, x, lim in zip(("port", "stbd", "bow"), f, layout.T_max)
+            if abs(x) > lim]
+    if over:
+        return ["tau0 exceeds the thrust limits (" + ", ".join(over) + "): F3 cannot hold this operating "
+                "point; the linearisation is that of the unsaturated plant"]
+    return []
 
 
 def _start_value(md, name: str) -> float:

@@ -1,0 +1,161 @@
+"""The compare matrix: its summary is computed from its CSV, Monte Carlo is reproducible."""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cosim.cli import main
+from cosim.compare import CompareSettings, Perturbation, gauss_markov, run_matrix
+from cosim.executors import LocalExecutor
+
+SHORT = """
+name = "short"
+duration = 3.0
+step = 0.01
+[reference.u_d]
+pieces = [{from = 0, to = 1.5, expr = "1.0"}, {from = 1.5, to = 3, expr = "2.0 + 0.1*t"}]
+[reference.v_d]
+pieces = [{from = 0, to = 3, expr = "0.2*sin(t)"}]
+[reference.r_d]
+pieces = [{from = 0, to = 1, expr = "0"}, {from = 1, to = 3, expr = "0.1"}]
+"""
+
+PERTURB = """
+seed = 7
+[parameters]
+X_udot = 0.2
+Y_vdot = {rel = 0.1, distribution = "normal"}
+X_u = 0.2
+[disturbance]
+sigma = [0.05, 0.02, 0.01]
+tau = 1.0
+"""
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("cmp")
+    (d / "short.toml").write_text(SHORT)
+    (d / "perturb.toml").write_text(PERTURB)
+    return d
+
+
+@pytest.fixture(scope="module")
+def compared(files):
+    out = files / "out"
+    code = main(["compare", "--plants", "nominal,linear,nonlinear", "--controllers", "ga-dsta,dsta,dsmr",
+                 "--scenarios", str(files / "short.toml"), "--reference", "causal", "--nominal", "full",
+                 "--samples", "3", "--perturb", str(files / "perturb.toml"), "--workers", "2",
+                 "--out", str(out), "--quiet"])
+    assert code == 0
+    return out
+
+
+def _table(md: str, heading: str) -> pd.DataFrame:
+    block = md.split(heading, 1)[1].split("\n\n", 2)[1]
+    lines = [l for l in block.splitlines() if l.startswith("|")]
+    head = [c.strip() for c in lines[0].strip("|").split("|")]
+    rows = [[c.strip() for c in l.strip("|").split("|")] for l in lines[2:]]
+    return pd.DataFrame(rows, columns=head)
+
+
+def test_compare_writes_csv_figures_and_summary(compared):
+    df = pd.read_csv(compared / "compare.csv")
+    assert len(df) == 3 * 3 * 4
+    for col in ("scenario", "plant", "controller", "u_rmse", "cost_J", "diverged", "diverged_at", "saturated", "sample"):
+        assert col in df
+    assert (compared / "summary.md").exists()
+    assert list(compared.glob("heatmap_*.png")) and list(compared.glob("bars_*.png"))
+
+
+def test_best_per_fidelity_table_matches_the_csv(compared):
+    """Recompute the best controller per plant from the CSV with plain pandas and compare."""
+    df = pd.read_csv(compared / "compare.csv")
+    table = _table((compared / "summary.md").read_text(), "## Best controller per fidelity")
+    lost = df.diverged | df.failed
+    for _, row in table.iterrows():
+        cell = df[(df.plant == row.plant)]
+        share = lost[cell.index].groupby(cell.controller).mean()
+        med = cell[~lost[cell.index]].groupby("controller").cost_J.median()
+        alive = [c for c in share.index if c in med.index]
+        if not alive:
+            assert row.best.startswith("none")
+            continue
+        fewest = min(share[c] for c in alive)
+        expected = min((c for c in alive if share[c] == fewest), key=lambda c: med[c])
+        assert row.best == expected
+        assert float(row["median J"]) == pytest.approx(med[expected], rel=1e-3)
+
+
+def test_ranking_claims_match_the_csv(compared):
+    df = pd.read_csv(compared / "compare.csv")
+    table = _table((compared / "summary.md").read_text(), "## Does the paper's ranking")
+    lost = df.diverged | df.failed
+    for _, row in table.iterrows():
+        if row["our ranking (by median)"].startswith("—"):
+            continue
+        cell = df[(df.plant == row.plant) & ~lost]
+        med = cell.groupby("controller")[row.metric].median().sort_values()
+        order = " < ".join(med.index)
+        assert row["our ranking (by median)"].split(" (")[0] == order
+        assert (row["paper's holds"] == "yes") == (order == "ga-dsta < dsta < dsmr")
+
+
+def test_monte_carlo_samples_are_reproducible_and_perturb_the_plant(files):
+    pert = Perturbation.load(files / "perturb.toml")
+    a, seed_a = pert.sample(2)
+    b, seed_b = pert.sample(2)
+    assert a == b and seed_a == seed_b
+    assert pert.sample(0) == ({}, None)
+    assert set(a) == {"X_udot", "Y_vdot", "X_u"}
+    assert all(abs(a[k] / v - 1) <= 0.2 + 1e-12 for k, v in [("X_udot", -3.5), ("X_u", -4.27)])
+
+
+def test_gauss_markov_has_the_stated_std_and_correlation():
+    x = gauss_markov(1, 200_000, 0.01, [0.5, 0.1, 0.02], 1.0)
+    np.testing.assert_allclose(x.std(axis=0), [0.5, 0.1, 0.02], rtol=0.05)
+    lag = int(1.0 / 0.01)
+    rho = np.corrcoef(x[:-lag, 0], x[lag:, 0])[0, 1]
+    assert rho == pytest.approx(np.exp(-1.0), abs=0.05)
+
+
+def test_same_matrix_in_process_and_on_two_workers(files):
+    settings = CompareSettings(plants=["nominal", "nonlinear"], controllers=["dsta", "dsmr"],
+                               scenarios=[str(files / "short.toml")], samples=2,
+                               perturbation=Perturbation.load(files / "perturb.toml"),
+                               reference="causal", nominal="full")
+    with LocalExecutor(1) as one, LocalExecutor(2) as two:
+        a = run_matrix(settings, one, progress=False)
+        b = run_matrix(settings, two, progress=False)
+    pd.testing.assert_frame_equal(a, b)
+
+
+@pytest.mark.dask
+def test_dask_local_cluster_gives_the_same_csv(files, tmp_path):
+    pytest.importorskip("distributed")
+    args = ["compare", "--plants", "nominal,nonlinear", "--controllers", "dsta", "--scenarios",
+            str(files / "short.toml"), "--reference", "causal", "--nominal", "full", "--samples", "2",
+            "--perturb", str(files / "perturb.toml"), "--quiet", "--no-figures"]
+    assert main(args + ["--workers", "2", "--out", str(tmp_path / "local")]) == 0
+    assert main(args + ["--dask", "local", "--out", str(tmp_path / "dask")]) == 0
+    a = pd.read_csv(tmp_path / "local" / "compare.csv")
+    b = pd.read_csv(tmp_path / "dask" / "compare.csv")
+    pd.testing.assert_frame_equal(a, b)
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("seed = 1\n[parameters]\nmass = 0.2\n", "parameters.mass: not a plant parameter"),
+    ("[parameters]\nX_u = 1.5\n", "parameters.X_u.rel"),
+    ("[disturbance]\nsigma = [1, 2]\n", "disturbance.sigma"),
+    ("colour = 'red'\n", "unknown field 'colour'"),
+])
+def test_bad_perturbation_files_name_the_field(tmp_path, capsys, text, needle):
+    f = tmp_path / "p.toml"
+    f.write_text(text)
+    code = main(["compare", "--samples", "2", "--perturb", str(f), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and needle in err[0] and str(f) in err[0]
