@@ -226,7 +226,7 @@ class Executor(ABC):
     ----------
     chunksize : int, optional
         Tasks sent to a worker at a time (amortises the transfer); default: the batch split into
-        about 4 chunks per worker.
+        about 16 chunks per worker.
     retries : int
         How many times a task whose worker died is started again before it is marked failed.
     on_event : callable, optional
@@ -254,7 +254,9 @@ class Executor(ABC):
     def _chunk(self, n: int) -> int:
         if self.chunksize:
             return self.chunksize
-        return max(1, math.ceil(n / (4 * max(1, self.workers))))
+        # ~16 chunks per worker: a batch's last chunk leaves the other workers idle for at most
+        # its length, and a chunk's transfer (one pickle through a pipe) is ~0.1 ms
+        return max(1, math.ceil(n / (16 * max(1, self.workers))))
 
     def _report(self, event: WorkerEvent) -> None:
         self.events.append(event)

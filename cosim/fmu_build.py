@@ -549,6 +549,9 @@ def _model_description_fmi1(name: str, token: str) -> str:
         if v.start is not None:
             t.update(start=_fmt(v.start), fixed="true")
         ET.SubElement(sv, v.type, t)
+        if v.causality == "output":
+            # outputs are states: an empty DirectDependency says they depend on no input
+            ET.SubElement(sv, "DirectDependency")
     impl = ET.SubElement(root, "Implementation")
     cs = ET.SubElement(impl, "CoSimulation_StandAlone")
     ET.SubElement(cs, "Capabilities", canHandleVariableCommunicationStepSize="true",

@@ -62,10 +62,21 @@ def real_ports(md: ModelDescription, causality: str) -> tuple[list, tuple[Port, 
     return vars_, ports
 
 
-def feedthrough_of(md: ModelDescription, outputs: list, inputs: list) -> dict[str, tuple[str, ...]]:
-    """Direct feedthrough from the ModelStructure; a missing dependency list means 'all inputs'."""
+def feedthrough_of(md: ModelDescription, outputs: list, inputs: list,
+                   path: str | Path | None = None) -> dict[str, tuple[str, ...]]:
+    """Direct feedthrough from the ModelStructure; a missing dependency list means 'all inputs'.
+
+    FMI 1.0 has no ModelStructure: there an output's ``DirectDependency`` element (read from the
+    file at ``path``; fmpy does not parse it) lists the inputs, and its absence means all inputs.
+    """
     input_names = tuple(v.name for v in inputs)
     deps: dict[str, tuple[str, ...]] = {}
+    if md.fmiVersion == "1.0" and path is not None:
+        direct = _fmi1_direct_dependencies(Path(path))
+        for v in outputs:
+            d = direct.get(v.name)
+            deps[v.name] = input_names if d is None else tuple(n for n in d if n in input_names)
+        return deps
     unknowns = {u.variable.name: u for u in md.outputs}
     for v in outputs:
         u = unknowns.get(v.name)
@@ -74,6 +85,26 @@ def feedthrough_of(md: ModelDescription, outputs: list, inputs: list) -> dict[st
         else:
             deps[v.name] = tuple(d.name for d in u.dependencies if d.name in input_names)
     return deps
+
+
+def _fmi1_direct_dependencies(path: Path) -> dict[str, tuple[str, ...]]:
+    """``{output: (input names)}`` for the FMI 1.0 outputs that declare a DirectDependency."""
+    import zipfile
+    from xml.etree import ElementTree as ET
+    try:
+        if path.is_dir():
+            root = ET.parse(path / "modelDescription.xml").getroot()
+        else:
+            with zipfile.ZipFile(path) as z:
+                root = ET.fromstring(z.read("modelDescription.xml"))
+    except (OSError, KeyError, zipfile.BadZipFile, ET.ParseError):
+        return {}
+    out = {}
+    for sv in root.iter("ScalarVariable"):
+        dd = sv.find("DirectDependency")
+        if dd is not None and sv.get("causality") == "output":
+            out[sv.get("name")] = tuple((n.text or "").strip() for n in dd.findall("Name"))
+    return out
 
 
 def _instantiate2(slave: "FMUSlave", fmu) -> None:
@@ -229,7 +260,7 @@ class FMUSlave(Slave):
         self._vars = {v.name: v for v in md.modelVariables}
         in_vars, self.inputs = real_ports(md, "input")
         out_vars, self.outputs = real_ports(md, "output")
-        self.feedthrough = feedthrough_of(md, out_vars, in_vars)
+        self.feedthrough = feedthrough_of(md, out_vars, in_vars, self.path)
         vr_t = ctypes.c_uint32 if major == "3" else ctypes.c_uint
         self._in_vr = (vr_t * len(in_vars))(*[v.valueReference for v in in_vars])
         self._out_vr = (vr_t * len(out_vars))(*[v.valueReference for v in out_vars])

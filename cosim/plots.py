@@ -216,7 +216,9 @@ def grouped_bar_figure(df, metric: str) -> plt.Figure:
 def save(fig: plt.Figure, path: str | Path) -> Path:
     path = Path(path)
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, format=path.suffix.lstrip(".") or "png")
+        fmt = path.suffix.lstrip(".") or "png"
+        # zlib level 1: a third faster than the default for a few percent more bytes
+        fig.savefig(tmp, format=fmt, **({"pil_kwargs": {"compress_level": 1}} if fmt == "png" else {}))
     plt.close(fig)
     return path
 

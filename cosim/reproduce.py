@@ -144,24 +144,29 @@ def predicted_rmse(scenario: Scenario, controller: str) -> tuple[float, float, f
                  for i, dof in enumerate(NU))
 
 
-def tde_mass_radius(M_true: np.ndarray, M_hat: np.ndarray, order: int) -> float:
-    """Spectral radius of the TDE's own loop when the plant's mass matrix differs from the design one.
-
-    With B = T M_hat^-1 and the plant's B_true ~ T M^-1, the TDE estimate contains
-    (B_true - B) tau(k-1), so the control obeys tau(k) = (I - G) tau(k-1) + ... for order 1 and
-    tau(k) = -2 (G - I) tau(k-1) + (G - I) tau(k-2) + ... for order 2, with G = M_hat M^-1
-    (Euler discretisation; damping and Coriolis neglected). Its spectral radius > 1 means the
-    TDE alone drives tau unstable, whatever the sliding-mode gains.
-    """
-    G = M_hat @ np.linalg.inv(M_true)
-    I = np.eye(3)
-    if order == 1:
-        comp = I - G
-    elif order == 2:
-        comp = np.block([[-2.0 * (G - I), G - I], [I, np.zeros((3, 3))]])
-    else:
-        return 0.0
-    return float(np.max(np.abs(np.linalg.eigvals(comp))))
+def loop_radii(T: float = 0.01, params: VesselParameters | None = None) -> list[dict]:
+    """Closed-loop spectral radius of each Table 3 gain set on F0 and F1 (= F2 at rest), per
+    nominal-model option and TDE order, from python-control (cosim.analysis)."""
+    import control as ct
+    from controllers.gains import PRESETS
+    from .analysis.closed_loop import spectral_radius
+    from .analysis.linearize import signal_names
+    p = params or VesselParameters()
+    plants = {"F0 nominal": (np.diag([p.m, p.m, p.I_z]), np.diag([-p.X_u, -p.Y_v, -p.N_r])),
+              "F1 linear / F2 at rest": (p.M, p.D_L)}
+    rows = []
+    for name, (M, D) in plants.items():
+        Minv = np.linalg.inv(M)
+        sys = ct.c2d(ct.ss(-Minv @ D, Minv, np.eye(3), np.zeros((3, 3))), T, "zoh")
+        plant = ct.ss(sys.A, sys.B, sys.C, sys.D, dt=T, inputs=signal_names("u_p"), outputs=signal_names("v"),
+                      states=list(NU), name="plant")
+        for nominal in ("paper", "diagonal", "full"):
+            for order in (1, 2):
+                row = {"plant": name, "nominal": nominal, "tde_order": order}
+                for c in paper.CONTROLLERS:
+                    row[c] = spectral_radius(plant, PRESETS[c], nominal=nominal, tde_order=order, params=p)
+                rows.append(row)
+    return rows
 
 
 def rel(ours: float, ref: float) -> float:
@@ -330,24 +335,31 @@ def write_report(rep: Reproduction, out: Path, figures: Sequence[Path] = ()) -> 
                   f"({s2:.1f} m^2/s^2). We have not found which detail of the paper's Simulink model causes it."]
         L.append("")
 
-    L += ["### 2. On F2 the paper's nominal model makes the TDE loop unstable", "",
-          "The TDE estimate contains (B_true - B) tau(k-1), so a design mass matrix M_hat that differs from the "
-          "plant's M feeds the control back on itself. Spectral radius of that loop (see "
-          "`cosim.reproduce.tde_mass_radius`; Euler model, damping and Coriolis neglected; > 1 is unstable):", "",
-          "| plant M | nominal model | TDE order 1 | TDE order 2 |", "|---|---|---|---|"]
-    plants_M = {"F0 diag(m, m, I_z)": np.diag([p.m, p.m, p.I_z]), "F1/F2 M_RB + M_A": p.M}
-    for pl, M in plants_M.items():
-        for nom in ("paper", "diagonal", "full"):
-            Mh, _ = p.nominal_model(nom)
-            L.append(f"| {pl} | {nom} | {tde_mass_radius(M, Mh, 1):.3f} | {tde_mass_radius(M, Mh, 2):.3f} |")
-    div = [r for r in rep.results if r.diverged]
+    L += ["### 2. On F1/F2 the paper's nominal model makes the closed loop unstable", "",
+          "Spectral radius of the linear part of each closed loop (TDE + law, |s|^1/2 and sgn terms as bounded "
+          "inputs), built with python-control by `cosim.analysis.closed_loop.analyze_loop` from the ZOH "
+          "discretisation of each fidelity's linearisation at rest (F2 linearised at nu = 0 equals F1); > 1 is "
+          "unstable. `vessel-cosim analyze` gives the same from the FMUs at any operating point "
+          "(docs/analysis.md).", "",
+          "| plant | nominal model | TDE order | " + " | ".join(c.upper() for c in paper.CONTROLLERS) + " |",
+          "|---|---|---|" + "---|" * len(paper.CONTROLLERS)]
+    for row in (radii := loop_radii(T=sc1.step)):
+        L.append(f"| {row['plant']} | {row['nominal']} | {row['tde_order']} | "
+                 + " | ".join(f"{row[c]:.3f}" for c in paper.CONTROLLERS) + " |")
+    div = [r for r in rep.results if r.diverged or r.failed]
     if div:
         L += ["", "Diverged runs in this reproduction:", ""]
         for r in div:
             L.append(f"- {r.scenario}, {r.plant}, {r.reference}, {r.nominal} nominal, {r.controller.upper()}: {r.message}")
-    L += ["", "The paper's Simulink model therefore cannot have been the full eq. 3 plant with these gains and "
-          "this nominal model; its results match our F0 runs, where plant and design model coincide. The closed-"
-          "loop poles per fidelity and operating point are in `vessel-cosim analyze` (docs/analysis.md).", ""]
+    stable_all = [r for r in radii if all(r[c] < 1 for c in paper.CONTROLLERS)]
+    unstable_all = [r for r in radii if all(r[c] > 1 for c in paper.CONTROLLERS)]
+    fmt_rows = lambda rows: "; ".join(f"{r['plant']} with {r['nominal']} nominal and TDE order {r['tde_order']}"
+                                      for r in rows) or "none"
+    L += ["", f"All three gain sets are stable for: {fmt_rows(stable_all)}.",
+          f"All three are unstable for: {fmt_rows(unstable_all)}.", "",
+          "With the paper's Assumption 1 (M_hat = diag(m, m, I_z)) the TDE must absorb the added mass, above "
+          f"all the yaw inertia (I_z = {p.I_z} kg m^2 against m_33 = {p.M[2, 2]:.2f} kg m^2) and the sway-yaw "
+          f"coupling m_23 = {p.M[1, 2]:.2f} kg m, which enters the loop through the TDE's use of tau(k-1).", ""]
 
     L += ["### 3. Control energy", "",
           "Our ||U||_F is of tau in N and N m; the paper prints its values as \"RPM\". Ratio ours / paper and "

@@ -12,6 +12,9 @@ the scenario has one) -- and run four times:
     the three FMUs in our master (:class:`~cosim.fmu_slave.FMUSlave`), Gauss-Seidel;
 ``fmu-jacobi``
     the three FMUs in our master, Jacobi;
+``fmu-gs-delay``
+    the three FMUs in our master, Gauss-Seidel, with a one-sample delay (:class:`UnitDelay`)
+    between the controller's tau and the plant: what Jacobi does to a feedthrough output;
 ``fmu-jacobi-ns``
     as ``fmu-jacobi``, but every FMU is stepped with libcosim's time arithmetic
     (:class:`LibcosimClock`): libcosim keeps time in integer nanoseconds and calls
@@ -25,7 +28,8 @@ the scenario has one) -- and run four times:
 ``python-gs`` vs ``fmu-gs`` shows that the exported FMUs reproduce the Python components;
 ``fmu-jacobi`` vs ``libcosim`` compares the two masters with the same step order,
 ``fmu-jacobi-ns`` vs ``libcosim`` the same with the same time arithmetic (then nothing is left to
-differ); ``fmu-gs`` vs ``fmu-jacobi`` quantifies what the step order alone changes. ``python -m cosim.verify`` (or
+differ); ``fmu-gs`` vs ``fmu-jacobi`` quantifies what the step order alone changes, and
+``fmu-gs-delay`` vs ``fmu-jacobi`` shows that this change is exactly one sample of delay on tau. ``python -m cosim.verify`` (or
 ``benchmarks/check_independent_master.py``) prints the tables of ``docs/independent_master.md``.
 
 Recording convention (both masters mapped onto ours, :class:`cosim.master.SimulationResult`):
@@ -55,7 +59,7 @@ import pandas as pd
 from .errors import CosimError, DivergenceError
 from .slave import Slave
 
-__all__ = ["Agreement", "IndependentMasterCheck", "LibcosimClock", "LoopFMUs", "RunSummary", "compare",
+__all__ = ["Agreement", "IndependentMasterCheck", "LibcosimClock", "LoopFMUs", "RunSummary", "UnitDelay", "compare",
            "export_loop_fmus", "independent_master_check", "loop_connections", "run_libcosim",
            "run_our_master"]
 
@@ -126,6 +130,27 @@ def _connections(fmus: LoopFMUs) -> list[tuple[str, str]]:
 
 
 # -- runs ------------------------------------------------------------------------------------
+class UnitDelay(Slave):
+    """y(k) = u(k-1), y(0) = 0, per channel (no direct feedthrough: the output is a state).
+
+    Ports: inputs ``tau_X tau_Y tau_N`` and outputs of the same names (N, N, N m).
+    """
+
+    def __init__(self, name: str = "delay") -> None:
+        from .slave import Port
+        self.name = name
+        self.inputs = (Port("tau_X", "N"), Port("tau_Y", "N"), Port("tau_N", "N.m"))
+        self.outputs = self.inputs
+        self.feedthrough = {}
+
+    def start(self, start_time: float) -> None:
+        self.y[0] = self.y[1] = self.y[2] = 0.0
+
+    def step(self, t: float, dt: float) -> None:
+        # the output at t + dt is the input held over [t, t + dt)
+        self.y[0], self.y[1], self.y[2] = self.u[0], self.u[1], self.u[2]
+
+
 class LibcosimClock(Slave):
     """A slave stepped with libcosim's time arithmetic instead of our master's.
 
@@ -204,14 +229,15 @@ class RunSummary:
 def run_our_master(fmus: LoopFMUs, method: str = "gauss-seidel", *, python_components: bool = False,
                    scenario: Any = None, controller: Any = None, options: Mapping[str, Any] | None = None,
                    stop_time: float | None = None, label: str | None = None,
-                   libcosim_clock: bool = False) -> RunSummary:
+                   libcosim_clock: bool = False, delay_tau: bool = False) -> RunSummary:
     """Run the loop in our :class:`~cosim.master.Master`.
 
     With ``python_components`` the controller and the sources are the Python slaves (the loop
     of :class:`~cosim.closed_loop.ClosedLoop`, built from ``scenario``, ``controller`` and
     ``options``); otherwise every component is an FMU of ``fmus``, wrapped in a
-    :class:`LibcosimClock` if ``libcosim_clock``. The plant's divergence bounds are those of
-    the closed loop (:data:`cosim.closed_loop.NU_BOUNDS`).
+    :class:`LibcosimClock` if ``libcosim_clock``; ``delay_tau`` routes tau through a
+    :class:`UnitDelay`. The plant's divergence bounds are those of the closed loop
+    (:data:`cosim.closed_loop.NU_BOUNDS`).
     """
     from .closed_loop import NU_BOUNDS, ClosedLoop
     from .fmu_slave import FMUSlave
@@ -232,7 +258,12 @@ def run_our_master(fmus: LoopFMUs, method: str = "gauss-seidel", *, python_compo
         for name, path in fmus.paths.items():
             slave: Slave = FMUSlave(path, name=name, parameters=fmus.plant_start if name == "plant" else None)
             master.add(LibcosimClock(slave, fmus.step) if libcosim_clock else slave)
-        for src, dst in _connections(fmus):
+        conns = _connections(fmus)
+        if delay_tau:
+            master.add(UnitDelay("delay"))
+            conns = [(f"delay.{s.split('.')[1]}", d) if s.startswith("ctrl.") else (s, d) for s, d in conns]
+            conns += [(f"ctrl.{n}", f"delay.{n}") for n in ("tau_X", "tau_Y", "tau_N")]
+        for src, dst in conns:
             master.connect(src, dst)
     limits = {f"plant.{k}": v for k, v in NU_BOUNDS.items()}
     t = time.perf_counter()
@@ -444,7 +475,7 @@ def independent_master_check(scenario: Any = "paper_s1", plant: str | Path = "no
     IndependentMasterCheck
         ``agreements["exported"]`` (python-gs vs fmu-gs), ``["masters"]`` (fmu-jacobi vs
         libcosim), ``["clock"]`` (fmu-jacobi-ns vs libcosim), ``["order"]`` (fmu-gs vs
-        fmu-jacobi).
+        fmu-jacobi), ``["delay"]`` (fmu-gs-delay vs fmu-jacobi).
     """
     from .scenario import Scenario, load_scenario
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
@@ -457,6 +488,7 @@ def independent_master_check(scenario: Any = "paper_s1", plant: str | Path = "no
                                             controller=controller, options=options)}
         runs["fmu-gs"] = run_our_master(fmus, "gauss-seidel")
         runs["fmu-jacobi"] = run_our_master(fmus, "jacobi")
+        runs["fmu-gs-delay"] = run_our_master(fmus, "gauss-seidel", delay_tau=True, label="fmu-gs-delay")
         runs["fmu-jacobi-ns"] = run_our_master(fmus, "jacobi", libcosim_clock=True, label="fmu-jacobi-ns")
         jac = runs["fmu-jacobi"]
         # Run libcosim as far as our Jacobi run went, plus the step that computes the last
@@ -470,7 +502,8 @@ def independent_master_check(scenario: Any = "paper_s1", plant: str | Path = "no
     agreements = {"exported": compare(runs["python-gs"], runs["fmu-gs"]),
                   "masters": compare(runs["fmu-jacobi"], runs["libcosim"]),
                   "clock": compare(runs["fmu-jacobi-ns"], runs["libcosim"]),
-                  "order": compare(runs["fmu-gs"], runs["fmu-jacobi"])}
+                  "order": compare(runs["fmu-gs"], runs["fmu-jacobi"]),
+                  "delay": compare(runs["fmu-gs-delay"], runs["fmu-jacobi"])}
     config = dict(scenario=sc.name, plant=str(plant), controller=str(controller), step=sc.step,
                   duration=sc.duration, **options)
     return IndependentMasterCheck(config, runs, agreements)

@@ -197,3 +197,32 @@ def test_fmu_model_errors_are_one_line_and_name_the_file(tmp_path):
     from cosim.plants import plant_fmu
     with pytest.raises(FMUError, match="no variable named 'bogus'"):
         FMUModel(plant_fmu("linear"), parameters={"bogus": 1.0})
+
+
+def test_fmi3_build_linearises_like_the_analytic_model():
+    try:
+        L = linearize_plant("nonlinear", (5.0, 0.0, 0.0), T=T, fmi_version=3)
+    except FMUError as e:
+        if "no binary for this platform" in str(e):
+            pytest.skip(f"FMI 3 build has no binary for this platform: {e}")
+        raise
+    A, B = analytic_jacobian("nonlinear", (5.0, 0.0, 0.0))
+    np.testing.assert_allclose(L.continuous.A, A, atol=1e-6)
+    Phi, Gam = zoh(A, B, T)
+    np.testing.assert_allclose(L.discrete.A, Phi, atol=1e-6)
+    np.testing.assert_allclose(L.discrete.B, Gam, atol=1e-6)
+
+
+def test_external_mapped_cs_only_fmu_linearises_through_the_cs_route(tmp_path):
+    """An external FMU (PythonFMU SeaVessel: knots, degrees, FLU frames, CS only) through its
+    plant mapping: tau0 from the CS map, and the same F2 dynamics as our FMU."""
+    from pathlib import Path
+    pytest.importorskip("pythonfmu")
+    import external_fmus
+    fmu = external_fmus.build_sea_vessel(tmp_path)
+    mapping = Path(__file__).resolve().parent.parent / "docs" / "examples" / "mappings" / "sea_vessel.toml"
+    L = linearize_plant(fmu, (1.0, 0.0, 0.0), T=T, mapping=mapping)
+    assert L.tau0_method == "newton-cs" and L.continuous is None
+    Phi, Gam = zoh(*analytic_jacobian("nonlinear", (1.0, 0.0, 0.0)), T)
+    np.testing.assert_allclose(L.discrete.A, Phi, atol=1e-6)
+    np.testing.assert_allclose(L.discrete.B, Gam, atol=1e-6)

@@ -258,7 +258,11 @@ def equilibrium_force_cs(cs: _CSMap, nu0: np.ndarray, tau_guess=None) -> tuple[n
         h = _steps(tau, 1e-3)
         J = np.column_stack([(cs.f(nu0, tau + h[j] * e) - cs.f(nu0, tau - h[j] * e)) / (2 * h[j])
                              for j, e in enumerate(np.eye(3))])
-        tau = tau - np.linalg.solve(J, r)
+        try:
+            tau = tau - np.linalg.solve(J, r)
+        except np.linalg.LinAlgError:
+            raise FMUError(f"{getattr(cs.slave, 'path', cs.slave.name)}: the force inputs do not act on "
+                           f"{', '.join(NU)} (singular Jacobian); cannot find the equilibrium force") from None
     return tau, float(np.max(np.abs(cs.f(nu0, tau) - nu0)))
 
 
@@ -388,8 +392,10 @@ def _force_channel(input_names: Sequence[str], where: str) -> tuple[tuple[str, .
     names = set(input_names)
     if set(TAU) <= names:
         return TAU, False
-    if set(THRUSTER_INPUTS) <= names and set(TAU_EXT) <= names:
-        return TAU_EXT, True
+    if set(TAU_EXT) <= names:
+        # our F3 (rpm inputs) or a mapped plant whose control input is not a generalised force:
+        # the external force enters the equations as tau does
+        return TAU_EXT, set(THRUSTER_INPUTS) <= names
     raise ConfigError(f"{where}: needs inputs {' '.join(TAU)} (or thruster inputs "
                       f"{' '.join(THRUSTER_INPUTS)} with {' '.join(TAU_EXT)}); map it with --mapping")
 
@@ -440,6 +446,9 @@ def linearize_plant(plant: str | Path, nu0: Sequence[float], *, T: float = 0.01,
         raise ConfigError(f"plant {label!r}: plant mappings are not available here ({e})") from None
     force, thrusters = _force_channel([p.name for p in slave.inputs], f"plant {label!r}")
     T_motor = None
+    if force == TAU_EXT and not thrusters:
+        notes.append("no tau_* inputs: the force is applied through tau_ext_*; the plant's own "
+                     "actuators are not part of the linearisation")
     if thrusters:
         notes.append("F3 analysed as its nu-dynamics (force through tau_ext_*, thrusters idle) "
                      "plus a first-order thrust lag T_motor per channel")

@@ -132,14 +132,44 @@ def _check_out(out: str | Path) -> Path:
     return out
 
 
-def _build(script: Path, out: Path, resources: Mapping[str, bytes]) -> Path:
-    """Stage ``script``, its modules and ``resources`` (file name -> content), build ``out``."""
-    try:
+def _fmu_builder():
+    """PythonFMU's ``FmuBuilder`` from the installed package (with its FMU binaries).
+
+    Why the detour: an exported FMU loaded in this process (fmpy, libcosimpy) puts its
+    ``resources/`` first on ``sys.path`` and imports its bundled copy of PythonFMU, which has no
+    binaries; if that copy is the ``pythonfmu`` in ``sys.modules``, the builder would find no
+    binary. Then the copy (and our FMU-side modules built on it) is dropped from
+    ``sys.modules`` (running FMUs keep their references) and PythonFMU is imported again
+    without the FMUs' resource directories on the path.
+    """
+    def load():
         from pythonfmu.builder import FmuBuilder
+        return FmuBuilder
+
+    try:
+        builder = load()
+        if not builder.has_binary():
+            saved = list(sys.path)
+            # ... and the FMU-side modules whose classes derive from the copy's Fmi2Slave
+            stale = {f"{__name__}.{m}" for m in ("slave_fmu", CONTROLLER_SCRIPT.stem, TABLE_SCRIPT.stem)}
+            for name in [n for n in sys.modules
+                         if n == "pythonfmu" or n.startswith("pythonfmu.") or n in stale]:
+                del sys.modules[name]
+            sys.path[:] = [p for p in sys.path if not (Path(p or ".") / "slavemodule.txt").is_file()]
+            try:
+                builder = load()
+            finally:
+                sys.path[:] = saved
     except ImportError as e:
         raise FMUError(f"exporting an FMU needs PythonFMU (pip install pythonfmu): {e}") from None
-    if not FmuBuilder.has_binary():
+    if not builder.has_binary():
         raise FMUError("PythonFMU has no FMU binary for this platform; cannot export")
+    return builder
+
+
+def _build(script: Path, out: Path, resources: Mapping[str, bytes]) -> Path:
+    """Stage ``script``, its modules and ``resources`` (file name -> content), build ``out``."""
+    FmuBuilder = _fmu_builder()
     out.parent.mkdir(parents=True, exist_ok=True)
     saved_path = list(sys.path)
     module = script.stem
@@ -157,6 +187,9 @@ def _build(script: Path, out: Path, resources: Mapping[str, bytes]) -> Path:
         for name, data in resources.items():
             (stage / name).write_bytes(data)
             tops.add(stage / name)
+        # An FMU loaded in this process may have imported its own copy of the script under
+        # the same top-level name: build_FMU must import the staged one
+        sys.modules.pop(module, None)
         try:
             # PythonFMU writes the FMU's resources/ from these (directories are copied whole)
             path = FmuBuilder.build_FMU(stage / script.name, dest=out, project_files=sorted(tops),

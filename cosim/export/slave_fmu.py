@@ -145,23 +145,30 @@ class SlaveFMU(Fmi2Slave):
         """The wrapped slave, built from the current parameter values."""
         raise NotImplementedError
 
-    def fail(self, message: str) -> None:
-        """Log ``message`` as an fmi2Error (the master shows it) and raise."""
+    def refuse(self, message: str) -> bool:
+        """Log ``message`` as an fmi2Error and return False (PythonFMU: status fmi2Discard)."""
         self.log(message, Fmi2Status.error)
-        raise RuntimeError(message)
+        return False
 
     # -- FMI life cycle ---------------------------------------------------------------------------
     def setup_experiment(self, start_time: float, stop_time: float | None, tolerance: float | None) -> None:
         self._t0 = float(start_time)
 
-    def exit_initialization_mode(self) -> None:
+    def exit_initialization_mode(self) -> bool:
+        # Why a failure here does not raise: PythonFMU 0.7 turns an exception into fmi2Fatal,
+        # and freeing an instance after a Fatal with logging on crashes the host process at
+        # exit (measured with fmpy). It ignores this method's return value, so a bad
+        # configuration is logged here and every doStep refuses (fmi2Discard) with the reason.
+        self._error = ""
         try:
             slave = self.build_slave()
         except Exception as e:  # a CosimError is one line already; anything else: name it
-            self.fail(f"{self.instance_name}: cannot build the slave: {e}")
+            self._error = f"{self.instance_name}: cannot build the slave: {e}"
+            return self.refuse(self._error)
         names = ([p.name for p in slave.inputs], [p.name for p in slave.outputs])
         if names != ([p.name for p in self._inputs], [p.name for p in self._outputs]):
-            self.fail(f"{self.instance_name}: the slave's ports {names} differ from the FMU's")
+            self._error = f"{self.instance_name}: the slave's ports {names} differ from the FMU's"
+            return self.refuse(self._error)
         # bind() writes the ports' start values into the buffers: keep the inputs the master
         # set during initialisation mode
         held = list(self._u)
@@ -170,19 +177,18 @@ class SlaveFMU(Fmi2Slave):
         slave.start(self._t0)
         self._slave = slave
         self._step = slave.step      # bound once: a doStep costs one attribute look-up
+        return True
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        # Refusals log one line and return False (fmi2Error); an exception would be fmi2Fatal.
         step = self._step
         if step is None:
-            self.log(f"{self.instance_name}: doStep before exitInitializationMode", Fmi2Status.error)
-            return False
+            return self.refuse(getattr(self, "_error", "") or
+                               f"{self.instance_name}: doStep before exitInitializationMode")
         h = self.step_size
         if h is not None and abs(step_size - h) > 1e-9 * h:
             # the discrete law is designed for T: another step size would change its dynamics
-            self.log(f"{self.instance_name}: communication step {step_size!r} s differs from the "
-                     f"sampling time T = {h!r} s the FMU was exported for", Fmi2Status.error)
-            return False
+            return self.refuse(f"{self.instance_name}: communication step {step_size!r} s differs from "
+                               f"the sampling time T = {h!r} s the FMU was exported for")
         step(current_time, step_size)
         return True
 

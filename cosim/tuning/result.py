@@ -147,13 +147,20 @@ def convergence_figure(history: Sequence[GenerationRecord], title: str):
     g = df["generation"]
     a1.plot(g, df["best_J"], "o-", color="#0072B2", ms=3.5, label="best J")
     a1.plot(g, df["mean_J"], "s--", color="#D55E00", ms=3, label="mean J (non-diverged)")
-    a1.set_yscale("log")
+    vals = np.concatenate([df["best_J"].to_numpy(), df["mean_J"].to_numpy()])
+    vals = vals[np.isfinite(vals) & (vals > 0)]
+    if vals.size and vals.max() / vals.min() > 20:
+        a1.set_yscale("log")       # wide range (early generations with poor candidates)
+    else:
+        a1.ticklabel_format(axis="y", style="sci", scilimits=(-3, 4), useOffset=True)
     a1.set_ylabel("cost J (eq. 42)")
     a1.legend()
     a1.set_title(title)
     a2.plot(g, df["mean_distance"], "o-", color="#009E73", ms=3.5)
     a2.set_ylabel("mean distance between\nindividuals (unit cube)")
     a2.set_xlabel("generation")
+    from matplotlib.ticker import MaxNLocator
+    a2.xaxis.set_major_locator(MaxNLocator(integer=True))
     fig.tight_layout()
     return fig
 

@@ -1,0 +1,195 @@
+"""Build the "external" FMUs the import tests need (never committed; written to tmp dirs).
+
+* :func:`build_sea_vessel`: ``tests/fmu_sources/SeaVessel.py`` exported with PythonFMU (the SPEC
+  F2 vessel under other names, units, frames and with azimuth thrusters). PythonFMU writes no
+  units, so the modelDescription is edited afterwards to declare them, as a tool that knows its
+  units would (``units=False`` keeps it unit-less).
+* :func:`build_faulty`: a small FMI 2.0 C co-simulation FMU (``tests/fmu_sources/faulty_fmi2.c``)
+  whose doStep returns Discard or Error, or crashes (SIGSEGV), from ``fault_time`` on; built with
+  fmpy's CMake project like our plant FMUs.
+* :func:`edit_fmu`: a copy of an FMU with its modelDescription changed or its binaries moved
+  (no binary for this platform, the only-once-per-process flag).
+
+Run as a script to build them into a directory: ``python tests/external_fmus.py OUT_DIR``.
+"""
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Callable
+
+SOURCES = Path(__file__).resolve().parent / "fmu_sources"
+
+#: units SeaVessel declares (name -> unit); cosim.units parses them for the UnitDefinitions
+SEA_VESSEL_UNITS = {
+    "azi_port_thrust": "kN", "azi_port_angle": "deg", "azi_stbd_thrust": "kN", "azi_stbd_angle": "deg",
+    "bow_thrust": "N", "ext_surge_force": "N", "ext_sway_force": "N", "ext_yaw_moment": "N.m",
+    "ext_acc_surge": "m/s2", "ext_acc_sway": "m/s2", "ext_acc_yaw": "deg/s2",
+    "surge_speed_knots": "kn", "sway_speed": "m/s", "yaw_rate_deg": "deg/s", "pos_north": "m",
+    "pos_west": "m", "heading_deg": "deg", "init_surge_knots": "kn", "init_sway_speed": "m/s",
+    "init_yaw_rate_deg": "deg/s", "init_north": "m", "init_west": "m", "init_heading_deg": "deg",
+    "fault_time": "s",
+}
+
+
+def edit_fmu(src: Path, dst: Path, description: Callable[[str], str] | None = None,
+             move_binaries: tuple[str, str] | None = None) -> Path:
+    """Copy an FMU, rewriting its modelDescription.xml and/or renaming a binaries folder."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            name = item.filename
+            if name == "modelDescription.xml" and description is not None:
+                data = description(data.decode("utf-8")).encode("utf-8")
+            if move_binaries and name.startswith(f"binaries/{move_binaries[0]}/"):
+                name = name.replace(f"binaries/{move_binaries[0]}/", f"binaries/{move_binaries[1]}/", 1)
+            zout.writestr(name, data)
+    return dst
+
+
+def declare_units(xml: str, units: dict[str, str]) -> str:
+    """FMI 2.0 modelDescription with ``unit`` attributes and a UnitDefinitions element."""
+    from cosim.units import BASE, parse_unit
+    defs = []
+    for name in sorted(set(units.values())):
+        u = parse_unit(name)
+        attrs = " ".join(f'{b}="{e}"' for b, e in zip(BASE, u.dims) if e)
+        factor = f' factor="{u.factor!r}"' if u.factor != 1.0 else ""
+        defs.append(f'    <Unit name="{name}"><BaseUnit {attrs}{factor}/></Unit>')
+    block = "  <UnitDefinitions>\n" + "\n".join(defs) + "\n  </UnitDefinitions>\n"
+    # FMI 2.0 order: UnitDefinitions before TypeDefinitions/LogCategories/DefaultExperiment/ModelVariables
+    m = re.search(r"\n(\s*)<(TypeDefinitions|LogCategories|DefaultExperiment|ModelVariables)", xml)
+    xml = xml[:m.start() + 1] + block + xml[m.start() + 1:]
+
+    def add_unit(m: re.Match) -> str:
+        unit = units.get(m.group(2))
+        if unit is None:
+            return m.group(0)
+        return m.group(1) + re.sub(r"<Real(\s|/|>)", lambda r: f'<Real unit="{unit}"{r.group(1)}',
+                                   m.group(3), count=1)
+
+    return re.sub(r'(<ScalarVariable[^>]*name="([^"]+)"[^>]*>)(.*?</ScalarVariable>)', add_unit, xml,
+                  flags=re.S)
+
+
+def build_sea_vessel(out_dir: Path, units: bool = True) -> Path:
+    """``SeaVessel.fmu`` (PythonFMU, FMI 2.0 co-simulation) in ``out_dir``."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        proc = subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f",
+                               str(SOURCES / "SeaVessel.py"), "-d", tmp],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        built = Path(tmp) / "SeaVessel.fmu"
+        if proc.returncode != 0 or not built.is_file():
+            raise RuntimeError(f"pythonfmu build failed: {proc.stdout[-2000:]}")
+        target = out_dir / ("SeaVessel.fmu" if units else "SeaVessel_nounits.fmu")
+        if units:
+            edit_fmu(built, target, description=lambda xml: declare_units(xml, SEA_VESSEL_UNITS))
+        else:
+            shutil.copy2(built, target)
+    return target
+
+
+def build_faulty(out_dir: Path) -> Path:
+    """``faulty.fmu`` (FMI 2.0 co-simulation, C) in ``out_dir``: see faulty_fmi2.c."""
+    import fmpy
+    from fmpy import build as fmpy_build
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    target = out_dir / "faulty.fmu"
+    with tempfile.TemporaryDirectory() as tmp:
+        unzip = Path(tmp) / "fmu"
+        (unzip / "sources").mkdir(parents=True)
+        shutil.copy2(SOURCES / "faulty_fmi2.c", unzip / "sources" / "faulty_fmi2.c")
+        (unzip / "modelDescription.xml").write_text((SOURCES / "faulty_modelDescription.xml").read_text())
+        cmake = Path(tmp) / "cmake"
+        cmake.mkdir()
+        fmpy_build.create_cmake_settings(unzip, cmake)
+        src = Path(fmpy_build.__file__).parent / "c-code"
+        for cmd in (["cmake", "-S", str(src), "-B", str(cmake)],
+                    ["cmake", "--build", str(cmake), "--target", "install", "--config", "Release"]):
+            proc = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            if proc.returncode != 0:
+                raise RuntimeError(f"building faulty.fmu failed: {proc.stdout[-2000:]}")
+        if not (unzip / "binaries" / fmpy.platform).is_dir():
+            raise RuntimeError("building faulty.fmu produced no binary")
+        with zipfile.ZipFile(target, "w", zipfile.ZIP_DEFLATED) as zf:
+            for f in sorted(unzip.rglob("*")):
+                if f.is_file():
+                    zf.write(f, f.relative_to(unzip).as_posix())
+    return target
+
+
+if __name__ == "__main__":  # pragma: no cover - developer convenience
+    out = Path(sys.argv[1] if len(sys.argv) > 1 else "fmus/build/external")
+    for f in (build_sea_vessel(out), build_faulty(out)):
+        print(f)
+
+
+# -- pytest fixtures (imported by the test modules; each FMU is built once per session) -----------
+import pytest  # noqa: E402
+
+MAPPINGS = Path(__file__).resolve().parent.parent / "docs" / "examples" / "mappings"
+_CACHE: dict[str, Path] = {}
+
+
+def _once(key: str, factory, build: Callable[[Path], Path]) -> Path:
+    if key not in _CACHE or not _CACHE[key].exists():
+        _CACHE[key] = build(factory.mktemp(key))
+    return _CACHE[key]
+
+
+@pytest.fixture(scope="session")
+def sea_vessel_fmu(tmp_path_factory) -> Path:
+    """SeaVessel.fmu (PythonFMU) with declared units."""
+    return _once("sea_vessel", tmp_path_factory, build_sea_vessel)
+
+
+@pytest.fixture(scope="session")
+def faulty_fmu(tmp_path_factory) -> Path:
+    return _once("faulty", tmp_path_factory, build_faulty)
+
+
+@pytest.fixture(scope="session")
+def own_fmu() -> Path:
+    """Our F2 FMU (FMI 2.0; the FMI 3.0 build lies beside it)."""
+    from cosim.fmu_build import build_fmus
+    return build_fmus(["nonlinear"], versions=(2, 3))[0]
+
+
+@pytest.fixture(scope="session")
+def fmi1_fmu(tmp_path_factory) -> Path:
+    from cosim.fmu_build import build_fmu
+    return _once("fmi1", tmp_path_factory, lambda d: build_fmu("nonlinear", 1, ("CS",), out_dir=d))
+
+
+@pytest.fixture(scope="session")
+def fmi3_me_fmu(tmp_path_factory) -> Path:
+    from cosim.fmu_build import build_fmu
+    return _once("fmi3_me", tmp_path_factory, lambda d: build_fmu("nonlinear", 3, ("ME",), out_dir=d))
+
+
+def short_scenario(directory: Path, duration: float = 2.0, initial: dict | None = None) -> Path:
+    """A Scenario-1-like TOML of ``duration`` s (references eqs. 43-45 for t < 10 s)."""
+    init = "\n".join(f"{k} = {float(v)!r}" for k, v in (initial or {}).items())
+    text = f'''name = "short_s1"
+duration = {float(duration)!r}
+step = 0.01
+[initial]
+{init}
+[reference.u_d]
+pieces = [ {{ from = 0, to = {float(duration)!r}, expr = "0.1*t**2 + 0.5" }} ]
+[reference.v_d]
+pieces = [ {{ from = 0, to = {float(duration)!r}, expr = "0.2*sin(0.5*t)" }} ]
+[reference.r_d]
+pieces = [ {{ from = 0, to = {float(duration)!r}, expr = "pi/8" }} ]
+'''
+    path = Path(directory) / f"short_{duration:g}.toml"
+    path.write_text(text)
+    return path
