@@ -102,9 +102,11 @@ def make_plant(plant: str | Path, *, fmi_version: int = 2, parameters: Mapping[s
     if mapping is not None:
         from .mapping import MappedPlant
         return MappedPlant.from_files(plant, mapping, name=name, parameters=parameters)
-    from .fmu_slave import FMUSlave
+    from .fmu_import import open_fmu_slave
     from .plants import plant_fmu
-    return FMUSlave(plant_fmu(str(plant), fmi_version=fmi_version), name=name, parameters=parameters)
+    # open_fmu_slave picks co-simulation or model exchange, and a worker process for FMUs that
+    # may be instantiated only once per process; our own FMUs take the in-process CS path
+    return open_fmu_slave(plant_fmu(str(plant), fmi_version=fmi_version), name=name, parameters=parameters)
 
 
 def plant_label(plant: str | Path) -> str:

@@ -57,7 +57,7 @@ import numpy as np
 import pandas as pd
 
 from .errors import CosimError, DivergenceError
-from .slave import Slave
+from .slave import Port, Slave
 
 __all__ = ["Agreement", "IndependentMasterCheck", "LibcosimClock", "LoopFMUs", "RunSummary", "UnitDelay", "compare",
            "export_loop_fmus", "independent_master_check", "loop_connections", "run_libcosim",
@@ -137,7 +137,6 @@ class UnitDelay(Slave):
     """
 
     def __init__(self, name: str = "delay") -> None:
-        from .slave import Port
         self.name = name
         self.inputs = (Port("tau_X", "N"), Port("tau_Y", "N"), Port("tau_N", "N.m"))
         self.outputs = self.inputs
@@ -440,7 +439,8 @@ class IndependentMasterCheck:
         for r in self.runs.values():
             rm = r.rmse()
             rm_s = ", ".join(f"{x:.4f}" for x in rm) if rm else "-"
-            stop = f"{r.stopped_at:.2f} s ({r.message.split(';')[0]})" if r.stopped_at is not None else "-"
+            why = r.message.split(";")[0].replace("|", "\\|")     # a table cell
+            stop = f"{r.stopped_at:.2f} s ({why})" if r.stopped_at is not None else "-"
             lines.append(f"| {r.label} | {len(r.data)} | {stop} | {rm_s} | {r.seconds:.2f} s |")
         lines += ["", "| comparison | samples (until) | max abs diff u, v, r (m/s, m/s, rad/s) | "
                       "x, y, psi (m, m, rad) | tau_X, tau_Y, tau_N (N, N, N m) |", "|---|---|---|---|---|"]

@@ -38,8 +38,12 @@ SEA_VESSEL_UNITS = {
 
 
 def edit_fmu(src: Path, dst: Path, description: Callable[[str], str] | None = None,
-             move_binaries: tuple[str, str] | None = None) -> Path:
-    """Copy an FMU, rewriting its modelDescription.xml and/or renaming a binaries folder."""
+             move_binaries: tuple[str, str, str] | None = None) -> Path:
+    """Copy an FMU, rewriting its modelDescription.xml and/or moving its binaries.
+
+    ``move_binaries = (platform, other platform, other suffix)``, e.g. ``("linux64", "darwin64",
+    ".dylib")``: the FMU then has a binary for another platform only.
+    """
     with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
         for item in zin.infolist():
             data = zin.read(item.filename)
@@ -48,6 +52,7 @@ def edit_fmu(src: Path, dst: Path, description: Callable[[str], str] | None = No
                 data = description(data.decode("utf-8")).encode("utf-8")
             if move_binaries and name.startswith(f"binaries/{move_binaries[0]}/"):
                 name = name.replace(f"binaries/{move_binaries[0]}/", f"binaries/{move_binaries[1]}/", 1)
+                name = str(Path(name).with_suffix(move_binaries[2]))
             zout.writestr(name, data)
     return dst
 

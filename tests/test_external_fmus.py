@@ -221,15 +221,24 @@ def test_rpm_thruster_mapping_reproduces_the_builtin_allocation(tmp_path):
 
 
 def test_velocity_estimate_from_positions(own_fmu):
-    """Second-order backward difference of the NED pose, rotated to BODY: no lag, error
-    (h^2/3) |d3 eta/dt3|; for this input (|d3 nu/dt3| < 1e2 near the start) below 2e-4 after
-    the first steps; the first step is a first-order difference (error h/2 |nu_dot|)."""
+    """Second-order backward difference of the NED pose, rotated to BODY (docs/plant_mapping.md).
+
+    No lag; error (h^2/3) |d3 eta/dt3| (the norm is kept by the rotation), asserted with 50 %
+    margin against the third differences of the true pose. The first step is a first-order
+    difference: the mean velocity over [0, h], i.e. an error of (h/2) |nu_dot|.
+    """
+    h = 0.01
     true = FMUSlave(own_fmu, "plant")
     est = MappedPlant.from_files(own_fmu, MAPPINGS / "positions_only.toml")
-    a, b = _drive(true, 300), _drive(est, 300)
-    err = np.abs(a[2:, :3] - b[2:, :3]).max(axis=0)
-    assert np.all(err < 2e-4), err
+    a, b = _drive(true, 250), _drive(est, 250)
     np.testing.assert_allclose(b[:, 3:], a[:, 3:], rtol=0, atol=1e-12)   # the pose itself is exact
+    jerk = np.abs(np.diff(np.vstack([np.zeros(6), a])[:, 3:], 3, axis=0) / h**3).max(axis=0)
+    bound = 1.5 * h**2 / 3 * jerk
+    err = np.abs(a[2:, :3] - b[2:, :3]).max(axis=0)
+    assert np.linalg.norm(err[:2]) <= np.linalg.norm(bound[:2]) and err[2] <= bound[2], (err, bound)
+    assert err.max() < 1e-3
+    nu_dot0 = (a[1, :3] - a[0, :3]) / h
+    np.testing.assert_allclose(np.abs(b[0, :3] - a[0, :3]), h / 2 * np.abs(nu_dot0), rtol=0.05, atol=1e-9)
     true.terminate()
     est.terminate()
 
@@ -301,3 +310,19 @@ def test_pythonfmu_process_exit_in_a_worker(sea_vessel_fmu):
     with pytest.raises(FMUError, match="died"):      # and stays dead, with the same message
         slave.step(1.0, 0.01)
     slave.terminate()
+
+
+def test_tune_and_analyze_take_a_mapped_fmu(sea_vessel_fmu, tmp_path):
+    """`--plant PATH.fmu --mapping FILE` in tune (through LoopSpec) and analyze (linearize_plant)."""
+    from cosim.analysis.linearize import linearize_plant
+    from cosim.cli import main
+    sc = short_scenario(tmp_path, duration=0.3)
+    code = main(["tune", str(sc), "--controller", "dsmr", "--plant", str(sea_vessel_fmu), "--mapping",
+                 str(MAPPINGS / "sea_vessel.toml"), "--nominal", "full", "--population", "4", "--generations", "1",
+                 "--workers", "1", "--quiet", "--out", str(tmp_path / "tune")])
+    assert code == 0 and (tmp_path / "tune" / "gains.toml").is_file()
+    ext = linearize_plant(str(sea_vessel_fmu), (1.0, 0.0, 0.0), mapping=MAPPINGS / "sea_vessel.toml")
+    ref = linearize_plant("nonlinear", (1.0, 0.0, 0.0))
+    np.testing.assert_allclose(ext.tau0, ref.tau0, atol=1e-9)
+    np.testing.assert_allclose(ext.discrete.A, ref.discrete.A, atol=1e-8)
+    np.testing.assert_allclose(ext.discrete.B, ref.discrete.B, rtol=1e-8, atol=1e-12)

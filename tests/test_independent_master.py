@@ -61,7 +61,9 @@ def test_exported_fmus_reproduce_the_python_loop(stable, tde2):
         assert check.agreements["exported"].within(1e-12)
 
 
-def test_gauss_seidel_and_jacobi_differ_by_one_step_of_delay(stable):
+def test_gauss_seidel_and_jacobi_differ_by_one_step_of_delay(stable, tde2):
+    for check in (stable, tde2):       # Jacobi == Gauss-Seidel with tau delayed by one sample
+        assert all(v == 0.0 for v in check.agreements["delay"].max_abs.values())
     order = stable.agreements["order"]
     assert order.max_abs["plant.u"] > 1.0         # m/s: a visibly different run, not rounding
     gs, jac = stable.runs["fmu-gs"].rmse(), stable.runs["fmu-jacobi"].rmse()

@@ -55,6 +55,11 @@ def write_run_outputs(results: Sequence, out: Path, figures: bool = True, quiet:
             if r.diverged:
                 print(f"{r.controller} on {r.plant}: diverged: {r.message}")
         print(f"wrote {out / 'metrics.csv'}")
+    for r in results:
+        if r.failed:
+            # the plant refused a step (not a divergence): the user must see why, on stderr
+            import sys
+            print(f"vessel-cosim: error: {r.controller} on {r.plant}: {r.message}", file=sys.stderr)
     return df
 
 

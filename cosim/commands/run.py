@@ -28,4 +28,5 @@ def run(args) -> int:
                               nominal=args.nominal, tde_order=args.tde, fmi_version=args.fmi,
                               mapping=args.mapping)
     write_run_outputs(results, args.out, figures=not args.no_figures)
-    return 0
+    # runs that the plant refused are reported above; the command then fails like any FMU error
+    return 2 if any(r.failed for r in results) else 0
