@@ -47,3 +47,16 @@ class DivergenceError(CosimError):
         else:
             msg = f"{slave}.{signal} = {value:.6g} left its bound ({reason}) at t = {time:.4f} s; run stopped"
         super().__init__(msg)
+
+
+def describe_exit(code: int | None, unknown: str = "it stopped answering") -> str:
+    """A dead child process's exit code in words: ``killed by signal SIGSEGV``, ``exit code 3``."""
+    if code is None:
+        return unknown
+    if code < 0:
+        import signal
+        try:
+            return f"killed by signal {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exit code {code}"

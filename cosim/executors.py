@@ -48,7 +48,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Hashable, Iterable, Mapping, Sequence
 
-from .errors import ConfigError, CosimError, DivergenceError, FMUError
+from .errors import ConfigError, CosimError, DivergenceError, FMUError, describe_exit
 
 __all__ = [
     "Job", "TaskFailure", "WorkerEvent", "Executor", "LocalExecutor", "DaskExecutor",
@@ -319,15 +319,7 @@ class _LocalWorker:
 
 
 def _death_message(process) -> str:
-    code = process.exitcode
-    if code is None:
-        return "worker lost"
-    if code < 0:
-        try:
-            return f"killed by signal {signal.Signals(-code).name}"
-        except ValueError:
-            return f"killed by signal {-code}"
-    return f"exit code {code}"
+    return describe_exit(process.exitcode, "worker lost")
 
 
 class LocalExecutor(Executor):

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import math
 import os
 import shutil
 import subprocess
@@ -40,6 +39,7 @@ from xml.etree import ElementTree as ET
 import numpy as np
 
 from .errors import FMUError
+from .units import base_unit
 from .vessel import FIDELITIES, PARAMETER_NAMES, ThrusterLayout, VesselODE, VesselParameters
 
 FMU_NAMES = FIDELITIES
@@ -71,31 +71,6 @@ F3 = ("actuated",)
 F0_F2 = ("nominal", "linear", "nonlinear")
 
 # -- units ----------------------------------------------------------------------------------
-_RPM = 2.0 * math.pi / 60.0   # rad/s per rpm
-UNITS: dict[str, dict[str, float]] = {
-    # name: SI base-unit exponents (and factor: value_SI = factor * value)
-    "s": {"s": 1},
-    "m": {"m": 1},
-    "rad": {"rad": 1},
-    "m/s": {"m": 1, "s": -1},
-    "rad/s": {"rad": 1, "s": -1},
-    "m/s2": {"m": 1, "s": -2},
-    "rad/s2": {"rad": 1, "s": -2},
-    "N": {"kg": 1, "m": 1, "s": -2},
-    "N.m": {"kg": 1, "m": 2, "s": -2},
-    "kg": {"kg": 1},
-    "kg.m": {"kg": 1, "m": 1},
-    "kg.m2": {"kg": 1, "m": 2},
-    "kg/s": {"kg": 1, "s": -1},
-    "kg.m/s": {"kg": 1, "m": 1, "s": -1},
-    "kg.m2/s": {"kg": 1, "m": 2, "s": -1},
-    "kg/m": {"kg": 1, "m": -1},
-    "rpm": {"rad": 1, "s": -1, "factor": _RPM},
-    "rpm/s": {"rad": 1, "s": -2, "factor": _RPM},
-    "N/rpm2": {"kg": 1, "m": 1, "rad": -2, "factor": 1.0 / _RPM ** 2},
-}
-
-
 # -- the variable table ----------------------------------------------------------------------
 @dataclass(frozen=True)
 class Variable:
@@ -384,8 +359,7 @@ def _unit_definitions(parent: ET.Element, vs: Sequence[Variable], extra: Iterabl
     ud = ET.SubElement(parent, "UnitDefinitions")
     for name in used:
         u = ET.SubElement(ud, "Unit", name=name)
-        base = {k: (_fmt(e) if k == "factor" else str(int(e))) for k, e in UNITS[name].items()}
-        ET.SubElement(u, "BaseUnit", base)
+        ET.SubElement(u, "BaseUnit", base_unit(name))
 
 
 def _common_attributes(name: str) -> dict[str, str]:

@@ -13,16 +13,14 @@ prints it.
 """
 from __future__ import annotations
 
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping
-from xml.etree import ElementTree as ET
 
 import fmpy
 
 from .errors import ConfigError, FMUError
-from .fmu_slave import read_description
+from .fmu_slave import read_description, read_xml_root
 from .slave import Slave
 
 KINDS = ("auto", "cs", "me")
@@ -92,13 +90,8 @@ class FMUInfo:
 
 def _fmi1_capabilities(path: Path) -> dict[str, bool]:
     """FMI 1.0 co-simulation capability flags (fmpy does not read them)."""
-    try:
-        if path.is_dir():
-            root = ET.parse(path / "modelDescription.xml").getroot()
-        else:
-            with zipfile.ZipFile(path) as z:
-                root = ET.fromstring(z.read("modelDescription.xml"))
-    except (OSError, KeyError, zipfile.BadZipFile, ET.ParseError):
+    root = read_xml_root(path)
+    if root is None:
         return {}
     caps = root.find("Implementation/CoSimulation_StandAlone/Capabilities")
     if caps is None:

@@ -37,8 +37,8 @@ import numpy as np
 from fmpy.model_description import ModelDescription
 
 from .errors import FMUError
-from .fmu_slave import _CONVERT, _SETTERS, _STATUS, check_platform, read_description, real_ports
-from .slave import Port
+from .fmu_slave import _CONVERT, _SETTERS, _STATUS, check_platform, fmu_state_call, read_description, real_ports
+
 
 __all__ = ["FMUModel", "ValueRefs"]
 
@@ -427,22 +427,13 @@ class FMUModel:
         self._require()
         if not self.can_get_and_set_state:
             raise FMUError(f"{self.path}: the FMU cannot get and set its state (canGetAndSetFMUstate is false)")
-        try:
-            return self._fmu.getFMUState()
-        except Exception as e:
-            raise FMUError(f"{self.path}: getting the FMU state failed ({e})") from None
+        return fmu_state_call(self._fmu, self.path, "get")
 
     def set_fmu_state(self, state) -> None:
-        try:
-            self._fmu.setFMUState(state)
-        except Exception as e:
-            raise FMUError(f"{self.path}: setting the FMU state failed ({e})") from None
+        fmu_state_call(self._fmu, self.path, "set", state)
 
     def free_fmu_state(self, state) -> None:
-        try:
-            self._fmu.freeFMUState(state)
-        except Exception as e:
-            raise FMUError(f"{self.path}: freeing the FMU state failed ({e})") from None
+        fmu_state_call(self._fmu, self.path, "free", state)
 
     # -- inquiry --------------------------------------------------------------------------------------
     def variable_names(self) -> list[str]:

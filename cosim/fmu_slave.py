@@ -12,7 +12,6 @@ instance is created and initialised); the slave itself is shared.
 from __future__ import annotations
 
 import ctypes
-import math
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -54,6 +53,29 @@ def check_platform(path: Path, md: ModelDescription) -> None:
                        f"{' and C sources (compile them with fmpy.util.compile_platform_binary)' if 'c-code' in platforms else ''}")
 
 
+def read_xml_root(path: Path):
+    """The root element of an FMU's modelDescription.xml (file or unzipped directory), or None.
+
+    For what fmpy does not parse (FMI 1.0 capability flags and DirectDependency)."""
+    import zipfile
+    from xml.etree import ElementTree as ET
+    try:
+        if path.is_dir():
+            return ET.parse(path / "modelDescription.xml").getroot()
+        with zipfile.ZipFile(path) as z:
+            return ET.fromstring(z.read("modelDescription.xml"))
+    except (OSError, KeyError, zipfile.BadZipFile, ET.ParseError):
+        return None
+
+
+def fmu_state_call(fmu, path: Path, what: str, *args):
+    """``fmu.getFMUState()`` / ``setFMUState(s)`` / ``freeFMUState(s)`` with a one-line FMUError."""
+    try:
+        return getattr(fmu, f"{what}FMUState")(*args)
+    except Exception as e:
+        raise FMUError(f"{path}: {what}ting the FMU state failed ({e})") from None
+
+
 def real_ports(md: ModelDescription, causality: str) -> tuple[list, tuple[Port, ...]]:
     vars_ = [v for v in md.modelVariables if v.causality == causality and v.type in _REAL_TYPES]
     ports = tuple(Port(v.name, v.unit or (v.declaredType.unit if v.declaredType is not None else "") or "",
@@ -89,15 +111,8 @@ def feedthrough_of(md: ModelDescription, outputs: list, inputs: list,
 
 def _fmi1_direct_dependencies(path: Path) -> dict[str, tuple[str, ...]]:
     """``{output: (input names)}`` for the FMI 1.0 outputs that declare a DirectDependency."""
-    import zipfile
-    from xml.etree import ElementTree as ET
-    try:
-        if path.is_dir():
-            root = ET.parse(path / "modelDescription.xml").getroot()
-        else:
-            with zipfile.ZipFile(path) as z:
-                root = ET.fromstring(z.read("modelDescription.xml"))
-    except (OSError, KeyError, zipfile.BadZipFile, ET.ParseError):
+    root = read_xml_root(path)
+    if root is None:
         return {}
     out = {}
     for sv in root.iter("ScalarVariable"):
@@ -459,20 +474,14 @@ class FMUSlave(Slave):
         """An FMU state handle (fmi2GetFMUstate / fmi3GetFMUState); free it with :meth:`free_state`."""
         if not self.model_description.coSimulation.canGetAndSetFMUstate:
             raise FMUError(f"{self.path}: the FMU cannot get and set its state (canGetAndSetFMUstate is false)")
-        try:
-            return self._fmu.getFMUState()
-        except Exception as e:
-            raise FMUError(f"{self.path}: getting the FMU state failed ({e})") from None
+        return fmu_state_call(self._fmu, self.path, "get")
 
     def set_state(self, state) -> None:
-        try:
-            self._fmu.setFMUState(state)
-        except Exception as e:
-            raise FMUError(f"{self.path}: setting the FMU state failed ({e})") from None
+        fmu_state_call(self._fmu, self.path, "set", state)
         self._read_outputs()
 
     def free_state(self, state) -> None:
-        self._fmu.freeFMUState(state)
+        fmu_state_call(self._fmu, self.path, "free", state)
 
     # -- inquiry ------------------------------------------------------------------------------------
     def variable_names(self) -> list[str]:

@@ -5,7 +5,10 @@ Each function returns a matplotlib Figure; :func:`save` writes it atomically.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import TYPE_CHECKING, Mapping, Sequence
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 import matplotlib
 

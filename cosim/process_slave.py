@@ -20,11 +20,10 @@ from __future__ import annotations
 
 import ctypes
 import multiprocessing as mp
-import signal
 from typing import Any, Callable, Mapping
 
 from . import errors
-from .errors import CosimError, FMUError
+from .errors import CosimError, FMUError, describe_exit
 from .slave import Port, Slave
 
 _STEP = b"S"
@@ -131,17 +130,6 @@ def _error_reply(e: BaseException) -> tuple:
     return ("err", "FMUError", f"{type(e).__name__}: {first}" if first else type(e).__name__)
 
 
-def _describe_exit(code: int | None) -> str:
-    if code is None:
-        return "it stopped answering"
-    if code < 0:
-        try:
-            return f"killed by signal {signal.Signals(-code).name}"
-        except ValueError:
-            return f"killed by signal {-code}"
-    return f"exit code {code}"
-
-
 class ProcessSlave(Slave):
     """The slave ``factory(**kwargs)``, run in a worker process (see module doc).
 
@@ -206,7 +194,7 @@ class ProcessSlave(Slave):
                 code = self._proc.exitcode
         when = f" at t = {t:.4f} s" if t is not None else ""
         self._dead = (f"{self.label}: the FMU's worker process died {what}{when} "
-                      f"({_describe_exit(code)}); the run was stopped")
+                      f"({describe_exit(code)}); the run was stopped")
         raise FMUError(self._dead)
 
     def _wait(self, what: str, t: float | None, timeout: float | None) -> None:

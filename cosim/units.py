@@ -169,3 +169,16 @@ def si_name(dims: tuple[int, ...]) -> str:
     den = [f"{b}{-e if e != -1 else ''}" for b, e in zip(BASE, dims) if e < 0]
     s = ".".join(num) or ("1" if den else "")
     return s + ("/" + ".".join(den) if den else "")
+
+
+def base_unit(name: str) -> dict[str, str]:
+    """The attributes of a modelDescription ``<BaseUnit>`` for a unit string (FMI 2.0 and 3.0):
+    the non-zero SI exponents (kg m s A K mol cd rad) and ``factor``/``offset`` when they differ
+    from 1 and 0. Shared by our plant FMUs' and exported FMUs' XML writers."""
+    u = parse_unit(name)
+    attrs = {b: str(e) for b, e in zip(BASE, u.dims) if e}
+    if u.factor != 1.0:
+        attrs["factor"] = repr(float(u.factor))
+    if u.offset != 0.0:
+        attrs["offset"] = repr(float(u.offset))
+    return attrs

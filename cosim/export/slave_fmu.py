@@ -43,23 +43,10 @@ from pythonfmu.fmi2slave import Fmi2Slave
 from pythonfmu.variables import Integer, Real, ScalarVariable, String
 
 from cosim.slave import Port, Slave
+from cosim.units import base_unit
 
-__all__ = ["BASE_UNITS", "SlaveFMU", "UnitReal"]
+__all__ = ["SlaveFMU", "UnitReal"]
 
-#: SI base-unit exponents of the units our exported FMUs use (same table style as
-#: ``cosim.fmu_build.UNITS``; repeated here because this module must not import the builder).
-BASE_UNITS: dict[str, dict[str, int]] = {
-    "s": {"s": 1},
-    "1/s": {"s": -1},
-    "m": {"m": 1},
-    "rad": {"rad": 1},
-    "m/s": {"m": 1, "s": -1},
-    "rad/s": {"rad": 1, "s": -1},
-    "m/s2": {"m": 1, "s": -2},
-    "rad/s2": {"rad": 1, "s": -2},
-    "N": {"kg": 1, "m": 1, "s": -2},
-    "N.m": {"kg": 1, "m": 2, "s": -2},
-}
 
 
 class UnitReal(Real):
@@ -210,14 +197,10 @@ class SlaveFMU(Fmi2Slave):
         root = super().to_xml(model_options)
         index = {v.name: i + 1 for i, v in enumerate(self.vars.values())}
         units = sorted({v.unit for v in self.vars.values() if isinstance(v, UnitReal) and v.unit})
-        unknown = [u for u in units if u not in BASE_UNITS]
-        if unknown:
-            raise ValueError(f"no base-unit definition for {unknown}; add it to BASE_UNITS")
         if units:
             defs = Element("UnitDefinitions")
             for name in units:
-                SubElement(SubElement(defs, "Unit", name=name), "BaseUnit",
-                           {k: str(e) for k, e in BASE_UNITS[name].items()})
+                SubElement(SubElement(defs, "Unit", name=name), "BaseUnit", base_unit(name))
             # schema order: CoSimulation, UnitDefinitions, TypeDefinitions, LogCategories, ...
             position = list(root).index(root.find("CoSimulation")) + 1
             root.insert(position, defs)
