@@ -100,6 +100,17 @@ def main():
                                  output=["u", "v", "r", "x", "y", "psi"], fmi_type="CoSimulation")
     peer = median_time(fmpy_run, args.repeat)
     peer_u = fmpy_run()["u"]
+
+    # context: what fmpy costs without any input (its Input class, which looks up the input
+    # table at every step, is most of the cost above), and ours on the same terms
+    def fmpy_free():
+        return fmpy.simulate_fmu(unzipdir, model_description=md, start_time=0.0, stop_time=N * T,
+                                 step_size=T, output_interval=T, output=["u", "v", "r", "x", "y", "psi"],
+                                 fmi_type="CoSimulation")
+    peer_free = median_time(fmpy_free, args.repeat)
+    bare = Master(T)
+    bare.add(FMUSlave(path, "plant"))
+    ours_free = median_time(lambda: bare.run(N * T), args.repeat)
     agree = float(np.max(np.abs(np.asarray(peer_u)[: len(ours_u)] - ours_u[: len(peer_u)])))
 
     # -- ours, closed loop with a P controller
@@ -116,6 +127,8 @@ def main():
     print(f"open loop, fmpy.simulate_fmu: {peer[0] * us:7.2f} us/step  (min {peer[1] * us:.2f}, max {peer[2] * us:.2f})")
     print(f"ratio ours / fmpy          : {ours[0] / peer[0]:7.3f}   (target <= 0.5)")
     print(f"max |u_ours - u_fmpy|      : {agree:.3g} m/s")
+    print(f"no input: ours {ours_free[0] * us:.2f} us/step, fmpy {peer_free[0] * us:.2f} us/step, "
+          f"ratio {ours_free[0] / peer_free[0]:.3f}")
     print(f"closed loop + P controller : {closed[0] * us:7.2f} us/master step (min {closed[1] * us:.2f}, "
           f"max {closed[2] * us:.2f}; target <= 20)")
 

@@ -15,7 +15,8 @@ every Table 3 gain set diverges on F2 within ~1 s (the yaw inertia of the design
 1.5 kg m^2, is 20x below the plant's I_z - N_rdot), so those runs would stop early and measure
 nothing. The machine's load average is printed before and after each part (the machine is shared).
 
-Run: ``python benchmarks/bench_tuning.py [--runs 3750] [--speedup-runs 400] [--repeat 2] [--ga]``.
+Run: ``python benchmarks/bench_tuning.py [--runs 3750] [--speedup-runs 400] [--repeat 2] [--ga]
+[--skip-profile] [--skip-budget]``; ``--speedup-runs 0`` skips part 2.
 ``--ga`` also times a real GA tuning of the paper's budget (population 250, 15 generations).
 """
 from __future__ import annotations
@@ -148,6 +149,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--ga", action="store_true", help="also time a full GA tuning (250 x 15)")
     ap.add_argument("--skip-budget", action="store_true")
+    ap.add_argument("--skip-profile", action="store_true")
     args = ap.parse_args()
 
     spec = LoopSpec.create("paper_s1", args.plant, disturbance=False, nominal=args.nominal).resolved()
@@ -156,6 +158,17 @@ def main() -> None:
     print(f"plant {spec.plant}, scenario paper_s1 without disturbance, DSTA candidates uniform in the bounds, "
           f"nominal={args.nominal}")
 
+    if not args.skip_profile:
+        _profile(spec)
+    if args.speedup_runs > 0:
+        _speedup(args, job, warm)
+    if not args.skip_budget:
+        _budget(args, job, warm)
+    if args.ga:
+        _ga(args, spec)
+
+
+def _profile(spec) -> None:
     print(f"\n[3] one run ({load()})")
     p = profile_one_run(spec)
     us = 1e6 / p["steps"]
@@ -165,6 +178,8 @@ def main() -> None:
           f"{'':15s}{100 * p['per_run_overhead'] / p['run']:5.1f} %   (reset/start, DataFrame, metrics)")
     print(f"  {'ClosedLoop.run':18s}: {p['run'] * 1e3:7.2f} ms/run  {p['run'] * us:6.2f} us/step")
 
+
+def _speedup(args, job, warm) -> None:
     print(f"\n[2] speed-up, {args.speedup_runs} runs ({load()})")
     tasks = candidates(args.speedup_runs, args.seed)
     times = {1: [], 2: []}
@@ -176,24 +191,26 @@ def main() -> None:
     t1, t2 = min(times[1]), min(times[2])
     print(f"  speed-up 2 workers / 1 worker: {t1 / t2:.2f}x (best of {args.repeat}; target >= 1.8x)")
 
-    if not args.skip_budget:
-        print(f"\n[1] budget, {args.runs} runs with LocalExecutor(2) ({load()})")
-        tasks = candidates(args.runs, args.seed + 1)
-        dt, res = timed_map(2, job, tasks, warm)
-        div = sum(1 for r in res if getattr(r, "diverged", True))
-        print(f"  wall time {dt:.1f} s for {args.runs} runs ({dt / args.runs * 1e3:.1f} ms/run, "
-              f"{args.runs / dt:.1f} runs/s; {div} diverged); target <= 120 s   {load()}")
 
-    if args.ga:
-        import tempfile
-        from cosim.tuning import GASettings, tune
-        print(f"\n[GA] population 250, 15 generations, LocalExecutor(2) ({load()})")
-        with tempfile.TemporaryDirectory() as d, LocalExecutor(2) as ex:
-            t0 = time.perf_counter()
-            r = tune(spec, "dsta", GASettings(seed=args.seed), executor=ex, out=d)
-            dt = time.perf_counter() - t0
-        print(f"  wall time {dt:.1f} s: {r.evaluations} candidates, {r.runs} runs, best J {r.best_J:.10g}, "
-              f"stop {r.stop_reason}   {load()}")
+def _budget(args, job, warm) -> None:
+    print(f"\n[1] budget, {args.runs} runs with LocalExecutor(2) ({load()})")
+    tasks = candidates(args.runs, args.seed + 1)
+    dt, res = timed_map(2, job, tasks, warm)
+    div = sum(1 for r in res if getattr(r, "diverged", True))
+    print(f"  wall time {dt:.1f} s for {args.runs} runs ({dt / args.runs * 1e3:.1f} ms/run, "
+          f"{args.runs / dt:.1f} runs/s; {div} diverged); target <= 120 s   {load()}")
+
+
+def _ga(args, spec) -> None:
+    import tempfile
+    from cosim.tuning import GASettings, tune
+    print(f"\n[GA] population 250, 15 generations, LocalExecutor(2) ({load()})")
+    with tempfile.TemporaryDirectory() as d, LocalExecutor(2) as ex:
+        t0 = time.perf_counter()
+        r = tune(spec, "dsta", GASettings(seed=args.seed), executor=ex, out=d)
+        dt = time.perf_counter() - t0
+    print(f"  wall time {dt:.1f} s: {r.evaluations} candidates, {r.runs} runs, best J {r.best_J:.10g}, "
+          f"stop {r.stop_reason}   {load()}")
 
 
 if __name__ == "__main__":

@@ -46,9 +46,9 @@ import traceback
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable, Hashable, Iterable, Mapping, Sequence
+from typing import Any, Callable, Hashable, Mapping, Sequence
 
-from .errors import ConfigError, CosimError, DivergenceError, FMUError, describe_exit
+from .errors import ConfigError, CosimError, describe_exit
 
 __all__ = [
     "Job", "TaskFailure", "WorkerEvent", "Executor", "LocalExecutor", "DaskExecutor",
@@ -510,8 +510,9 @@ class DaskExecutor(Executor):
     Parameters
     ----------
     address : str
-        ``"local"``: start a ``distributed.LocalCluster`` on loopback (127.0.0.1) with one
-        single-threaded worker process per core (``n_workers``); otherwise the address of a
+        ``"local"``: start a ``distributed.LocalCluster`` on loopback (127.0.0.1: scheduler,
+        workers and the scheduler's HTTP server on free ports) with one single-threaded worker
+        process per core (``n_workers``); otherwise the address of a
         running scheduler, ``tcp://HOST:PORT``.
     n_workers : int, optional
         Workers of the local cluster (default ``os.cpu_count()``); ignored for a remote scheduler.
@@ -552,7 +553,11 @@ class DaskExecutor(Executor):
                 with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
                     self._cluster = distributed.LocalCluster(
                         n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                        dashboard_address=None, silence_logs=logging.CRITICAL)
+                        # the scheduler's HTTP server (health routes, dashboard if bokeh is
+                        # installed) on a free loopback port: never 8787 taken by someone else
+                        dashboard_address="127.0.0.1:0", silence_logs=logging.CRITICAL,
+                        # workers run dask_setup() below: Ctrl-C is the client's business
+                        preload=["cosim.executors"])
                     self.client = distributed.Client(self._cluster)
             except Exception as e:
                 raise ExecutorError(f"cannot start a Dask LocalCluster: {e}") from None
@@ -661,6 +666,17 @@ def _dask_death_message(exc: BaseException) -> str:
     last = getattr(exc, "last_worker", None)
     where = f" {getattr(last, 'address', last)}" if last else ""
     return f"Dask worker{where} died ({type(exc).__name__})"
+
+
+def dask_setup(worker=None) -> None:
+    """Dask worker preload (``preload=["cosim.executors"]``): ignore SIGINT in the worker.
+
+    Ctrl-C in a terminal reaches every process of the group; the client cancels the futures and
+    closes the cluster, so the workers must not die of it on their own (with tracebacks).
+    """
+    import threading as _threading
+    if _threading.current_thread() is _threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _is_worker_death(exc: BaseException | None) -> bool:
@@ -796,9 +812,9 @@ class ClosedLoopJob(Job):
 
     Each worker assembles the loop (FMU loaded) once; a task swaps the controller in
     (:meth:`~cosim.closed_loop.ClosedLoop.set_controller`) and the master resets the FMU before
-    the run. A run the FMU refuses (an :class:`~cosim.errors.FMUError` during the simulation,
-    e.g. "state became non-finite") is returned as diverged, like a
-    :class:`~cosim.errors.DivergenceError`; the plant is then re-instantiated for the next task.
+    the run. A run the FMU refuses comes back from
+    :meth:`~cosim.closed_loop.ClosedLoop.run` as ``failed`` (the plant is re-instantiated for the
+    next task), a diverging run as ``diverged``; both cost +inf in tuning.
 
     Attributes
     ----------
@@ -839,7 +855,6 @@ class ClosedLoopJob(Job):
 
     def run(self, context: _LoopContext, task: Any):
         from controllers import make_controller
-        from .closed_loop import RunResult
         if not isinstance(task, LoopTask):
             task = LoopTask(task)
         loop = context.loop
@@ -847,20 +862,9 @@ class ClosedLoopJob(Job):
         ctrl = make_controller(task.controller, params=self.spec.design_parameters, T=loop.scenario.step,
                                name="ctrl", **self.spec.controller_options())
         loop.set_controller(ctrl)
-        labels = dict(task.labels)
-        try:
-            result = loop.run(plant=self.spec.plant_label, **labels)
-        except FMUError as err:
-            # The FMU refused a step (non-finite state, out-of-range input): for a candidate
-            # controller this is divergence. Re-instantiate the plant so the next run starts clean.
-            _restart_plant(loop)
-            opts = ctrl.options
-            import pandas as pd
-            result = RunResult(scenario=loop.scenario.name, plant=self.spec.plant_label,
-                               controller=getattr(ctrl, "label", ctrl.name), reference=opts.get("reference", ""),
-                               nominal=opts.get("nominal", ""), tde_order=opts.get("tde_order", 0),
-                               series=pd.DataFrame(), metrics=None, diverged=True,
-                               diverged_at=_error_time(str(err)), message=str(err), labels=labels)
+        # ClosedLoop.run reports divergence and a refused step (FMUError: failed, with the FMU
+        # freed and re-created for the next run) as results; nothing to catch here
+        result = loop.run(plant=self.spec.plant_label, **dict(task.labels))
         if not self.keep_series:
             import pandas as pd
             result.series = pd.DataFrame()
@@ -878,14 +882,3 @@ def _start_value(plant, name: str) -> float:
                       f"(no start value in the model description)")
 
 
-def _restart_plant(loop) -> None:
-    try:
-        loop.plant.reset()
-    except Exception:
-        loop.plant.terminate()     # next start instantiates a fresh FMU
-
-
-def _error_time(message: str) -> float | None:
-    import re
-    m = re.search(r"at t = ([-0-9.eE+]+) s", message)
-    return float(m.group(1)) if m else None

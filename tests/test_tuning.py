@@ -245,3 +245,20 @@ def test_tune_command_errors_are_one_line(scenario, tmp_path, capsys):
                  "--quiet", "--out", str(tmp_path / "none")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and all(line.startswith("vessel-cosim: error:") for line in err)
+
+
+@pytest.mark.parametrize("name, settings", [("de", DESettings(budget=225, seed=2)),
+                                            ("cma", CMASettings(budget=48, seed=2))])
+def test_other_optimisers_resume_bit_identically(spec, inline, tmp_path, name, settings):
+    full = tune(spec, "dsta", settings, executor=inline, optimizer=name, out=tmp_path / "full")
+
+    def stop_after_1(rec):
+        if rec.generation == 1:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        tune(spec, "dsta", settings, executor=inline, optimizer=name, out=tmp_path / "cut", callback=stop_after_1)
+    res = tune(spec, "dsta", settings, executor=inline, optimizer=name, out=tmp_path / "cut", resume=True)
+    assert np.array_equal(res.best_genes, full.best_genes)
+    assert [h.as_dict() | {"wall_time": 0} for h in res.history] == \
+        [h.as_dict() | {"wall_time": 0} for h in full.history]

@@ -117,10 +117,14 @@ def write_markdown(results: dict, doc: Path, out: Path, command: str, seed: int,
              "nominal model (with `paper` or `diagonal` every gain set tried, Table 3's included, "
              "diverges on F2).", ""]
     for fid, (share, times, err) in (anatomy or {}).items():
+        ga = results[(fid, "ga")][0]
+        h0 = ga.history[0]
+        spread = (h0.mean_J - ga.best_J) / ga.best_J
         lines += [f"On {fid}, {100 * share:.2f} % of the paper GA-DSTA gains' J comes from the 3 samples at "
                   f"t = {', '.join(f'{t:g}' for t in times)} s (the jumps of the references, which the "
                   f"`preview` law follows in one sample with a large tau) and {100 * err:.2g} % from the "
-                  f"tracking error: whatever the gains, J stays within a few per mille of the same value.", ""]
+                  f"tracking error; the mean J of the GA's initial population (random gains in the bounds) "
+                  f"is only {100 * spread:.3g} % above the best J found.", ""]
     # gains table
     names = DSTAGains.FIELDS
     lines += ["## Gains", "", "| gain | DOF | GA on F0 | GA on F2 | paper GA-DSTA (Table 3) | paper DSTA (Table 3) |",
