@@ -9,7 +9,8 @@ same whatever the executor and the number of workers.
 
 Outputs: ``compare.csv`` (one row per run: the metrics of ``run`` plus ``diverged``,
 ``diverged_at``, ``failed``, ``saturated``, ``sample``), heat maps and grouped bar charts per
-metric, and ``summary.md``, whose every claim is computed from the CSV by :func:`summarize`.
+metric, and ``summary.md``, whose every claim is computed from the CSV by :func:`cell_stats`,
+:func:`best_per_fidelity` and :func:`paper_ranking`.
 """
 from __future__ import annotations
 
@@ -358,7 +359,8 @@ def write_summary(df: pd.DataFrame, out: Path, settings: CompareSettings, second
          f"{df.controller.nunique()} controllers x {df['sample'].nunique()} samples) in {seconds:.1f} s. "
          f"Controller options: reference {settings.reference or 'preview (default)'}, nominal model "
          f"{settings.nominal or 'paper (default)'}, TDE order {settings.tde_order or 2}. "
-         "Every figure below is computed from `compare.csv` by `cosim.compare.summarize`.", ""]
+         "Every figure below is computed from `compare.csv` (`cosim.compare.cell_stats`, "
+         "`best_per_fidelity`, `paper_ranking`).", ""]
     if df["sample"].nunique() > 1:
         pert = settings.perturbation
         L += [f"Monte Carlo: sample 0 is the nominal plant; samples 1..{df['sample'].max()} perturb "
