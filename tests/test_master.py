@@ -104,7 +104,10 @@ def test_loop_through_a_state_is_not_algebraic():
     m.add(Gain("b", 0.5))
     m.connect("a.y", "b.u")
     m.connect("b.y", "a.u")
-    m.run(0.1)
+    res = m.run(0.1)
+    # b (feedthrough) reads a's held output and steps first: b.y(k) = 0.5 a.y(k)
+    assert m.order() == ["b", "a"]
+    np.testing.assert_array_equal(res["b.y"][:-1], 0.5 * res["a.y"][:-1])
 
 
 def test_nan_output_stops_with_slave_signal_and_time():
