@@ -17,34 +17,13 @@ from cosim.tuning import (CMASettings, DESettings, GASettings, GeneSpace, Geneti
 from cosim.tuning.checkpoint import load_checkpoint
 from cosim.tuning.result import GenerationRecord
 
-SHORT = """\
-# 2 s version of scenarios/paper_s1.toml (same format) for fast tests
-name = "short"
-duration = 2.0
-step = 0.01
-[initial]
-u = 0.0
-v = 0.0
-r = 0.0
-x = 0.0
-y = 0.0
-psi = 0.0
-[reference.u_d]
-pieces = [ { from = 0, to = 1, expr = "0.1*t**2" }, { from = 1, to = 2, expr = "0.5*sin(t)" } ]
-[reference.v_d]
-pieces = [ { from = 0, to = 2, expr = "0.2*sin(0.5*t)" } ]
-[reference.r_d]
-pieces = [ { from = 0, to = 2, expr = "0.1" } ]
-"""
 
 SMALL = dict(population=12, generations=3, seed=1)
 
 
 @pytest.fixture(scope="module")
-def scenario(tmp_path_factory):
-    p = tmp_path_factory.mktemp("scenario") / "short.toml"
-    p.write_text(SHORT)
-    return p
+def scenario(short_scenario):
+    return short_scenario
 
 
 @pytest.fixture(scope="module")
