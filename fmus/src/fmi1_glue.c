@@ -34,14 +34,8 @@ static void emit1(Instance *c, int status, const char *category, const char *msg
 {
     const fmi1CallbackFunctions *f = (const fmi1CallbackFunctions *)c->callbacks;
     char safe[1024];
-    size_t i, j = 0;
     if (!f || !f->logger) return;
-    /* the FMI 1.0 logger takes a printf format too: double every '%' of the finished text */
-    for (i = 0; msg[i] && j + 2 < sizeof(safe); i++) {
-        if (msg[i] == '%') safe[j++] = '%';
-        safe[j++] = msg[i];
-    }
-    safe[j] = 0;
+    fmu_escape_percent(msg, safe, sizeof(safe));
     f->logger((fmi1Component)c, c->name, (fmi1Status)status, category, safe);
 }
 

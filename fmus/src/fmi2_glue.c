@@ -9,14 +9,8 @@ static void emit2(Instance *c, int status, const char *category, const char *msg
 {
     const fmi2CallbackFunctions *f = (const fmi2CallbackFunctions *)c->callbacks;
     char safe[1024];
-    size_t i, j = 0;
     if (!f || !f->logger) return;
-    /* the FMI 2.0 logger takes a printf format: double every '%' of the finished text */
-    for (i = 0; msg[i] && j + 2 < sizeof(safe); i++) {
-        if (msg[i] == '%') safe[j++] = '%';
-        safe[j++] = msg[i];
-    }
-    safe[j] = 0;
+    fmu_escape_percent(msg, safe, sizeof(safe));
     f->logger(f->componentEnvironment, c->name, (fmi2Status)status, category, safe);
 }
 

@@ -357,3 +357,13 @@ int inst_deserialize(Instance *c, const char *buffer, size_t size, void **state)
     memcpy(*state, &tmp, sizeof(tmp));
     return ST_OK;
 }
+
+void fmu_escape_percent(const char *msg, char *out, size_t size)
+{
+    size_t i, j = 0;
+    for (i = 0; msg[i] && j + 2 < size; i++) {
+        if (msg[i] == '%') out[j++] = '%';
+        out[j++] = msg[i];
+    }
+    out[j] = 0;
+}

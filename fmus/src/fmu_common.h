@@ -72,4 +72,8 @@ size_t inst_serialized_size(void);
 int inst_serialize(Instance *c, const void *state, char *buffer, size_t size);
 int inst_deserialize(Instance *c, const char *buffer, size_t size, void **state);
 
+/* Copy msg into out (size bytes) with every '%' doubled: FMI 1.0 and 2.0 loggers take a printf
+ * format, and our messages are finished text. */
+void fmu_escape_percent(const char *msg, char *out, size_t size);
+
 #endif
