@@ -200,9 +200,6 @@ class ClosedLoop:
         """Swap the controller (same name and ports), keeping the loaded plant."""
         self.controller = self.master.replace(controller)
 
-    def set_plant_parameters(self, parameters: Mapping[str, float]) -> None:
-        self.plant.set_parameters(parameters)
-
     def simulate(self):
         """Run the master; returns the SimulationResult (raises DivergenceError)."""
         return self.master.run(self.scenario.duration, limits=self._limits)
@@ -270,21 +267,30 @@ def build_loop(scenario: str | Path | Scenario, plant: str | Path = "nonlinear",
                reference: str | None = None, nominal: str | None = None, tde_order: int | None = None,
                fmi_version: int = 2, mapping: str | Path | None = None,
                plant_parameters: Mapping[str, float] | None = None, method: str = "gauss-seidel",
-               design_parameters: VesselParameters | None = None) -> ClosedLoop:
+               design_parameters: VesselParameters | None = None,
+               disturbance_source: bool | None = None) -> ClosedLoop:
     """Build a :class:`ClosedLoop` from names: the Python API's one-liner.
 
     >>> from cosim import build_loop
     >>> result = build_loop("paper_s1", "nonlinear", "ga-dsta").run()
     >>> result.metrics.u_rmse
     """
-    from controllers import make_controller
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-    ctrl = make_controller(controller, params=design_parameters, T=sc.step, nominal=nominal,
-                           tde_order=tde_order, reference=reference, name="ctrl")
+    ctrl = make_labelled_controller(controller, sc.step, params=design_parameters, nominal=nominal,
+                                    tde_order=tde_order, reference=reference)
     pl = make_plant(plant, fmi_version=fmi_version, mapping=mapping)
-    loop = ClosedLoop(pl, ctrl, sc, method=method, plant_parameters=plant_parameters)
+    loop = ClosedLoop(pl, ctrl, sc, method=method, plant_parameters=plant_parameters,
+                      disturbance_source=disturbance_source)
     loop.plant_label = plant_label(plant)
     return loop
+
+
+def make_labelled_controller(spec, T: float, **options) -> Slave:
+    """``controllers.make_controller(spec, T=T, name="ctrl", ...)`` labelled for the metrics rows."""
+    from controllers import make_controller
+    ctrl = make_controller(spec, T=T, name="ctrl", **options)
+    ctrl.label = controller_label(spec)
+    return ctrl
 
 
 def run_closed_loop(scenario, plant="nonlinear", controller="ga-dsta", **kw) -> RunResult:
@@ -304,26 +310,18 @@ def run_controllers(scenario, plant="nonlinear", controllers=("ga-dsta", "dsta",
 
     ``controllers`` are preset names, gains-file paths or gains objects.
     """
-    from controllers import make_controller
-    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     specs = list(controllers)
     if not specs:
         raise ConfigError("no controller given")
-    label = plant_label(plant)
-
-    def ctrl(spec):
-        c = make_controller(spec, T=sc.step, nominal=nominal, tde_order=tde_order, reference=reference, name="ctrl")
-        c.label = controller_label(spec)
-        return c
-
-    pl = make_plant(plant, fmi_version=fmi_version, mapping=mapping)
-    loop = ClosedLoop(pl, ctrl(specs[0]), sc, method=method, plant_parameters=plant_parameters)
+    options = dict(nominal=nominal, tde_order=tde_order, reference=reference)
+    loop = build_loop(scenario, plant, specs[0], fmi_version=fmi_version, mapping=mapping,
+                      plant_parameters=plant_parameters, method=method, **options)
     results = []
     try:
         for i, spec in enumerate(specs):
             if i:
-                loop.set_controller(ctrl(spec))
-            results.append(loop.run(plant=label))
+                loop.set_controller(make_labelled_controller(spec, loop.scenario.step, **options))
+            results.append(loop.run(plant=loop.plant_label))
     finally:
         loop.close()
     return results

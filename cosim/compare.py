@@ -24,7 +24,8 @@ import numpy as np
 import pandas as pd
 
 from .errors import ConfigError
-from .executors import ClosedLoopJob, LoopSpec, LoopTask, make_executor
+from .closed_loop import controller_label, plant_label
+from .executors import ClosedLoopJob, LoopSpec, LoopTask, TaskFailure, make_executor
 from .vessel import PARAMETER_NAMES, VesselParameters
 
 PAPER_RANKING = ("ga-dsta", "dsta", "dsmr")
@@ -167,16 +168,8 @@ class MonteCarloJob(ClosedLoopJob):
         ctx = super().setup()
         if any(s > 0 for s in self.disturbance_sigma) and ctx.loop.disturbance is None:
             # rebuild with a disturbance source: the scenario itself has no disturbance
-            from controllers import make_controller
-            from .closed_loop import ClosedLoop, make_plant
             ctx.loop.close()
-            spec = self.spec
-            sc = spec.load_scenario()
-            ctrl = make_controller("ga-dsta", params=spec.design_parameters, T=sc.step, name="ctrl",
-                                   **spec.controller_options())
-            plant = make_plant(spec.plant, fmi_version=spec.fmi_version, mapping=spec.mapping)
-            ctx.loop = ClosedLoop(plant, ctrl, sc, method=spec.method,
-                                  plant_parameters=dict(spec.plant_parameters), disturbance_source=True)
+            ctx.loop = self.spec.build(disturbance_source=True)
             ctx.base = dict(getattr(ctx.loop.plant, "parameters", {}) or {})
         if ctx.loop.disturbance is not None:
             sc = ctx.loop.scenario
@@ -221,7 +214,6 @@ class CompareSettings:
 def run_matrix(settings: CompareSettings, executor=None, progress: bool = True) -> pd.DataFrame:
     """Run every cell; return the compare.csv frame (one row per run)."""
     from tqdm import tqdm
-    from .closed_loop import controller_label
     if settings.samples and settings.perturbation is None:
         raise ConfigError("--samples needs --perturb FILE (what a Monte Carlo sample changes)")
     pert = settings.perturbation or Perturbation()
@@ -241,20 +233,22 @@ def run_matrix(settings: CompareSettings, executor=None, progress: bool = True) 
             spec = LoopSpec.create(sc, pl, mapping=settings.mapping if str(pl).endswith(".fmu") else None,
                                    nominal=settings.nominal, tde_order=settings.tde_order,
                                    reference=settings.reference, fmi_version=settings.fmi_version).resolved()
-            jobs.append(MonteCarloJob(spec, keep_series=False, disturbance_sigma=pert.disturbance_sigma,
-                                      disturbance_tau=pert.disturbance_tau))
+            # the label the user gave (a fidelity name or the FMU's stem), not the resolved path
+            jobs.append((plant_label(pl), MonteCarloJob(spec, keep_series=False,
+                                                        disturbance_sigma=pert.disturbance_sigma,
+                                                        disturbance_tau=pert.disturbance_tau)))
     total = len(jobs) * len(tasks)
     bar = tqdm(total=total, desc="compare", unit="run", disable=not progress)
     rows = []
     try:
-        for job in jobs:
+        for label, job in jobs:
             done0 = bar.n
 
             def tick(done, _total, _base=done0):
                 bar.update(_base + done - bar.n)
             results = executor.map(job, tasks, progress=tick)
             for task, r in zip(tasks, results):
-                rows.append(_row(job, task, r))
+                rows.append(_row(job, label, task, r))
     finally:
         bar.close()
         if own:
@@ -262,20 +256,18 @@ def run_matrix(settings: CompareSettings, executor=None, progress: bool = True) 
     return _frame(rows)
 
 
-def _row(job, task, r) -> dict[str, Any]:
+def _row(job, plant: str, task, r) -> dict[str, Any]:
     from .metrics import METRIC_COLUMNS
     labels = dict(task.labels)
-    plant = job.spec.plant_label
-    if getattr(r, "failed", False) and not hasattr(r, "row"):      # a TaskFailure from the executor
-        base = {"scenario": Path(job.spec.scenario).stem, "plant": plant, "controller": labels["controller"],
+    if isinstance(r, TaskFailure):          # the worker died twice on this task
+        base = {"scenario": Path(job.spec.scenario).stem, "controller": labels["controller"],
                 **{c: math.nan for c in METRIC_COLUMNS}, "diverged": False, "diverged_at": math.nan,
                 "failed": True, "message": str(getattr(r, "message", r))}
     else:
         base = r.row()
         base["message"] = r.message
         base["controller"] = labels["controller"]
-    base["plant"] = {"vessel_nominal": "nominal", "vessel_linear": "linear", "vessel_nonlinear": "nonlinear",
-                     "vessel_actuated": "actuated"}.get(plant, plant)
+    base["plant"] = plant
     base["sample"] = labels["sample"]
     base["disturbance_seed"] = labels["disturbance_seed"]
     sat = base.get("saturation_time", math.nan)

@@ -769,15 +769,13 @@ class LoopSpec:
         return {k: v for k, v in (("nominal", self.nominal), ("tde_order", self.tde_order),
                                   ("reference", self.reference)) if v is not None}
 
-    def build(self, controller: Any = "ga-dsta"):
+    def build(self, controller: Any = "ga-dsta", disturbance_source: bool | None = None):
         """Build the loop here (in a worker or in the calling process)."""
-        from controllers import make_controller
-        from .closed_loop import ClosedLoop, make_plant
-        sc = self.load_scenario()
-        ctrl = make_controller(controller, params=self.design_parameters, T=sc.step, name="ctrl",
-                               **self.controller_options())
-        plant = make_plant(self.plant, fmi_version=self.fmi_version, mapping=self.mapping)
-        return ClosedLoop(plant, ctrl, sc, method=self.method, plant_parameters=dict(self.plant_parameters))
+        from .closed_loop import build_loop
+        return build_loop(self.load_scenario(), self.plant, controller, fmi_version=self.fmi_version,
+                          mapping=self.mapping, plant_parameters=dict(self.plant_parameters),
+                          method=self.method, design_parameters=self.design_parameters,
+                          disturbance_source=disturbance_source, **self.controller_options())
 
 
 @dataclass(frozen=True)

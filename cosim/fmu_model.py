@@ -37,7 +37,8 @@ import numpy as np
 from fmpy.model_description import ModelDescription
 
 from .errors import FMUError
-from .fmu_slave import _CONVERT, _SETTERS, _STATUS, check_platform, fmu_state_call, read_description, real_ports
+from .fmu_slave import (_CONVERT, _SETTERS, _STATUS, check_platform, fmi2_callbacks, fmu_state_call,
+                        read_description, real_ports)
 
 
 __all__ = ["FMUModel", "ValueRefs"]
@@ -226,17 +227,8 @@ class FMUModel:
         try:
             fmu = self._api.model_class(**kw)
             if self.fmi_version == "2":
-                cb = fmpy.fmi2.fmi2CallbackFunctions()
-                cb.logger = fmpy.fmi2.fmi2CallbackLoggerTYPE(self._logger2)
-                cb.allocateMemory = fmpy.fmi2.fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
-                cb.freeMemory = fmpy.fmi2.fmi2CallbackFreeMemoryTYPE(fmpy.free)
-                try:
-                    from fmpy.logging import addLoggerProxy
-                    addLoggerProxy(ctypes.byref(cb))
-                except Exception:  # pragma: no cover - the proxy only formats varargs messages
-                    pass
-                self._callbacks = cb       # keep the callbacks alive as long as the instance
-                fmu.instantiate(callbacks=cb)
+                self._callbacks = fmi2_callbacks(self._logger2)   # alive as long as the instance
+                fmu.instantiate(callbacks=self._callbacks)
             else:
                 fmu.instantiate(logMessage=self._logger3)
         except OSError as e:

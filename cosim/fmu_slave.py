@@ -122,9 +122,12 @@ def _fmi1_direct_dependencies(path: Path) -> dict[str, tuple[str, ...]]:
     return out
 
 
-def _instantiate2(slave: "FMUSlave", fmu) -> None:
+def fmi2_callbacks(logger: Callable):
+    """FMI 2.0 callback functions whose logger is ``logger(env, instance, status, category, message)``.
+
+    The caller must keep the returned structure alive as long as the instance."""
     cb = fmpy.fmi2.fmi2CallbackFunctions()
-    cb.logger = fmpy.fmi2.fmi2CallbackLoggerTYPE(slave._logger)
+    cb.logger = fmpy.fmi2.fmi2CallbackLoggerTYPE(logger)
     cb.allocateMemory = fmpy.fmi2.fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
     cb.freeMemory = fmpy.fmi2.fmi2CallbackFreeMemoryTYPE(fmpy.free)
     try:
@@ -132,8 +135,12 @@ def _instantiate2(slave: "FMUSlave", fmu) -> None:
         addLoggerProxy(ctypes.byref(cb))
     except Exception:  # pragma: no cover - proxy only formats varargs messages
         pass
-    slave._callbacks = cb
-    fmu.instantiate(callbacks=cb)
+    return cb
+
+
+def _instantiate2(slave: "FMUSlave", fmu) -> None:
+    slave._callbacks = fmi2_callbacks(slave._logger)
+    fmu.instantiate(callbacks=slave._callbacks)
 
 
 def _instantiate3(slave: "FMUSlave", fmu) -> None:

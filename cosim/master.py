@@ -235,7 +235,6 @@ class Master:
         n_out = sum(len(s.outputs) for s in self.slaves.values())
         n_in = sum(len(s.inputs) for s in self.slaves.values())
         bus = (ctypes.c_double * max(n_out + n_in, 1))()
-        addr = ctypes.addressof(bus)
         out_off: dict[str, int] = {}
         in_off: dict[str, int] = {}
         o = 0
@@ -270,7 +269,7 @@ class Master:
                 columns.append(col)
                 units[col] = p.unit
         self._plan = _Plan(
-            bus=bus, addr=addr, n_out=n_out, order=order,
+            bus=bus, n_out=n_out, order=order,
             pre=tuple(sorted(pre)),
             steps=[(s, self.multiples[s.name], tuple(sorted(per_slave[s.name]))) for s in order],
             ft_cols=np.array(ft_cols, dtype=int),
@@ -438,7 +437,6 @@ class Master:
 @dataclass
 class _Plan:
     bus: ctypes.Array
-    addr: int
     n_out: int
     order: list[Slave]
     pre: tuple[tuple[int, int], ...]
