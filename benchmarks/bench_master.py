@@ -18,11 +18,11 @@ import time
 
 import numpy as np
 
-from cosim.fmu_slave import FMUSlave
-from cosim.master import Master
-from cosim.plants import plant_fmu
-from cosim.slave import Port, Slave
-from cosim.sources import TableSource
+from cosim.fmi.cs_slave import FMUSlave
+from cosim.core.master import Master
+from cosim.vessel.plants import plant_fmu
+from cosim.core.slave import Port, Slave
+from cosim.core.sources import TableSource
 
 T = 0.01
 N = 4000

@@ -1,7 +1,7 @@
 """Tuning throughput: the paper's GA budget with the F2 FMU in the loop (a benchmark, not a test).
 
 1. Budget: 3750 Scenario-1 runs (250 x 15, the paper's GA budget) of DSTA candidates drawn
-   uniformly in the documented bounds (cosim.tuning.space), F2 ``nonlinear`` plant FMU, through
+   uniformly in the documented bounds (cosim.studies.tuning.space), F2 ``nonlinear`` plant FMU, through
    ``LocalExecutor(2)``: wall time (target <= 120 s on the 2-core machine).
 2. Speed-up of 2 workers over 1 on ``--speedup-runs`` runs, each timed ``--repeat`` times
    alternately (1, 2, 1, 2, ...), best of each (target >= 1.8x).
@@ -28,8 +28,8 @@ import time
 
 import numpy as np
 
-from cosim.executors import ClosedLoopJob, LocalExecutor, LoopSpec, LoopTask
-from cosim.tuning import space_for
+from cosim.parallel.executors import ClosedLoopJob, LocalExecutor, LoopSpec, LoopTask
+from cosim.studies.tuning import space_for
 
 T = 0.01
 
@@ -56,7 +56,7 @@ def timed_map(workers: int, job, tasks, warm) -> tuple[float, list]:
 def profile_one_run(spec: LoopSpec, repeat: int = 5) -> dict[str, float]:
     """Seconds per 4000-step run of each component, in isolation, and of the whole run."""
     from controllers import make_controller
-    from cosim.closed_loop import TAU
+    from cosim.loop.closed_loop import TAU
 
     def best(fn):
         fn()
@@ -203,7 +203,7 @@ def _budget(args, job, warm) -> None:
 
 def _ga(args, spec) -> None:
     import tempfile
-    from cosim.tuning import GASettings, tune
+    from cosim.studies.tuning import GASettings, tune
     print(f"\n[GA] population 250, 15 generations, LocalExecutor(2) ({load()})")
     with tempfile.TemporaryDirectory() as d, LocalExecutor(2) as ex:
         t0 = time.perf_counter()

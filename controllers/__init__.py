@@ -13,16 +13,16 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from cosim.errors import ConfigError
-from cosim.vessel import VesselParameters
+from cosim.core.errors import ConfigError
+from cosim.vessel.model import VesselParameters
 
-from .base import REFERENCE_OPTIONS, SlidingModeController
-from .design_model import DesignModel
-from .dsmr import DSMR
-from .dsta import DSTA
-from .gains import (GAINS_TYPES, PRESETS, DSMRGains, DSTAGains, Gains, check_options, load_gains,
+from controllers.base import REFERENCE_OPTIONS, SlidingModeController
+from controllers.design_model import DesignModel
+from controllers.dsmr import DSMR
+from controllers.dsta import DSTA
+from controllers.gains import (GAINS_TYPES, PRESETS, DSMRGains, DSTAGains, Gains, check_options, load_gains,
                     save_gains)
-from .tde import TDE_ORDERS, TimeDelayEstimator
+from controllers.tde import TDE_ORDERS, TimeDelayEstimator
 
 __all__ = [
     "CONTROLLER_NAMES", "CONTROLLERS", "DEFAULT_OPTIONS", "DSMR", "DSMRGains", "DSTA", "DSTAGains",

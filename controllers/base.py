@@ -31,15 +31,15 @@ from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
 
 import numpy as np
 
-from cosim.errors import ConfigError
-from cosim.slave import Port, Slave
-from cosim.vessel import VesselParameters
+from cosim.core.errors import ConfigError
+from cosim.core.slave import Port, Slave
+from cosim.vessel.model import VesselParameters
 
-from .design_model import DesignModel, row_major
-from .tde import TimeDelayEstimator
+from controllers.design_model import DesignModel, row_major
+from controllers.tde import TimeDelayEstimator
 
 if TYPE_CHECKING:  # gains imports this module for REFERENCE_OPTIONS
-    from .gains import Gains
+    from controllers.gains import Gains
 
 __all__ = ["REFERENCE_OPTIONS", "ControllerState", "SlidingModeController"]
 

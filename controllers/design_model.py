@@ -10,7 +10,7 @@ Coriolis, nonlinear damping, disturbances) and is estimated by the TDE. The pape
 ``A = I - T M_RB D_L``; dimensional analysis (M_RB D_L has units kg^2/s) shows the inverse is
 missing, and SPEC §3 restores it.
 
-The nominal pair comes from :meth:`cosim.vessel.VesselParameters.nominal_model` so that no model
+The nominal pair comes from :meth:`cosim.vessel.model.VesselParameters.nominal_model` so that no model
 constant is copied into a controller.
 """
 from __future__ import annotations
@@ -21,8 +21,8 @@ from typing import Sequence
 
 import numpy as np
 
-from cosim.errors import ConfigError
-from cosim.vessel import NOMINAL_OPTIONS, VesselParameters
+from cosim.core.errors import ConfigError
+from cosim.vessel.model import NOMINAL_OPTIONS, VesselParameters
 
 __all__ = ["DesignModel", "NOMINAL_OPTIONS", "row_major"]
 
@@ -93,7 +93,7 @@ class DesignModel:
                     option: str = "paper") -> "DesignModel":
         """Design model from a vessel's nominal pair (SPEC §3 option ``paper|diagonal|full``).
 
-        Raises :class:`~cosim.errors.ConfigError` listing the valid options for an unknown one.
+        Raises :class:`~cosim.core.errors.ConfigError` listing the valid options for an unknown one.
         """
         params = VesselParameters() if params is None else params
         M_hat, D_hat = params.nominal_model(option)

@@ -17,8 +17,8 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-from .base import SlidingModeController
-from .gains import DSMRGains
+from controllers.base import SlidingModeController
+from controllers.gains import DSMRGains
 
 __all__ = ["DSMR"]
 

@@ -20,8 +20,8 @@ from __future__ import annotations
 from math import sqrt
 from typing import ClassVar
 
-from .base import SlidingModeController
-from .gains import DSTAGains
+from controllers.base import SlidingModeController
+from controllers.gains import DSTAGains
 
 __all__ = ["DSTA"]
 

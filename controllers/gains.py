@@ -30,11 +30,11 @@ from typing import Any, ClassVar, Mapping, Sequence
 import numpy as np
 import tomli_w
 
-from cosim.errors import ConfigError
-from cosim.vessel import NOMINAL_OPTIONS
+from cosim.core.errors import ConfigError
+from cosim.vessel.model import NOMINAL_OPTIONS
 
-from .base import REFERENCE_OPTIONS
-from .tde import TDE_ORDERS
+from controllers.base import REFERENCE_OPTIONS
+from controllers.tde import TDE_ORDERS
 
 __all__ = ["DOF", "DSTAGains", "DSMRGains", "Gains", "GAINS_TYPES", "PRESETS", "OPTION_CHOICES",
            "load_gains", "save_gains", "check_options"]
@@ -189,7 +189,7 @@ def load_gains(path: str | Path) -> tuple[str, Gains, dict[str, Any]]:
     """Read a gains TOML file -> ``(law, gains, options)``.
 
     Every mistake (missing file, bad TOML, unknown or missing field, wrong length, non-finite or
-    non-positive K_p, bad option) raises :class:`~cosim.errors.ConfigError` naming file and field.
+    non-positive K_p, bad option) raises :class:`~cosim.core.errors.ConfigError` naming file and field.
     """
     path = Path(path)
     try:

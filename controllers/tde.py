@@ -25,9 +25,9 @@ from typing import Sequence
 
 import numpy as np
 
-from cosim.errors import ConfigError
+from cosim.core.errors import ConfigError
 
-from .design_model import DesignModel, row_major
+from controllers.design_model import DesignModel, row_major
 
 __all__ = ["TDE_ORDERS", "TimeDelayEstimator"]
 

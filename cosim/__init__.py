@@ -10,18 +10,18 @@ import importlib
 __version__ = "0.1.0"
 
 _API = {
-    "Master": "cosim.master", "SimulationResult": "cosim.master",
-    "Slave": "cosim.slave", "Port": "cosim.slave",
-    "FMUSlave": "cosim.fmu_slave",
-    "TableSource": "cosim.sources",
-    "ThrustAllocation": "cosim.allocation",
-    "ClosedLoop": "cosim.closed_loop", "RunResult": "cosim.closed_loop", "build_loop": "cosim.closed_loop",
-    "run_closed_loop": "cosim.closed_loop", "run_controllers": "cosim.closed_loop", "make_plant": "cosim.closed_loop",
-    "Scenario": "cosim.scenario", "load_scenario": "cosim.scenario",
-    "Metrics": "cosim.metrics", "compute_metrics": "cosim.metrics",
-    "VesselParameters": "cosim.vessel", "ThrusterLayout": "cosim.vessel", "VesselODE": "cosim.vessel",
-    "plant_fmu": "cosim.plants", "build_fmus": "cosim.fmu_build",
-    "CosimError": "cosim.errors",
+    "Master": "cosim.core.master", "SimulationResult": "cosim.core.master",
+    "Slave": "cosim.core.slave", "Port": "cosim.core.slave",
+    "FMUSlave": "cosim.fmi.cs_slave",
+    "TableSource": "cosim.core.sources",
+    "ThrustAllocation": "cosim.vessel.allocation",
+    "ClosedLoop": "cosim.loop.closed_loop", "RunResult": "cosim.loop.closed_loop", "build_loop": "cosim.loop.closed_loop",
+    "run_closed_loop": "cosim.loop.closed_loop", "run_controllers": "cosim.loop.closed_loop", "make_plant": "cosim.loop.closed_loop",
+    "Scenario": "cosim.vessel.scenario", "load_scenario": "cosim.vessel.scenario",
+    "Metrics": "cosim.vessel.metrics", "compute_metrics": "cosim.vessel.metrics",
+    "VesselParameters": "cosim.vessel.model", "ThrusterLayout": "cosim.vessel.model", "VesselODE": "cosim.vessel.model",
+    "plant_fmu": "cosim.vessel.plants", "build_fmus": "cosim.vessel.fmu_build",
+    "CosimError": "cosim.core.errors",
 }
 
 __all__ = sorted(_API) + ["__version__"]

@@ -25,7 +25,7 @@ from typing import Callable
 
 SOURCES = Path(__file__).resolve().parent / "fmu_sources"
 
-#: units SeaVessel declares (name -> unit); cosim.units parses them for the UnitDefinitions
+#: units SeaVessel declares (name -> unit); cosim.fmi.units parses them for the UnitDefinitions
 SEA_VESSEL_UNITS = {
     "azi_port_thrust": "kN", "azi_port_angle": "deg", "azi_stbd_thrust": "kN", "azi_stbd_angle": "deg",
     "bow_thrust": "N", "ext_surge_force": "N", "ext_sway_force": "N", "ext_yaw_moment": "N.m",
@@ -59,7 +59,7 @@ def edit_fmu(src: Path, dst: Path, description: Callable[[str], str] | None = No
 
 def declare_units(xml: str, units: dict[str, str]) -> str:
     """FMI 2.0 modelDescription with ``unit`` attributes and a UnitDefinitions element."""
-    from cosim.units import BASE, parse_unit
+    from cosim.fmi.units import BASE, parse_unit
     defs = []
     for name in sorted(set(units.values())):
         u = parse_unit(name)
@@ -164,19 +164,19 @@ def faulty_fmu(tmp_path_factory) -> Path:
 @pytest.fixture(scope="session")
 def own_fmu() -> Path:
     """Our F2 FMU (FMI 2.0; the FMI 3.0 build lies beside it)."""
-    from cosim.fmu_build import build_fmus
+    from cosim.vessel.fmu_build import build_fmus
     return build_fmus(["nonlinear"], versions=(2, 3))[0]
 
 
 @pytest.fixture(scope="session")
 def fmi1_fmu(tmp_path_factory) -> Path:
-    from cosim.fmu_build import build_fmu
+    from cosim.vessel.fmu_build import build_fmu
     return _once("fmi1", tmp_path_factory, lambda d: build_fmu("nonlinear", 1, ("CS",), out_dir=d))
 
 
 @pytest.fixture(scope="session")
 def fmi3_me_fmu(tmp_path_factory) -> Path:
-    from cosim.fmu_build import build_fmu
+    from cosim.vessel.fmu_build import build_fmu
     return _once("fmi3_me", tmp_path_factory, lambda d: build_fmu("nonlinear", 3, ("ME",), out_dir=d))
 
 

@@ -11,7 +11,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from cosim.slave import Port, Slave
+from cosim.core.slave import Port, Slave
 
 
 class DesignModelPlant(Slave):

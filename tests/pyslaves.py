@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import math
 
-from cosim.slave import Port, Slave
+from cosim.core.slave import Port, Slave
 
 
 class Integrator(Slave):

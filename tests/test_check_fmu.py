@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from cosim.cli import main
+from cosim.cli.main import main
 from external_fmus import MAPPINGS, edit_fmu, faulty_fmu, own_fmu, sea_vessel_fmu, short_scenario  # noqa: F401
 
 SEA = MAPPINGS / "sea_vessel.toml"

@@ -7,10 +7,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.cli import main
-from cosim.closed_loop import build_loop, run_closed_loop, run_controllers
-from cosim.reproduce import decay_factor, predicted_rmse, reference_jumps
-from cosim.scenario import load_scenario
+from cosim.cli.main import main
+from cosim.loop.closed_loop import build_loop, run_closed_loop, run_controllers
+from cosim.studies.reproduce import decay_factor, predicted_rmse, reference_jumps
+from cosim.vessel.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")

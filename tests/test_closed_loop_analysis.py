@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 from controllers import DSMRGains, DSTAGains, PRESETS, make_controller
-from cosim.analysis.closed_loop import analyze_loop, closed_loop_system, controller_lti
-from cosim.analysis.linearize import linearize_plant, signal_names
-from cosim.closed_loop import ClosedLoop, make_plant
-from cosim.expr import compile_expression
-from cosim.scenario import Piece, Scenario, Signal
+from cosim.studies.analysis.closed_loop import analyze_loop, closed_loop_system, controller_lti
+from cosim.studies.analysis.linearize import linearize_plant, signal_names
+from cosim.loop.closed_loop import ClosedLoop, make_plant
+from cosim.core.expr import compile_expression
+from cosim.vessel.scenario import Piece, Scenario, Signal
 
 T = 0.01
 RNG_SEED = 7
@@ -186,7 +186,7 @@ def test_linear_verdict_matches_nonlinear_fmu_run(fidelity, nu0, name, nominal, 
 def test_analyze_cli_writes_json_summary_and_figures(tmp_path):
     import json
 
-    from cosim.cli import main
+    from cosim.cli.main import main
     out = tmp_path / "an"
     rc = main(["analyze", "--plant", "linear", "--controller", "dsta", "--at", "1,0,0",
                "--nominal", "paper", "full", "--tde", "1", "--reference", "causal",
@@ -219,7 +219,7 @@ def test_analyze_cli_writes_json_summary_and_figures(tmp_path):
     (["--plant", "linear", "--controller", "nope"], "unknown controller 'nope'"),
 ])
 def test_analyze_cli_rejects_bad_input_with_one_line_and_exit_2(tmp_path, capsys, argv, needle):
-    from cosim.cli import main
+    from cosim.cli.main import main
     rc = main(["analyze", *argv, "--out", str(tmp_path / "x")])
     err = capsys.readouterr().err
     assert rc == 2

@@ -8,9 +8,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.cli import main
-from cosim.compare import CompareSettings, Perturbation, gauss_markov, run_matrix
-from cosim.executors import LocalExecutor
+from cosim.cli.main import main
+from cosim.studies.compare import CompareSettings, Perturbation, gauss_markov, run_matrix
+from cosim.parallel.executors import LocalExecutor
 
 SHORT = """
 name = "short"

@@ -15,8 +15,8 @@ from plants_py import DesignModelPlant, run_loop
 
 from controllers import (CONTROLLER_NAMES, CONTROLLERS, DSMR, DSTA, PRESETS, DSMRGains, DSTAGains,
                          SlidingModeController, make_controller, save_gains)
-from cosim.errors import ConfigError
-from cosim.vessel import NOMINAL_OPTIONS, VesselParameters
+from cosim.core.errors import ConfigError
+from cosim.vessel.model import NOMINAL_OPTIONS, VesselParameters
 
 T = 0.01
 P = VesselParameters()

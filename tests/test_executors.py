@@ -7,10 +7,10 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from cosim.errors import CosimError
-from cosim.executors import (ClosedLoopJob, DaskExecutor, Job, LocalExecutor, LoopSpec, LoopTask,
+from cosim.core.errors import CosimError
+from cosim.parallel.executors import (ClosedLoopJob, DaskExecutor, Job, LocalExecutor, LoopSpec, LoopTask,
                              TaskFailure, make_executor)
-from cosim.tuning import space_for
+from cosim.studies.tuning import space_for
 
 
 

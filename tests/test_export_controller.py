@@ -14,12 +14,12 @@ import pytest
 pytest.importorskip("pythonfmu")
 
 from controllers import DSTAGains, make_controller, save_gains
-from cosim.cli import main
-from cosim.closed_loop import ClosedLoop, make_plant
-from cosim.errors import ConfigError
+from cosim.cli.main import main
+from cosim.loop.closed_loop import ClosedLoop, make_plant
+from cosim.core.errors import ConfigError
 from cosim.export import bundled_modules, export_controller, CONTROLLER_SCRIPT
-from cosim.fmu_slave import FMUSlave, read_description
-from cosim.scenario import load_scenario
+from cosim.fmi.cs_slave import FMUSlave, read_description
+from cosim.vessel.scenario import load_scenario
 
 SIGNALS = ["u", "v", "r", "x", "y", "psi", "tau_X", "tau_Y", "tau_N"]
 INPUTS = ["u_d", "v_d", "r_d", "u_d_next", "v_d_next", "r_d_next", "u", "v", "r"]
@@ -85,7 +85,7 @@ def test_bundle_holds_the_controllers_package_and_only_the_cosim_modules_it_impo
     names = set(zipfile.ZipFile(dsta_fmu).namelist())
     assert {"resources/controller_fmu.py", "resources/controller_gains.toml",
             "resources/controllers/dsta.py", "resources/controllers/tde.py",
-            "resources/cosim/slave.py", "resources/cosim/vessel.py"} <= names
+            "resources/cosim/core/slave.py", "resources/cosim/vessel/model.py"} <= names
     assert not any(n.startswith(("resources/cosim/master", "resources/cosim/fmu_slave",
                                  "resources/cosim/closed_loop")) for n in names)
     rel = {p.name for p in bundled_modules(CONTROLLER_SCRIPT)}
@@ -139,7 +139,7 @@ def test_the_fmu_runs_on_its_bundled_modules_in_a_fresh_process(dsta_fmu):
         res = fmpy.simulate_fmu({str(dsta_fmu)!r}, output_interval=0.01, stop_time=0.02,
                                 start_values={{"u_d": 1.0, "r_d": 0.5}}, output=["tau_X", "tau_N"])
         print(json.dumps({{"tau_X": res["tau_X"].tolist(), "tau_N": res["tau_N"].tolist(),
-                          "files": [sys.modules[m].__file__ for m in ("controllers", "cosim", "cosim.slave")]}}))
+                          "files": [sys.modules[m].__file__ for m in ("controllers", "cosim", "cosim.core.slave")]}}))
     """)
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60,
                          cwd=dsta_fmu.parent)
@@ -161,9 +161,9 @@ def test_export_after_loading_an_fmu_in_the_same_process(dsta_fmu, tmp_path):
     """Loading an FMU first imports its bundled PythonFMU (no binaries): export must still work."""
     script = textwrap.dedent(f"""
         import dataclasses, sys
-        from cosim.closed_loop import ClosedLoop, make_plant
-        from cosim.fmu_slave import FMUSlave
-        from cosim.scenario import load_scenario
+        from cosim.loop.closed_loop import ClosedLoop, make_plant
+        from cosim.fmi.cs_slave import FMUSlave
+        from cosim.vessel.scenario import load_scenario
         sc = dataclasses.replace(load_scenario("paper_s1"), duration=0.2)
         def run(path):
             with ClosedLoop(make_plant("nonlinear"), FMUSlave(path, name="ctrl"), sc) as loop:

@@ -1,12 +1,12 @@
-"""Tests of the safe expression evaluator (cosim.expr)."""
+"""Tests of the safe expression evaluator (cosim.core.expr)."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 import scipy.signal
 
-from cosim.errors import ConfigError
-from cosim.expr import FUNCTIONS, compile_expression
+from cosim.core.errors import ConfigError
+from cosim.core.expr import FUNCTIONS, compile_expression
 
 WHERE = "scenarios/x.toml: reference.u_d.pieces[2].expr"
 T = np.linspace(0.0, 40.0, 4001)

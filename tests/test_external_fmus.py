@@ -15,14 +15,14 @@ import math
 import numpy as np
 import pytest
 
-from cosim.closed_loop import ClosedLoop, run_controllers
-from cosim.errors import ConfigError, FMUError
-from cosim.fmu_import import inspect_fmu, open_fmu_slave
-from cosim.fmu_me_slave import MEFMUSlave
-from cosim.fmu_slave import FMUSlave
-from cosim.mapping import MappedPlant
-from cosim.process_slave import ProcessSlave
-from cosim.scenario import load_scenario
+from cosim.loop.closed_loop import ClosedLoop, run_controllers
+from cosim.core.errors import ConfigError, FMUError
+from cosim.fmi.importer import inspect_fmu, open_fmu_slave
+from cosim.fmi.me_slave import MEFMUSlave
+from cosim.fmi.cs_slave import FMUSlave
+from cosim.vessel.mapping import MappedPlant
+from cosim.fmi.process_slave import ProcessSlave
+from cosim.vessel.scenario import load_scenario
 from external_fmus import (MAPPINGS, SOURCES, edit_fmu, faulty_fmu, fmi1_fmu, fmi3_me_fmu,  # noqa: F401
                            own_fmu, sea_vessel_fmu, short_scenario)
 
@@ -59,7 +59,7 @@ def test_sea_vessel_equations_are_the_reference_model():
     spec = importlib.util.spec_from_file_location("SeaVessel", SOURCES / "SeaVessel.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    from cosim.vessel import VesselODE
+    from cosim.vessel.model import VesselODE
     ode = VesselODE("nonlinear")
     rng = np.random.default_rng(1)
     for _ in range(20):
@@ -314,8 +314,8 @@ def test_pythonfmu_process_exit_in_a_worker(sea_vessel_fmu):
 
 def test_tune_and_analyze_take_a_mapped_fmu(sea_vessel_fmu, tmp_path):
     """`--plant PATH.fmu --mapping FILE` in tune (through LoopSpec) and analyze (linearize_plant)."""
-    from cosim.analysis.linearize import linearize_plant
-    from cosim.cli import main
+    from cosim.studies.analysis.linearize import linearize_plant
+    from cosim.cli.main import main
     sc = short_scenario(tmp_path, duration=0.3)
     code = main(["tune", str(sc), "--controller", "dsmr", "--plant", str(sea_vessel_fmu), "--mapping",
                  str(MAPPINGS / "sea_vessel.toml"), "--nominal", "full", "--population", "4", "--generations", "1",

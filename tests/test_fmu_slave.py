@@ -8,12 +8,12 @@ import zipfile
 import numpy as np
 import pytest
 
-from cosim.cli import main
-from cosim.errors import ConnectionError_, FMUError
-from cosim.fmu_slave import FMUSlave
-from cosim.master import Master
-from cosim.plants import plant_fmu
-from cosim.sources import TableSource
+from cosim.cli.main import main
+from cosim.core.errors import ConnectionError_, FMUError
+from cosim.fmi.cs_slave import FMUSlave
+from cosim.core.master import Master
+from cosim.vessel.plants import plant_fmu
+from cosim.core.sources import TableSource
 
 T = 0.01
 

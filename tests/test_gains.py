@@ -8,7 +8,7 @@ import pytest
 
 from controllers.gains import (GAINS_TYPES, PRESETS, DSMRGains, DSTAGains, load_gains,
                                save_gains)
-from cosim.errors import ConfigError
+from cosim.core.errors import ConfigError
 
 DSTA_KW = dict(K_p=(0.4, 0.4, 0.4), K_1=(0.5, 0.5, 0.5), K_2=(0.3, 0.3, 0.3),
                Omega_1=(0.02, 0.02, 0.02), Omega_2=(0.02, 0.02, 0.01))

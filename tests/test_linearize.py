@@ -1,6 +1,6 @@
 """Plant FMU linearisation (ME and CS) against the analytic Jacobian of the SPEC model.
 
-The Jacobian is derived by hand from the M, C(nu), D(nu) of cosim/vessel.py (SPEC §2), not by
+The Jacobian is derived by hand from the M, C(nu), D(nu) of cosim/vessel/model.py (SPEC §2), not by
 differencing the Python model. With n(nu) = C_RB(nu) nu + C_A(nu) nu + D_L nu + D_NL(nu) nu:
 
     C_RB nu = [-m x_g r^2 - m v r,  m u r,  m x_g u r]
@@ -22,9 +22,9 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from cosim.analysis.linearize import linearize_plant
-from cosim.errors import FMUError
-from cosim.vessel import VesselParameters
+from cosim.studies.analysis.linearize import linearize_plant
+from cosim.core.errors import FMUError
+from cosim.vessel.model import VesselParameters
 
 T = 0.01
 P = VesselParameters()
@@ -155,7 +155,7 @@ def test_actuated_plant_is_f2_plus_the_motor_lag():
 
 
 def test_design_mismatch_names_every_nominal_option():
-    from cosim.analysis.linearize import design_mismatch
+    from cosim.studies.analysis.linearize import design_mismatch
     m = design_mismatch(lin("linear", (1.0, 0.0, 0.0)))
     assert set(m) == {"cs_vs_c2d", "paper", "diagonal", "full"}
     # the 'full' nominal pair is F1's own (M, D_L): only Euler vs ZOH remains
@@ -165,8 +165,8 @@ def test_design_mismatch_names_every_nominal_option():
 # -- FMUModel -------------------------------------------------------------------------------------
 @pytest.mark.parametrize("fmi_version", [2, 3])
 def test_fmu_model_states_inputs_derivatives(fmi_version):
-    from cosim.fmu_model import FMUModel
-    from cosim.plants import plant_fmu
+    from cosim.fmi.me_model import FMUModel
+    from cosim.vessel.plants import plant_fmu
     try:
         model = FMUModel(plant_fmu("linear", fmi_version=fmi_version), parameters={"u0": 1.0})
     except FMUError as e:
@@ -189,12 +189,12 @@ def test_fmu_model_states_inputs_derivatives(fmi_version):
 
 
 def test_fmu_model_errors_are_one_line_and_name_the_file(tmp_path):
-    from cosim.fmu_model import FMUModel
+    from cosim.fmi.me_model import FMUModel
     missing = tmp_path / "nope.fmu"
     with pytest.raises(FMUError) as err:
         FMUModel(missing)
     assert str(missing) in str(err.value) and "\n" not in str(err.value)
-    from cosim.plants import plant_fmu
+    from cosim.vessel.plants import plant_fmu
     with pytest.raises(FMUError, match="no variable named 'bogus'"):
         FMUModel(plant_fmu("linear"), parameters={"bogus": 1.0})
 

@@ -1,4 +1,4 @@
-"""Theorem 1's LMI (cosim.analysis.lmi): properties, not printed numbers."""
+"""Theorem 1's LMI (cosim.studies.analysis.lmi): properties, not printed numbers."""
 from __future__ import annotations
 
 import math
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from controllers import DSTAGains, PRESETS, DesignModel
-from cosim.analysis.lmi import (lipschitz_from_series, psi_matrix, solve_lmi, theorem1, theorem1_gains)
+from cosim.studies.analysis.lmi import (lipschitz_from_series, psi_matrix, solve_lmi, theorem1, theorem1_gains)
 
 T = 0.01
 

@@ -1,5 +1,5 @@
-"""Plant mappings (cosim/mapping.py), units (cosim/units.py) and the thruster allocation with
-azimuths (cosim/allocation.py ThrusterAllocator), without FMUs: an inner Python slave stands in."""
+"""Plant mappings (cosim/vessel/mapping.py), units (cosim/fmi/units.py) and the thruster allocation with
+azimuths (cosim/vessel/allocation.py ThrusterAllocator), without FMUs: an inner Python slave stands in."""
 from __future__ import annotations
 
 import ctypes
@@ -9,11 +9,11 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from cosim.allocation import Thruster, ThrusterAllocator
-from cosim.errors import ConfigError
-from cosim.mapping import MappedPlant, load_mapping, parse_mapping, resolve_mapping
-from cosim.slave import Port, Slave
-from cosim.units import conversion, equivalent, parse_unit
+from cosim.vessel.allocation import Thruster, ThrusterAllocator
+from cosim.core.errors import ConfigError
+from cosim.vessel.mapping import MappedPlant, load_mapping, parse_mapping, resolve_mapping
+from cosim.core.slave import Port, Slave
+from cosim.fmi.units import conversion, equivalent, parse_unit
 from external_fmus import MAPPINGS
 
 DEG = math.pi / 180.0

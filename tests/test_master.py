@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from cosim.errors import AlgebraicLoopError, ConnectionError_, CosimError, DivergenceError
-from cosim.master import Master
+from cosim.core.errors import AlgebraicLoopError, ConnectionError_, CosimError, DivergenceError
+from cosim.core.master import Master
 from pyslaves import Clock, Gain, Integrator
 
 T = 0.01

@@ -1,4 +1,4 @@
-"""Tests of the run metrics (cosim.metrics) against hand-computed values."""
+"""Tests of the run metrics (cosim.vessel.metrics) against hand-computed values."""
 from __future__ import annotations
 
 import math
@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from cosim.metrics import METRIC_COLUMNS, Metrics, compute_metrics
+from cosim.vessel.metrics import METRIC_COLUMNS, Metrics, compute_metrics
 
 # N = 2 samples, hand-computed below.
 E = np.array([[1.0, 2.0, 0.0],

@@ -1,4 +1,4 @@
-"""The plant FMUs (fmus/src, cosim/fmu_build.py) against the reference model cosim/vessel.py.
+"""The plant FMUs (fmus/src, cosim/vessel/fmu_build.py) against the reference model cosim/vessel/model.py.
 
 Acceptance criteria of the plant-FMU issue:
 * CS of each fidelity agrees with an independent DOP853 integration (rtol 1e-10, atol 1e-12) of
@@ -24,10 +24,10 @@ from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
-from cosim import fmu_build
-from cosim.errors import FMUError
-from cosim.plants import PLANTS, plant_fmu
-from cosim.vessel import VesselODE
+from cosim.vessel import fmu_build
+from cosim.core.errors import FMUError
+from cosim.vessel.plants import PLANTS, plant_fmu
+from cosim.vessel.model import VesselODE
 
 T = 0.01          # communication step, s
 T_END = 40.0      # s

@@ -1,4 +1,4 @@
-"""Tests of the scenario loader and the paper's scenarios (cosim.scenario)."""
+"""Tests of the scenario loader and the paper's scenarios (cosim.vessel.scenario)."""
 from __future__ import annotations
 
 import math
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from cosim.errors import ConfigError
-from cosim.scenario import Scenario, load_scenario, scenarios_dir
+from cosim.core.errors import ConfigError
+from cosim.vessel.scenario import Scenario, load_scenario, scenarios_dir
 
 BASE = """\
 name = "tiny"

@@ -6,8 +6,8 @@ import pytest
 
 from controllers.design_model import DesignModel
 from controllers.tde import TDE_ORDERS, TimeDelayEstimator
-from cosim.errors import ConfigError
-from cosim.vessel import NOMINAL_OPTIONS, VesselParameters
+from cosim.core.errors import ConfigError
+from cosim.vessel.model import NOMINAL_OPTIONS, VesselParameters
 
 T = 0.01
 P = VesselParameters()

@@ -9,13 +9,13 @@ import pandas as pd
 import pytest
 
 from controllers import load_gains, make_controller
-from cosim.cli import main
-from cosim.errors import ConfigError
-from cosim.executors import DaskExecutor, LocalExecutor, LoopSpec, TaskFailure
-from cosim.tuning import (CMASettings, DESettings, GASettings, GeneSpace, GeneticAlgorithm, Objective,
+from cosim.cli.main import main
+from cosim.core.errors import ConfigError
+from cosim.parallel.executors import DaskExecutor, LocalExecutor, LoopSpec, TaskFailure
+from cosim.studies.tuning import (CMASettings, DESettings, GASettings, GeneSpace, GeneticAlgorithm, Objective,
                           scaled_expectation, space_for, tune)
-from cosim.tuning.checkpoint import load_checkpoint
-from cosim.tuning.result import GenerationRecord
+from cosim.studies.tuning.checkpoint import load_checkpoint
+from cosim.studies.tuning.result import GenerationRecord
 
 
 SMALL = dict(population=12, generations=3, seed=1)

@@ -6,7 +6,7 @@
 * :func:`export_controller`: a configured controller (gains, nominal model, TDE order, reference
   option, sampling time) as an FMU whose ``doStep`` runs the ``controllers`` package's own code
   (FMU-side script :mod:`cosim.export.controller_fmu`).
-* :func:`export_table_source`: a :class:`cosim.sources.TableSource` (references, disturbances)
+* :func:`export_table_source`: a :class:`cosim.core.sources.TableSource` (references, disturbances)
   as an FMU (script :mod:`cosim.export.table_source_fmu`), to feed an independent master.
 * :func:`export_scenario_sources`: both sources of a scenario, as the closed loop builds them.
 
@@ -33,11 +33,11 @@ import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Mapping
 
-from ..errors import ConfigError, FMUError
+from cosim.core.errors import ConfigError, FMUError
 
 if TYPE_CHECKING:
-    from ..scenario import Scenario
-    from ..sources import TableSource
+    from cosim.vessel.scenario import Scenario
+    from cosim.core.sources import TableSource
 
 __all__ = ["bundled_modules", "export_controller", "export_scenario_sources", "export_table_source"]
 
@@ -103,7 +103,7 @@ def _module_level_imports(tree: ast.Module, module: str, is_package: bool) -> se
 def bundled_modules(script: str | Path) -> list[Path]:
     """The project modules an FMU script needs: the closure of its module-level imports.
 
-    Parent packages' ``__init__.py`` are included (importing ``cosim.errors`` runs
+    Parent packages' ``__init__.py`` are included (importing ``cosim.core.errors`` runs
     ``cosim/__init__.py``). Returns paths below the repository root, sorted.
     """
     script = Path(script)
@@ -254,14 +254,14 @@ def export_controller(spec: Any, out: str | Path, *, nominal: str | None = None,
         gains_file = save_gains(Path(tmp) / "gains.toml", ctrl.law, ctrl.gains, ctrl.options,
                                 comment=f"exported by vessel-cosim export-controller: {label}")
         gains_text = gains_file.read_bytes()
-    from .controller_fmu import EXPORT_FILE, GAINS_FILE
+    from cosim.export.controller_fmu import EXPORT_FILE, GAINS_FILE
     config = {"step": float(step), "label": str(label)}
     return _build(CONTROLLER_SCRIPT, out, {GAINS_FILE: gains_text,
                                            EXPORT_FILE: json.dumps(config, indent=1).encode()})
 
 
 def export_table_source(source: "TableSource", out: str | Path, *, description: str = "") -> Path:
-    """Export a :class:`cosim.sources.TableSource` (its samples, names, units) as an FMU.
+    """Export a :class:`cosim.core.sources.TableSource` (its samples, names, units) as an FMU.
 
     The FMU's outputs are the source's outputs; after ``doStep(t, h)`` they hold the sample at
     t + h, as the source does in our master (see :mod:`cosim.export.table_source_fmu`).
@@ -270,7 +270,7 @@ def export_table_source(source: "TableSource", out: str | Path, *, description: 
 
     import numpy as np
 
-    from .table_source_fmu import DATA_FILE, META_FILE
+    from cosim.export.table_source_fmu import DATA_FILE, META_FILE
     out = _check_out(out)
     meta = {"names": [p.name for p in source.outputs], "units": {p.name: p.unit for p in source.outputs},
             "sample_time": source.sample_time, "description": description}
@@ -285,12 +285,12 @@ def export_scenario_sources(scenario: "Scenario | str | Path", out_dir: str | Pa
     """The closed loop's sources of a scenario as FMUs: ``{"ref": ..., "dist": ...}``.
 
     ``ref`` has the outputs ``u_d v_d r_d u_d_next v_d_next r_d_next`` built exactly as
-    :class:`cosim.closed_loop.ClosedLoop` builds its reference source; ``dist`` (only when the
+    :class:`cosim.loop.closed_loop.ClosedLoop` builds its reference source; ``dist`` (only when the
     scenario has disturbances) the plant inputs of its channel.
     """
-    from ..closed_loop import ClosedLoop
-    from ..scenario import Scenario, load_scenario
-    from ..sources import TableSource
+    from cosim.loop.closed_loop import ClosedLoop
+    from cosim.vessel.scenario import Scenario, load_scenario
+    from cosim.core.sources import TableSource
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     out_dir = Path(out_dir)
     paths = {"ref": export_table_source(ClosedLoop._reference_source(sc), out_dir / f"{sc.name}_ref.fmu",

@@ -1,4 +1,4 @@
-"""FMU side of an export: a :class:`cosim.slave.Slave` behind PythonFMU's ``Fmi2Slave``.
+"""FMU side of an export: a :class:`cosim.core.slave.Slave` behind PythonFMU's ``Fmi2Slave``.
 
 This module runs *inside* an exported FMU (PythonFMU 0.7 loads the FMU's script, which
 subclasses :class:`SlaveFMU`); it is also imported at build time, when PythonFMU instantiates the
@@ -17,7 +17,7 @@ What a :class:`SlaveFMU` does
 * completes PythonFMU's modelDescription with ``UnitDefinitions``, exact (``repr``) start values
   and the outputs' ``dependencies`` from the slave's declared feedthrough.
 
-Step semantics (the slave contract of :mod:`cosim.slave`, carried over to FMI)
+Step semantics (the slave contract of :mod:`cosim.core.slave`, carried over to FMI)
 -------------------------------------------------------------------------------
 ``fmi2DoStep(t, h)`` reaches PythonFMU's ``do_step(current_time=t, step_size=h)``; the inputs
 set before it are the values at ``t``. The wrapped slave's ``step(t, h)`` then writes
@@ -42,8 +42,8 @@ from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
 from pythonfmu.fmi2slave import Fmi2Slave
 from pythonfmu.variables import Integer, Real, ScalarVariable, String
 
-from cosim.slave import Port, Slave
-from cosim.units import base_unit
+from cosim.core.slave import Port, Slave
+from cosim.fmi.units import base_unit
 
 __all__ = ["SlaveFMU", "UnitReal"]
 
@@ -72,7 +72,7 @@ class UnitReal(Real):
 
 
 class SlaveFMU(Fmi2Slave):
-    """Base of the exported FMUs' model classes: one :class:`cosim.slave.Slave` as an FMU.
+    """Base of the exported FMUs' model classes: one :class:`cosim.core.slave.Slave` as an FMU.
 
     Subclasses call :meth:`declare_ports` in ``__init__`` (after ``super().__init__``), may
     register parameters with :meth:`parameter`, and implement :meth:`build_slave`, which is

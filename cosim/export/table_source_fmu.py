@@ -1,6 +1,6 @@
 """FMU-side script of an exported signal table (PythonFMU, FMI 2.0 co-simulation).
 
-Wraps :class:`cosim.sources.TableSource`, the source our closed loop uses for references and
+Wraps :class:`cosim.core.sources.TableSource`, the source our closed loop uses for references and
 disturbances, so that an independent master can be fed the very same samples.
 :func:`cosim.export.export_table_source` bundles it with two resource files:
 
@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from cosim.export.slave_fmu import SlaveFMU
-from cosim.slave import Port
-from cosim.sources import TableSource
+from cosim.core.slave import Port
+from cosim.core.sources import TableSource
 
 DATA_FILE = "table.npy"
 META_FILE = "table.json"

@@ -1,5 +1,5 @@
 /* The vessel ODE of SPEC section 2 and its fixed-step RK4 integrator (see vessel_model.h).
- * Every line mirrors cosim/vessel.py so that the FMUs and the reference model cannot drift. */
+ * Every line mirrors cosim/vessel/model.py so that the FMUs and the reference model cannot drift. */
 #include <math.h>
 #include <string.h>
 #include "vessel_model.h"

@@ -10,9 +10,9 @@ Everything a mapping has to undo is different from our own plant FMUs:
   thruster (N, positive to port) instead of the generalised force tau.
 
 The equations are SPEC section 2's fidelity ``nonlinear`` (paper eq. 3) with the parameters of
-the project's reference model (cosim.vessel.VesselParameters), written out in scalars here
+the project's reference model (cosim.vessel.model.VesselParameters), written out in scalars here
 because numpy's small-matrix calls cost ~60 us per right-hand side in an embedded interpreter
-(tests/test_external_fmus.py checks :func:`nu_dot` against cosim.vessel.VesselODE). They are
+(tests/test_external_fmus.py checks :func:`nu_dot` against cosim.vessel.model.VesselODE). They are
 integrated with classical RK4 over ``substeps`` sub-steps of every doStep, inputs held. ``fault`` makes the FMU misbehave from ``fault_time`` on, for the
 error-path tests: 1 doStep returns false (fmi2Error), 2 the process exits (os._exit), 3 doStep
 raises an exception.
@@ -23,7 +23,7 @@ import os
 import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 
-from cosim.vessel import VesselODE, VesselParameters
+from cosim.vessel.model import VesselODE, VesselParameters
 
 KNOT = 1852.0 / 3600.0      # m/s per knot
 DEG = math.pi / 180.0       # rad per degree

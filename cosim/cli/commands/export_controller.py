@@ -1,0 +1,33 @@
+"""``vessel-cosim export-controller``: a configured controller as an FMI 2.0 co-simulation FMU."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from cosim.cli.commands._common import add_controller_options
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--controller", required=True, metavar="NAME|GAINS.toml",
+                   help="a preset (ga-dsta, dsta, dsmr) or a gains TOML file (its [options] apply)")
+    add_controller_options(p)
+    p.add_argument("--step", type=float, default=0.01,
+                   help="sampling time T in s: the law's design step and the FMU's only "
+                        "communication step (default 0.01)")
+    p.add_argument("--out", required=True, type=Path, metavar="X.fmu", help="the FMU file to write")
+
+
+def run(args) -> int:
+    from cosim.export import export_controller
+    from cosim.fmi.cs_slave import read_description
+    path = export_controller(args.controller, args.out, nominal=args.nominal, tde_order=args.tde,
+                             reference=args.reference, step=args.step)
+    md = read_description(path)
+    params = {v.name: v.start for v in md.modelVariables if v.causality == "parameter"}
+    n_gains = len(params) - 4          # T, nominal, tde_order, reference
+    print(f"wrote {path}: {md.description}")
+    print(f"  {n_gains} gain parameters; nominal = {params['nominal']}, tde_order = {params['tde_order']}, "
+          f"reference = {params['reference']}, T = {params['T']} s")
+    print("  inputs:  " + " ".join(v.name for v in md.modelVariables if v.causality == "input"))
+    print("  outputs: " + " ".join(v.name for v in md.modelVariables if v.causality == "output")
+          + " (direct feedthrough from every input)")
+    return 0

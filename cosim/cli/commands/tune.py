@@ -1,0 +1,135 @@
+"""``vessel-cosim tune``: tune DSTA or DSMR gains with the plant FMU in the loop (paper §4).
+
+    vessel-cosim tune paper_s1 --controller dsta --plant nonlinear --nominal full --seed 1 --out out/tune
+
+Defaults are the paper's Table 1 (population 250, 15 generations, stall 7) on the scenario without
+its disturbance (SPEC §6). Runs go to local worker processes (``--workers N``, default: all
+cores) or a Dask cluster (``--dask local`` or ``--dask tcp://HOST:PORT``). A checkpoint is written
+after every generation; ``--resume`` continues an interrupted run (Ctrl-C) to the same result as an
+uninterrupted one. Outputs: see :mod:`cosim.studies.tuning.run`.
+"""
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from cosim.cli.commands._common import add_controller_options, add_plant_options
+
+
+def add_arguments(p) -> None:
+    p.add_argument("scenario", help="scenario TOML file or name in scenarios/ (the paper: paper_s1)")
+    p.add_argument("--controller", required=True, choices=("dsta", "dsmr"), help="control law whose gains to tune")
+    add_plant_options(p)
+    add_controller_options(p)
+    p.add_argument("--optimizer", choices=("ga", "de", "cma"), default="ga",
+                   help="ga: the paper's GA (Table 1); de: scipy differential evolution; cma: CMA-ES (default ga)")
+    g = p.add_argument_group("GA settings (Table 1)")
+    g.add_argument("--population", type=int, default=250, help="individuals per generation (default 250)")
+    g.add_argument("--generations", type=int, default=15, help="maximum generations after the initial one (default 15)")
+    g.add_argument("--stall", type=int, default=7, help="stall generations, relative tolerance 1e-6 (default 7)")
+    g.add_argument("--scaling", choices=("rank", "inverse"), default="rank",
+                   help="roulette weights: MATLAB's rank scaling (default) or 1/J")
+    p.add_argument("--budget", type=int, default=None,
+                   help="de/cma: candidate evaluations (default: the GA's population x (generations + 1))")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0): same seed, same gains")
+    p.add_argument("--with-disturbance", action="store_true",
+                   help="keep the scenario's disturbances (the paper tunes without them)")
+    w = p.add_mutually_exclusive_group()
+    w.add_argument("--workers", type=int, default=None, help="local worker processes (default: all cores; 1 = in-process)")
+    w.add_argument("--dask", metavar="ADDR", default=None,
+                   help="run on Dask: 'local' (a LocalCluster on loopback) or a scheduler tcp://HOST:PORT")
+    p.add_argument("--chunksize", type=int, default=None, help="runs per task sent to a worker (default: auto)")
+    p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.json")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--out", required=True, type=Path, help="output directory")
+
+
+def _settings(args):
+    from cosim.studies.tuning import CMASettings, DESettings, GASettings
+    if args.optimizer == "ga":
+        return GASettings(population=args.population, generations=args.generations, stall=args.stall,
+                          scaling=args.scaling, seed=args.seed)
+    budget = args.budget or args.population * (args.generations + 1)
+    if args.optimizer == "de":
+        return DESettings(budget=budget, seed=args.seed)
+    return CMASettings(budget=budget, seed=args.seed)
+
+
+def _expected(settings) -> int:
+    return getattr(settings, "budget", None) or settings.population * (settings.generations + 1)
+
+
+def run(args) -> int:
+    from tqdm import tqdm
+
+    from cosim.core.errors import ConfigError
+    from cosim.parallel.executors import LoopSpec, make_executor
+    from cosim.studies.tuning import tune
+    from cosim.studies.tuning.run import CHECKPOINT_NAME
+
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {args.workers}")
+    if args.seed < 0:
+        raise ConfigError(f"--seed must be >= 0, got {args.seed}")
+    settings = _settings(args)
+    spec = LoopSpec.create(args.scenario, args.plant, mapping=args.mapping, disturbance=args.with_disturbance,
+                           nominal=args.nominal, tde_order=args.tde, reference=args.reference,
+                           fmi_version=args.fmi)
+    # a bad scenario or plant fails here, in one line, before any worker starts
+    spec.load_scenario()
+    spec = spec.resolved()
+
+    total = _expected(settings)
+    bar = tqdm(total=total, unit="eval", desc=f"{args.optimizer} {args.controller}", dynamic_ncols=True,
+               disable=args.quiet, leave=True)
+    state = {"base": 0, "gen": None}
+
+    def progress(done: int, _n: int) -> None:
+        target = min(total, state["base"] + done)
+        if target > bar.n:
+            bar.update(target - bar.n)
+
+    def callback(rec) -> None:
+        state["base"], state["gen"] = rec.evaluations, rec.generation
+        if rec.evaluations > bar.n:
+            bar.update(min(total, rec.evaluations) - bar.n)
+        bar.set_postfix(gen=rec.generation, best_J=f"{rec.best_J:.7g}", runs=rec.runs, refresh=True)
+
+    # worker deaths: one line above the bar (the executor logs them as warnings)
+    handler = _TqdmHandler()
+    exlog = logging.getLogger("cosim.parallel.executors")
+    exlog.addHandler(handler)
+    exlog.propagate = False
+    try:
+        with make_executor(args.workers, args.dask, chunksize=args.chunksize) as ex:
+            result = tune(spec, args.controller, settings, executor=ex, optimizer=args.optimizer, out=args.out,
+                          resume=args.resume, callback=callback, progress=progress)
+    except KeyboardInterrupt:
+        bar.close()
+        ckpt = args.out / CHECKPOINT_NAME
+        if state["gen"] is not None and ckpt.is_file():
+            print(f"vessel-cosim: interrupted after generation {state['gen']}; checkpoint {ckpt} "
+                  f"(continue with --resume)")
+        raise
+    finally:
+        bar.close()
+        exlog.removeHandler(handler)
+        exlog.propagate = True
+    import json
+    summary = json.loads((args.out / "summary.json").read_text())
+    m = summary.get("metrics") or {}
+    print(f"best J = {result.best_J:.10g} after {len(result.history) - 1} generations ({result.stop_reason}); "
+          f"{result.evaluations} candidates, {result.runs} runs, {result.wall_time:.1f} s")
+    if m:
+        print(f"RMSE u {m['u_rmse']:.4g} m/s, v {m['v_rmse']:.4g} m/s, r {m['r_rmse']:.4g} rad/s; "
+              f"||U||_F {m['energy_fro']:.4g}")
+    if result.failures:
+        print(f"{len(result.failures)} candidates diverged or failed (cost +inf): {args.out / 'failures.csv'}")
+    print(f"wrote {args.out / 'gains.toml'}, history.csv, convergence.png, summary.json")
+    return 0
+
+
+class _TqdmHandler(logging.Handler):
+    def emit(self, record: logging.LogRecord) -> None:
+        from tqdm import tqdm
+        tqdm.write(f"vessel-cosim: warning: {record.getMessage()}")

@@ -1,0 +1,75 @@
+"""Sampled signal sources (references, disturbances) as slaves."""
+from __future__ import annotations
+
+from typing import Mapping
+
+import numpy as np
+
+from cosim.core.errors import CosimError
+from cosim.core.slave import Port, Slave
+
+
+class TableSource(Slave):
+    """Outputs the samples of precomputed signals: sample k at t_k = t_0 + k T_s (held between).
+
+    Outputs have no direct feedthrough, so (slave contract) ``step(t, dt)`` writes the sample at
+    ``t + dt`` and :meth:`start` the one at ``t_0``. A row is moved into the outputs with one
+    numpy copy from a prepared view of a contiguous table.
+
+    Parameters
+    ----------
+    name : str
+        Slave name.
+    signals : mapping name -> 1-D array
+        Samples at ``t_0 + k * sample_time``, all of one length.
+    sample_time : float
+        T_s, s.
+    units : mapping name -> unit, optional
+    """
+
+    def __init__(self, name: str, signals: Mapping[str, np.ndarray], sample_time: float,
+                 units: Mapping[str, str] | None = None):
+        self.name = name
+        units = units or {}
+        names = list(signals)
+        lengths = {len(np.asarray(v)) for v in signals.values()}
+        if len(lengths) > 1:
+            raise CosimError(f"source {name!r}: signals have different lengths {sorted(lengths)}")
+        self.outputs = tuple(Port(n, units.get(n, "")) for n in names)
+        self.feedthrough = {}
+        self.sample_time = float(sample_time)
+        self._table = np.ascontiguousarray(np.column_stack([np.asarray(signals[n], float) for n in names])
+                                           if names else np.zeros((1, 0)))
+        self._n = self._table.shape[0]
+        self._t0 = 0.0
+
+    def set_signals(self, signals: Mapping[str, np.ndarray]) -> None:
+        """Replace the samples (same names and length), e.g. another scenario for a reused master."""
+        table = np.column_stack([np.asarray(signals[p.name], float) for p in self.outputs])
+        if table.shape != self._table.shape:
+            raise CosimError(f"source {self.name!r}: new signals have shape {table.shape}, expected {self._table.shape}")
+        self._table[...] = table
+
+    def _write(self, k: int) -> None:
+        if k >= self._n:
+            k = self._n - 1       # hold the last sample
+        self._yview[...] = self._rows[k]
+
+    def bind(self, u, y) -> None:
+        super().bind(u, y)
+        # row views made once: a step is one numpy copy into the bound outputs
+        self._yview = np.frombuffer(y, dtype=np.float64, count=len(self.outputs))
+        self._rows = list(self._table)
+
+    def start(self, start_time: float) -> None:
+        self._t0 = start_time
+        self._write(0)
+
+    def step(self, t: float, dt: float) -> None:
+        self._write(int(round((t + dt - self._t0) / self.sample_time)))
+
+    def get_state(self):
+        return None
+
+    def set_state(self, state) -> None:
+        pass

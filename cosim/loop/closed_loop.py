@@ -1,0 +1,335 @@
+"""A closed loop: plant FMU + discrete controller + reference and disturbance sources.
+
+This is the unit every command runs (``run``, ``reproduce``, ``tune``, ``compare``): the master
+steps
+
+    ref (TableSource) --u_d.. u_d_next..--> ctrl (SlidingModeController) --tau--> [alloc] --> plant
+    plant --u v r--> ctrl;  dist (TableSource) --a_ext_* or tau_ext_*--> plant
+
+at the scenario's step T. A :class:`ClosedLoop` is built once and run many times (a tuning worker
+keeps its FMU loaded and swaps controllers); a run that diverges is a :class:`RunResult` with
+``diverged = True`` and the time, never a crash or a row of NaN.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import pandas as pd
+
+from cosim.vessel.allocation import ThrustAllocation
+from cosim.core.errors import ConfigError, DivergenceError, FMUError
+from cosim.core.master import Master
+from cosim.vessel.metrics import Metrics, compute_metrics
+from cosim.vessel.scenario import CHANNEL_INPUTS, REFERENCE_NAMES, Scenario, load_scenario
+from cosim.core.slave import Slave
+from cosim.core.sources import TableSource
+from cosim.vessel.model import ThrusterLayout, VesselParameters
+
+#: Divergence bounds on the plant's body velocities (documented in docs/closed_loop.md): a run
+#: whose |u|, |v| or |r| exceeds them is stopped and reported as diverged. They are ~7-20x the
+#: paper's stated maxima (15 m/s, 2 m/s, 1 rad/s), far outside anything a converging run reaches.
+NU_BOUNDS = {"u": 100.0, "v": 40.0, "r": 20.0}
+
+TAU = ("tau_X", "tau_Y", "tau_N")
+NU = ("u", "v", "r")
+ETA = ("x", "y", "psi")
+THRUSTER_INPUTS = ("n_port", "n_stbd", "n_bow")
+INITIAL_PARAMETERS = {"u": "u0", "v": "v0", "r": "r0", "x": "x0", "y": "y0", "psi": "psi0"}
+
+
+@dataclass
+class RunResult:
+    """One closed-loop run.
+
+    Attributes
+    ----------
+    series : DataFrame
+        Index ``time`` (s); columns ``u_d v_d r_d u v r x y psi tau_X tau_Y tau_N e_u e_v e_r``
+        (and the thruster commands and ``saturated`` for thruster-driven plants).
+    metrics : Metrics or None
+        SPEC §5 metrics over the N samples k = 0..N-1; None when the run diverged.
+    diverged, diverged_at, message
+        Divergence flag, time (s) and the reason.
+    """
+
+    scenario: str
+    plant: str
+    controller: str
+    reference: str
+    nominal: str
+    tde_order: int
+    series: pd.DataFrame
+    metrics: Metrics | None
+    diverged: bool = False
+    diverged_at: float | None = None
+    message: str = ""
+    failed: bool = False          #: a slave refused a step for another reason (message says why)
+    labels: dict[str, Any] = field(default_factory=dict)
+
+    def row(self) -> dict[str, Any]:
+        """The metrics.csv row: identification, SPEC §5 metrics, divergence flags."""
+        base = {"scenario": self.scenario, "plant": self.plant, "controller": self.controller,
+                "reference": self.reference, "nominal": self.nominal, "tde_order": self.tde_order,
+                **self.labels}
+        if self.metrics is not None:
+            base.update(self.metrics.as_dict())
+        else:
+            from cosim.vessel.metrics import METRIC_COLUMNS
+            base.update({c: math.nan for c in METRIC_COLUMNS})
+        base.update(diverged=self.diverged,
+                    diverged_at=self.diverged_at if self.diverged_at is not None else math.nan,
+                    failed=self.failed)
+        return base
+
+
+def _error_time(message: str) -> float | None:
+    import re
+    m = re.search(r"at t = ([-+0-9.eE]+) s", message)
+    return float(m.group(1)) if m else None
+
+
+def make_plant(plant: str | Path, *, fmi_version: int = 2, parameters: Mapping[str, float] | None = None,
+               mapping: str | Path | None = None, name: str = "plant") -> Slave:
+    """A plant slave: a fidelity name (our FMU, built on demand) or a path to an FMU.
+
+    With ``mapping`` (a plant mapping TOML, see docs/plant_mapping.md) an external FMU is wrapped
+    so that it shows the SPEC interface (tau_* in, u v r x y psi out).
+    """
+    if mapping is not None:
+        from cosim.vessel.mapping import MappedPlant
+        return MappedPlant.from_files(plant, mapping, name=name, parameters=parameters)
+    from cosim.fmi.importer import open_fmu_slave
+    from cosim.vessel.plants import plant_fmu
+    # open_fmu_slave picks co-simulation or model exchange, and a worker process for FMUs that
+    # may be instantiated only once per process; our own FMUs take the in-process CS path
+    return open_fmu_slave(plant_fmu(str(plant), fmi_version=fmi_version), name=name, parameters=parameters)
+
+
+def plant_label(plant: str | Path) -> str:
+    p = str(plant)
+    return Path(p).stem if p.endswith(".fmu") else p
+
+
+def _layout_from(parameters: Mapping[str, float]) -> ThrusterLayout:
+    import dataclasses
+    names = {f.name for f in dataclasses.fields(ThrusterLayout)}
+    return ThrusterLayout(**{k: float(v) for k, v in parameters.items() if k in names})
+
+
+class ClosedLoop:
+    """Assemble and run plant + controller + sources for one scenario.
+
+    Parameters
+    ----------
+    plant : Slave
+        The plant (an FMU slave or a mapped external FMU); its inputs must include ``tau_X tau_Y
+        tau_N`` or the thruster commands ``n_port n_stbd n_bow`` (then a
+        :class:`~cosim.vessel.allocation.ThrustAllocation` is inserted), and its outputs ``u v r``.
+    controller : Slave
+        A controller slave (see :mod:`controllers`) named ``ctrl``.
+    scenario : Scenario
+    method : master method ("gauss-seidel" default).
+    plant_parameters : FMU start values applied at every run (besides the scenario's initial state).
+    disturbance_source : bool, optional
+        Force (True) or suppress (False) the disturbance source; default: when the scenario has one.
+    """
+
+    def __init__(self, plant: Slave, controller: Slave, scenario: Scenario, *, method: str = "gauss-seidel",
+                 plant_parameters: Mapping[str, float] | None = None, disturbance_source: bool | None = None):
+        self.plant = plant
+        self.controller = controller
+        self.scenario = scenario
+        self.master = m = Master(scenario.step, method=method)
+        in_names = {p.name for p in plant.inputs}
+        out_names = {p.name for p in plant.outputs}
+        missing = [n for n in NU if n not in out_names]
+        if missing:
+            raise ConfigError(f"plant {plant.name!r}: no output {', '.join(missing)} "
+                              f"(outputs: {', '.join(sorted(out_names)) or 'none'}); map it with --mapping")
+        self._initial = {}
+        if hasattr(plant, "set_parameters"):
+            init = {INITIAL_PARAMETERS[k]: v for k, v in scenario.initial.items()
+                    if INITIAL_PARAMETERS[k] in getattr(plant, "variable_names", lambda: ())()}
+            plant.set_parameters({**init, **(plant_parameters or {})})
+        m.add(plant)
+        m.add(controller)
+        m.add(self._reference_source(scenario))
+        m.connect_all("ref", controller.name, [p.name for p in m.slave("ref").outputs])
+        m.connect_all(plant.name, controller.name, NU)
+        self.allocation = None
+        if set(TAU) <= in_names:
+            m.connect_all(controller.name, plant.name, TAU)
+        elif set(THRUSTER_INPUTS) <= in_names:
+            params = getattr(plant, "parameters", {}) or {}
+            self.allocation = m.add(ThrustAllocation.for_layout(_layout_from(params)))
+            m.connect_all(controller.name, "alloc", TAU)
+            m.connect_all("alloc", plant.name, THRUSTER_INPUTS)
+        else:
+            raise ConfigError(f"plant {plant.name!r}: needs inputs tau_X tau_Y tau_N or n_port n_stbd n_bow "
+                              f"(inputs: {', '.join(sorted(in_names)) or 'none'}); map it with --mapping")
+        self.disturbance = None
+        # a disturbance source only where there is a disturbance (it costs a copy per step), unless
+        # asked for one (Monte Carlo adds random disturbances to scenarios that have none)
+        if scenario.has_disturbance if disturbance_source is None else disturbance_source:
+            names = CHANNEL_INPUTS[scenario.disturbance_channel]
+            lacking = [n for n in names if n not in in_names]
+            if lacking:
+                raise ConfigError(f"{scenario.source}: disturbance channel {scenario.disturbance_channel!r} "
+                                  f"needs plant inputs {', '.join(lacking)}, which plant {plant.name!r} lacks")
+            self.disturbance = m.add(TableSource("dist", scenario.disturbance_samples(), scenario.step))
+            m.connect_all("dist", plant.name, names)
+        self._limits = {f"{plant.name}.{k}": v for k, v in NU_BOUNDS.items()}
+
+    @staticmethod
+    def _reference_source(scenario: Scenario) -> TableSource:
+        samples = scenario.reference_samples()          # length N + 2: k = 0..N+1
+        signals: dict[str, np.ndarray] = {}
+        for n in REFERENCE_NAMES:
+            signals[n] = samples[n][:-1]
+        for n in REFERENCE_NAMES:
+            signals[f"{n}_next"] = samples[n][1:]
+        units = {"u_d": "m/s", "v_d": "m/s", "r_d": "rad/s"}
+        units.update({f"{k}_next": v for k, v in units.items()})
+        return TableSource("ref", signals, scenario.step, units)
+
+    def set_controller(self, controller: Slave) -> None:
+        """Swap the controller (same name and ports), keeping the loaded plant."""
+        self.controller = self.master.replace(controller)
+
+    def simulate(self):
+        """Run the master; returns the SimulationResult (raises DivergenceError)."""
+        return self.master.run(self.scenario.duration, limits=self._limits)
+
+    def run(self, **labels) -> RunResult:
+        """Run once and compute the metrics (a diverged run is reported, not raised)."""
+        opts = getattr(self.controller, "options", {}) or {}
+        meta = dict(scenario=self.scenario.name, plant=labels.pop("plant", self.plant.name),
+                    controller=labels.pop("controller", getattr(self.controller, "label", self.controller.name)),
+                    reference=opts.get("reference", ""), nominal=opts.get("nominal", ""),
+                    tde_order=opts.get("tde_order", 0), labels=labels)
+        try:
+            sim = self.simulate()
+        except DivergenceError as err:
+            series = self._series(err.partial)
+            return RunResult(series=series, metrics=None, diverged=True, diverged_at=err.time,
+                             message=str(err), **meta)
+        except FMUError as err:
+            # the plant refused a step without a visible divergence first (e.g. an external
+            # FMU's own error): a failed run, reported with the FMU's message. The instance may be
+            # unusable now: free it, so that the next run instantiates a fresh one.
+            self.plant.terminate()
+            return RunResult(series=pd.DataFrame(), metrics=None, failed=True, message=str(err),
+                             diverged_at=_error_time(str(err)), **meta)
+        series = self._series(sim)
+        return RunResult(series=series, metrics=self._metrics(series), **meta)
+
+    def _series(self, sim) -> pd.DataFrame:
+        d = sim.data
+        p, c = self.plant.name, self.controller.name
+        cols: dict[str, np.ndarray] = {}
+        for n in REFERENCE_NAMES:
+            cols[n] = d[f"ref.{n}"].to_numpy()
+        for n in NU + ETA:
+            key = f"{p}.{n}"
+            if key in d:
+                cols[n] = d[key].to_numpy()
+        for n in TAU:
+            cols[n] = d[f"{c}.{n}"].to_numpy()
+        for dof, ref in zip(NU, REFERENCE_NAMES):
+            cols[f"e_{dof}"] = cols[ref] - cols[dof]
+        if self.allocation is not None:
+            for port in self.allocation.outputs:
+                cols[port.name] = d[f"alloc.{port.name}"].to_numpy()
+        return pd.DataFrame(cols, index=d.index)
+
+    def _metrics(self, series: pd.DataFrame) -> Metrics:
+        n = self.scenario.n_steps
+        e = series[["e_u", "e_v", "e_r"]].to_numpy()[:n]
+        tau = series[list(TAU)].to_numpy()[:n]
+        sat = series["saturated"].to_numpy()[:n] > 0.5 if "saturated" in series else None
+        return compute_metrics(e, tau, self.scenario.step, saturated=sat)
+
+    def close(self) -> None:
+        self.master.terminate()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def build_loop(scenario: str | Path | Scenario, plant: str | Path = "nonlinear", controller: Any = "ga-dsta", *,
+               reference: str | None = None, nominal: str | None = None, tde_order: int | None = None,
+               fmi_version: int = 2, mapping: str | Path | None = None,
+               plant_parameters: Mapping[str, float] | None = None, method: str = "gauss-seidel",
+               design_parameters: VesselParameters | None = None,
+               disturbance_source: bool | None = None) -> ClosedLoop:
+    """Build a :class:`ClosedLoop` from names: the Python API's one-liner.
+
+    >>> from cosim import build_loop
+    >>> result = build_loop("paper_s1", "nonlinear", "ga-dsta").run()
+    >>> result.metrics.u_rmse
+    """
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    ctrl = make_labelled_controller(controller, sc.step, params=design_parameters, nominal=nominal,
+                                    tde_order=tde_order, reference=reference)
+    pl = make_plant(plant, fmi_version=fmi_version, mapping=mapping)
+    loop = ClosedLoop(pl, ctrl, sc, method=method, plant_parameters=plant_parameters,
+                      disturbance_source=disturbance_source)
+    loop.plant_label = plant_label(plant)
+    return loop
+
+
+def make_labelled_controller(spec, T: float, **options) -> Slave:
+    """``controllers.make_controller(spec, T=T, name="ctrl", ...)`` labelled for the metrics rows."""
+    from controllers import make_controller
+    ctrl = make_controller(spec, T=T, name="ctrl", **options)
+    ctrl.label = controller_label(spec)
+    return ctrl
+
+
+def run_closed_loop(scenario, plant="nonlinear", controller="ga-dsta", **kw) -> RunResult:
+    """Build, run once and close: ``run_closed_loop("paper_s1", "nonlinear", "dsta")``."""
+    loop = build_loop(scenario, plant, controller, **kw)
+    try:
+        return loop.run(plant=plant_label(plant))
+    finally:
+        loop.close()
+
+
+def run_controllers(scenario, plant="nonlinear", controllers=("ga-dsta", "dsta", "dsmr"), *,
+                    reference: str | None = None, nominal: str | None = None, tde_order: int | None = None,
+                    fmi_version: int = 2, mapping=None, plant_parameters=None,
+                    method: str = "gauss-seidel") -> list[RunResult]:
+    """Run several controllers on one plant and scenario, loading the FMU once.
+
+    ``controllers`` are preset names, gains-file paths or gains objects.
+    """
+    specs = list(controllers)
+    if not specs:
+        raise ConfigError("no controller given")
+    options = dict(nominal=nominal, tde_order=tde_order, reference=reference)
+    loop = build_loop(scenario, plant, specs[0], fmi_version=fmi_version, mapping=mapping,
+                      plant_parameters=plant_parameters, method=method, **options)
+    results = []
+    try:
+        for i, spec in enumerate(specs):
+            if i:
+                loop.set_controller(make_labelled_controller(spec, loop.scenario.step, **options))
+            results.append(loop.run(plant=loop.plant_label))
+    finally:
+        loop.close()
+    return results
+
+
+def controller_label(spec) -> str:
+    """A short name for a controller spec: preset name, gains-file stem, or the law name."""
+    if isinstance(spec, (str, Path)):
+        s = str(spec)
+        return Path(s).stem if s.endswith(".toml") else s
+    return type(spec).__name__.replace("Gains", "").lower()

@@ -1,0 +1,26 @@
+"""Linearised analyses beside the closed-loop runs (SPEC §7), with python-control and cvxpy.
+
+* :mod:`~cosim.studies.analysis.linearize` -- plant FMU linearisation about an operating point, from
+  model-exchange derivatives (continuous) and from the co-simulation one-step map (discrete),
+  compared with the controllers' design model (eq. 7) and with ``control.c2d``;
+* :mod:`~cosim.studies.analysis.closed_loop` -- the controllers' linear part as a discrete LTI system
+  and the TDE + DSTA/DSMR loops built by ``control.interconnect``: poles, spectral radius,
+  margins, sensitivities;
+* :mod:`~cosim.studies.analysis.lmi` -- Theorem 1 (paper §3.2) restated as an LMI and solved with cvxpy.
+
+The CLI ``vessel-cosim analyze`` (:mod:`cosim.cli.commands.analyze`) runs all three and writes
+``analysis.json``, figures and ``summary.md``; ``docs/analysis.md`` explains the derivations.
+"""
+from __future__ import annotations
+
+from cosim.studies.analysis.closed_loop import LoopAnalysis, analyze_loop, closed_loop_system, controller_lti, reference_block
+from cosim.studies.analysis.linearize import (NU, TAU, TAU_EXT, PlantLinearization, cs_linearize, design_mismatch,
+                        equilibrium_force_me, linearize_plant, me_linearize)
+from cosim.studies.analysis.lmi import GainSetLMI, LMIResult, lipschitz_from_series, solve_lmi, theorem1, theorem1_gains
+
+__all__ = [
+    "NU", "TAU", "TAU_EXT", "PlantLinearization", "linearize_plant", "me_linearize", "cs_linearize",
+    "equilibrium_force_me", "design_mismatch",
+    "controller_lti", "reference_block", "closed_loop_system", "analyze_loop", "LoopAnalysis",
+    "theorem1", "theorem1_gains", "solve_lmi", "lipschitz_from_series", "LMIResult", "GainSetLMI",
+]

@@ -1,0 +1,264 @@
+r"""Closed-loop linear analysis of the TDE + DSTA and TDE + DSMR loops (SPEC §7).
+
+The controller's linear part as a discrete LTI system
+------------------------------------------------------
+Every law of :mod:`controllers` solves (eqs. 12-13, see :mod:`controllers.base`)
+
+    K_p B tau(k) = K_p v_d+(k) - K_p A v(k) - K_p Gamma_hat(k) + w(k)
+
+with the design pair (A, B) of eq. 7 and the TDE estimate (eqs. 14-16)
+
+    Gamma(k-1) = v(k) - A v(k-1) - B tau(k-1),
+    Gamma_hat(k) = c1 Gamma(k-1) + c2 Gamma(k-2),   (c1, c2) = (2, -1) order 2, (1, 0) order 1,
+                                                    (0, 0) order 0.
+
+The reaching terms are, with s(k) = K_p (v_d(k) - v(k)) (eq. 8),
+
+    DSTA (eq. 11): w = -K_1 s - T zeta + T Omega_1 n1,   zeta(k+1) = K_2 zeta(k) - T Omega_2 n2,
+    DSMR (Gao):    w = -(I - q T) s + eps T n2,
+
+where n1 = |s|^(1/2) sgn s and n2 = sgn s are the only nonlinear terms. They are bounded
+(|n2| <= 1, and n1 is bounded wherever s is), so the analysis treats them as **exogenous
+inputs**: what remains is linear. Writing K_s = K_1 (DSTA) or I - q T (DSMR), E1 = T Omega_1,
+E2 = 0 (DSTA) or E1 = 0, E2 = eps T (DSMR), and W = (K_p B)^-1, and expanding Gamma_hat:
+
+    tau(k) = W [ K_p v_d+ - K_s K_p v_d
+                 + (K_s K_p - K_p A - c1 K_p) v(k)
+                 + K_p (c1 A - c2 I) v(k-1) + c2 K_p A v(k-2)
+                 + c1 K_p B tau(k-1) + c2 K_p B tau(k-2)
+                 - T zeta(k) + E1 n1(k) + E2 n2(k) ].
+
+With the controller state x_c(k) = [v(k-1), v(k-2), tau(k-1), tau(k-2), zeta(k)] (15 states;
+DSMR has no zeta, 12 states) this is x_c(k+1) = A_c x_c(k) + B_c u_c(k), tau(k) = C_c x_c(k) +
+D_c u_c(k) with inputs u_c = [v_d+, v_d, v, n1, n2] and
+
+    v(k-1)+ = v(k),   v(k-2)+ = v(k-1),   tau(k-1)+ = tau(k),   tau(k-2)+ = tau(k-1),
+    zeta+ = K_2 zeta - T Omega_2 n2.
+
+Note W K_p B = I, so the tau-history enters tau(k) with the identity (c1 I, c2 I): the TDE
+contains a pure integrator-like mode of the controller (any constant tau is consistent with a
+constant v), which is how it rejects constant disturbances. Order 1 leaves the k-2 histories
+unused (two blocks of poles at z = 0 that the loop cannot excite). The Python controller stores
+Gamma(k-2) instead of (v(k-2), tau(k-2)); the two realisations are equal, which
+``tests/test_closed_loop_analysis.py`` checks sample by sample to ~1e-12.
+
+The loop, by interconnection
+----------------------------
+The plant is a discrete linearisation (:meth:`PlantLinearization.analysis_system`, from the CS
+map), inputs ``u_p`` (generalised force, N, N, N m), outputs ``v`` (m/s, m/s, rad/s). The loop
+is assembled with :func:`control.interconnect` from
+
+    plant:      u_p -> v
+    controller: (r_plus, r, v, n1, n2) -> tau
+    reference:  w -> (r_plus, r)   preview: r_plus = w = v_d(k+1), r = z^-1 w = v_d(k)
+                                   causal:  r_plus = r = w = v_d(k)
+    u_p = tau + d                  (d: additive force disturbance at the plant input, N, N, N m)
+    e = r - v                      (velocity error e(k) = v_d(k) - v(k))
+
+with exogenous inputs (w, d, n1, n2) and outputs (e, v, tau, u_p). The reference block is
+outside the feedback path, so the closed-loop poles do not depend on the reference option; only
+the tracking response does. Reported per case: poles, spectral radius rho = max |z_i|, stability
+margin 1 - rho, and (for stable loops) the peak over frequency of the largest singular value of
+the input sensitivity S_i = u_p/d (whose inverse is the modulus margin) and of e/d.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import control as ct
+import numpy as np
+
+from cosim.vessel.model import VesselParameters
+from cosim.studies.analysis.linearize import _complex_list, signal_names
+
+__all__ = ["controller_lti", "reference_block", "closed_loop_system", "LoopAnalysis", "analyze_loop",
+           "frequency_grid", "sensitivity_response"]
+
+_Z3 = np.zeros((3, 3))
+_I3 = np.eye(3)
+TDE_COEFFICIENTS = {0: (0.0, 0.0), 1: (1.0, 0.0), 2: (2.0, -1.0)}
+"""(c1, c2) with Gamma_hat(k) = c1 Gamma(k-1) + c2 Gamma(k-2) (eqs. 14-16)."""
+
+
+def _law_terms(gains, T: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """(K_s, E1, E2, K_2, T Omega_2) of a gains object (see module doc); K_2 None for DSMR."""
+    if gains.law == "dsta":
+        return (np.diag(gains.K_1), T * np.diag(gains.Omega_1), _Z3, np.diag(gains.K_2),
+                T * np.diag(gains.Omega_2))
+    if gains.law == "dsmr":
+        return _I3 - T * np.diag(gains.q), _Z3, T * np.diag(gains.epsilon), None, None
+    raise ValueError(f"no linear form for control law {gains.law!r}")
+
+
+def controller_lti(gains, model, tde_order: int = 2, *, name: str = "ctrl") -> ct.StateSpace:
+    """The controller's linear part as a discrete LTI system (derivation in the module doc).
+
+    Parameters
+    ----------
+    gains : DSTAGains | DSMRGains
+    model : controllers.DesignModel
+        Supplies A, B and T (eq. 7).
+    tde_order : 0, 1 or 2
+
+    Returns
+    -------
+    control.StateSpace
+        ``dt = T``; inputs ``r_plus[i] r[i] v[i] n1[i] n2[i]`` (v_d+, v_d(k), measured v,
+        |s|^(1/2) sgn s, sgn s), outputs ``tau[i]`` (N, N, N m), states ``v_m1[i] v_m2[i]
+        tau_m1[i] tau_m2[i]`` and, for the DSTA, ``zeta[i]``.
+    """
+    A, B, T = np.asarray(model.A), np.asarray(model.B), model.T
+    c1, c2 = TDE_COEFFICIENTS[int(tde_order)]
+    Kp = np.diag(gains.K_p)
+    Ks, E1, E2, K2, TO2 = _law_terms(gains, T)
+    W = np.linalg.inv(Kp @ B)
+    has_zeta = K2 is not None
+    # tau(k) = C x + D u
+    C_blocks = [W @ Kp @ (c1 * A - c2 * _I3), c2 * W @ Kp @ A, c1 * W @ Kp @ B, c2 * W @ Kp @ B]
+    if has_zeta:
+        C_blocks.append(-T * W)
+    C = np.hstack(C_blocks)
+    D = np.hstack([W @ Kp, -W @ Ks @ Kp, W @ (Ks @ Kp - Kp @ A - c1 * Kp), W @ E1, W @ E2])
+    nx = C.shape[1]
+    Ac = np.zeros((nx, nx))
+    Bc = np.zeros((nx, 15))
+    # v(k-1)+ = v(k): input block 2 (v)
+    Bc[0:3, 6:9] = _I3
+    # v(k-2)+ = v(k-1)
+    Ac[3:6, 0:3] = _I3
+    # tau(k-1)+ = tau(k)
+    Ac[6:9, :] = C
+    Bc[6:9, :] = D
+    # tau(k-2)+ = tau(k-1)
+    Ac[9:12, 6:9] = _I3
+    states = signal_names("v_m1") + signal_names("v_m2") + signal_names("tau_m1") + signal_names("tau_m2")
+    if has_zeta:
+        Ac[12:15, 12:15] = K2
+        Bc[12:15, 12:15] = -TO2
+        states += signal_names("zeta")
+    inputs = (signal_names("r_plus") + signal_names("r") + signal_names("v") + signal_names("n1")
+              + signal_names("n2"))
+    return ct.ss(Ac, Bc, C, D, dt=T, inputs=inputs, outputs=signal_names("tau"), states=states, name=name)
+
+
+def reference_block(option: str, T: float) -> ct.StateSpace:
+    """w -> (r_plus, r): ``preview`` w = v_d(k+1), r = v_d(k) = z^-1 w; ``causal`` r_plus = r = w."""
+    outputs = signal_names("r_plus") + signal_names("r")
+    if option == "preview":
+        return ct.ss(_Z3, _I3, np.vstack([_Z3, _I3]), np.vstack([_I3, _Z3]), dt=T,
+                     inputs=signal_names("w"), outputs=outputs, states=signal_names("vd"), name="ref")
+    if option == "causal":
+        return ct.ss(np.zeros((0, 0)), np.zeros((0, 3)), np.zeros((6, 0)), np.vstack([_I3, _I3]), dt=T,
+                     inputs=signal_names("w"), outputs=outputs, name="ref")
+    raise ValueError(f"unknown reference option {option!r}")
+
+
+def closed_loop_system(plant: ct.StateSpace, controller: ct.StateSpace, reference: str) -> ct.StateSpace:
+    """The loop of the module doc by :func:`control.interconnect`.
+
+    ``plant``: inputs ``u_p[i]``, outputs ``v[i]``; ``controller``: :func:`controller_lti`.
+    Returns the closed loop with inputs ``w d n1 n2`` and outputs ``e v tau u_p`` (3 each).
+    """
+    T = controller.dt
+    ref = reference_block(reference, T)
+    u_sum = ct.summing_junction(inputs=["tau", "d"], output="u_p", dimension=3, name="u_sum")
+    e_sum = ct.summing_junction(inputs=["r", "-v"], output="e", dimension=3, name="e_sum")
+    ins = signal_names("w") + signal_names("d") + signal_names("n1") + signal_names("n2")
+    outs = signal_names("e") + signal_names("v") + signal_names("tau") + signal_names("u_p")
+    return ct.interconnect([plant, controller, ref, u_sum, e_sum], inplist=ins, outlist=outs,
+                           inputs=ins, outputs=outs, name="loop")
+
+
+def frequency_grid(T: float, n: int = 400) -> np.ndarray:
+    """Log-spaced frequencies from 1e-3 rad/s to just below the Nyquist frequency pi/T."""
+    return np.logspace(-3, np.log10(0.999 * np.pi / T), n)
+
+
+def sensitivity_response(loop: ct.StateSpace, output: str, omega: np.ndarray) -> np.ndarray:
+    """|output/d| (3 x 3 x n complex) from the loop's force disturbance d."""
+    idx_in = [loop.input_labels.index(f"d[{i}]") for i in range(3)]
+    idx_out = [loop.output_labels.index(f"{output}[{i}]") for i in range(3)]
+    sub = loop[idx_out, idx_in]
+    resp = ct.frequency_response(sub, omega)
+    return np.asarray(resp.complex).reshape(3, 3, len(omega))
+
+
+def _peak_sigma(H: np.ndarray) -> float:
+    return float(max(np.linalg.svd(H[:, :, k], compute_uv=False)[0] for k in range(H.shape[2])))
+
+
+@dataclass
+class LoopAnalysis:
+    """One linear closed-loop analysis.
+
+    Attributes
+    ----------
+    system : control.StateSpace
+        The interconnected loop (inputs w d n1 n2, outputs e v tau u_p).
+    poles : ndarray (complex)
+    spectral_radius : float
+        max |pole|; the linear loop is asymptotically stable iff < 1.
+    margin : float
+        1 - spectral_radius.
+    S_peak, Ed_peak : float or None
+        Peak over frequency of sigma_max(u_p/d) and sigma_max(e/d) (units (m/s)/N mixed) for a
+        stable loop; None when unstable.
+    labels : dict
+        Identification (plant, controller, nominal, tde_order, reference, nu0).
+    """
+
+    system: ct.StateSpace
+    poles: np.ndarray
+    spectral_radius: float
+    margin: float
+    S_peak: float | None
+    Ed_peak: float | None
+    labels: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def stable(self) -> bool:
+        return self.spectral_radius < 1.0
+
+    def as_dict(self) -> dict[str, Any]:
+        return {**self.labels, "spectral_radius": self.spectral_radius, "margin": self.margin,
+                "stable": self.stable, "S_peak": self.S_peak, "Ed_peak": self.Ed_peak,
+                "modulus_margin": (1.0 / self.S_peak) if self.S_peak else None,
+                "poles": _complex_list(self.poles)}
+
+
+def analyze_loop(plant: ct.StateSpace, gains, *, nominal: str = "paper", tde_order: int = 2,
+                 reference: str = "preview", params: VesselParameters | None = None,
+                 frequency: bool = True, labels: dict | None = None) -> LoopAnalysis:
+    """Interconnect ``plant`` with the controller's linear part and analyse the loop.
+
+    Parameters
+    ----------
+    plant : control.StateSpace
+        Discrete plant, ``dt`` = the controller's T, inputs ``u_p[i]``, outputs ``v[i]``.
+    gains : DSTAGains | DSMRGains
+    nominal, tde_order, reference : controller options (SPEC §3).
+    params : VesselParameters, optional
+        Source of the design model; default Table 2.
+    frequency : bool
+        Also compute the sensitivity peaks (skipped for unstable loops).
+    """
+    from controllers import DesignModel
+
+    model = DesignModel.from_vessel(params or VesselParameters(), plant.dt, nominal)
+    ctrl = controller_lti(gains, model, tde_order)
+    loop = closed_loop_system(plant, ctrl, reference)
+    poles = loop.poles()
+    rho = float(np.max(np.abs(poles)))
+    S_peak = Ed_peak = None
+    if frequency and rho < 1.0:
+        om = frequency_grid(plant.dt, 200)
+        S_peak = _peak_sigma(sensitivity_response(loop, "u_p", om))
+        Ed_peak = _peak_sigma(sensitivity_response(loop, "e", om))
+    lab = {"nominal": nominal, "tde_order": int(tde_order), "reference": reference, **(labels or {})}
+    return LoopAnalysis(loop, poles, rho, 1.0 - rho, S_peak, Ed_peak, lab)
+
+
+def spectral_radius(plant: ct.StateSpace, gains, **kw) -> float:
+    """Shortcut: the loop's spectral radius (no frequency responses)."""
+    return analyze_loop(plant, gains, frequency=False, **kw).spectral_radius

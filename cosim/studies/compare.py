@@ -1,0 +1,426 @@
+"""Compare controllers across plant fidelities and scenarios, with optional Monte Carlo robustness.
+
+The matrix (plant x controller x scenario x sample) runs on the shared executor
+(:mod:`cosim.parallel.executors`): one :class:`MonteCarloJob` per (plant, scenario), whose worker keeps the
+plant FMU loaded, and one task per (controller, sample). Sample 0 is the nominal plant; samples
+1..N draw plant-parameter perturbations and disturbance realisations from a perturbation file
+(:class:`Perturbation`, format in ``docs/compare.md``) with a seeded generator, so the matrix is the
+same whatever the executor and the number of workers.
+
+Outputs: ``compare.csv`` (one row per run: the metrics of ``run`` plus ``diverged``,
+``diverged_at``, ``failed``, ``saturated``, ``sample``), heat maps and grouped bar charts per
+metric, and ``summary.md``, whose every claim is computed from the CSV by :func:`cell_stats`,
+:func:`best_per_fidelity` and :func:`paper_ranking`.
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import pandas as pd
+
+from cosim.core.errors import ConfigError
+from cosim.loop.closed_loop import controller_label, plant_label
+from cosim.parallel.executors import ClosedLoopJob, LoopSpec, LoopTask, TaskFailure, make_executor
+from cosim.vessel.model import PARAMETER_NAMES, VesselParameters
+
+PAPER_RANKING = ("ga-dsta", "dsta", "dsmr")
+"""The paper's ranking (Tables 4-7): GA-DSTA best, then DSTA, then DSMR, in RMSE and energy."""
+
+RANK_METRICS = ("u_rmse", "v_rmse", "r_rmse", "energy_fro")
+SUMMARY_METRIC = "cost_J"
+"""The metric that decides the best controller of a cell: J of eq. 42 (tracking and energy)."""
+
+DISTRIBUTIONS = ("uniform", "normal")
+
+
+# -- perturbations -------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ParameterSpread:
+    """A relative perturbation of one plant parameter: p = p0 (1 + delta).
+
+    ``uniform``: delta ~ U(-rel, rel); ``normal``: delta ~ N(0, rel^2) clipped to +-3 rel.
+    """
+
+    name: str
+    rel: float
+    distribution: str = "uniform"
+
+    def draw(self, rng: np.random.Generator) -> float:
+        if self.distribution == "uniform":
+            return float(rng.uniform(-self.rel, self.rel))
+        return float(np.clip(rng.normal(0.0, self.rel), -3 * self.rel, 3 * self.rel))
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """What a Monte Carlo sample changes (loaded from TOML; see ``docs/compare.md``).
+
+    Attributes
+    ----------
+    parameters : plant-parameter spreads (Table 2 names).
+    disturbance_sigma : (3,) standard deviations of an added random acceleration disturbance
+        (m/s^2, m/s^2, rad/s^2), a first-order Gauss-Markov process with correlation time
+        ``disturbance_tau`` (s); zeros for none.
+    seed : base seed; sample i uses ``numpy.random.default_rng([seed, i])``.
+    """
+
+    parameters: tuple[ParameterSpread, ...] = ()
+    disturbance_sigma: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    disturbance_tau: float = 2.0
+    seed: int = 0
+    source: str = ""
+
+    @property
+    def has_disturbance(self) -> bool:
+        return any(s > 0 for s in self.disturbance_sigma)
+
+    def sample(self, i: int, base: VesselParameters | None = None) -> tuple[dict[str, float], int | None]:
+        """Plant parameters and disturbance seed of sample ``i`` (sample 0: nominal, no noise)."""
+        if i == 0:
+            return {}, None
+        base = base or VesselParameters()
+        rng = np.random.default_rng([self.seed, i])
+        values = {p.name: getattr(base, p.name) * (1.0 + p.draw(rng)) for p in self.parameters}
+        if p_ := values.get("Y_rdot"):
+            values.setdefault("N_vdot", p_)   # keep the fore-aft symmetry Y_rdot = N_vdot of Table 2
+        if p_ := values.get("Y_r"):
+            values.setdefault("N_v", p_)      # and N_v = Y_r
+        return values, int(rng.integers(0, 2**31 - 1)) if self.has_disturbance else None
+
+    @classmethod
+    def load(cls, path: str | Path) -> "Perturbation":
+        path = Path(path)
+        if not path.exists():
+            raise ConfigError(f"{path}: perturbation file not found")
+        try:
+            data = tomllib.loads(path.read_text())
+        except tomllib.TOMLDecodeError as e:
+            raise ConfigError(f"{path}: not valid TOML ({e})") from None
+        allowed = {"seed", "parameters", "disturbance"}
+        for k in data:
+            if k not in allowed:
+                raise ConfigError(f"{path}: unknown field {k!r} (allowed: {', '.join(sorted(allowed))})")
+        spreads = []
+        for name, spec in (data.get("parameters") or {}).items():
+            where = f"{path}: parameters.{name}"
+            if name not in PARAMETER_NAMES:
+                raise ConfigError(f"{where}: not a plant parameter (one of {', '.join(PARAMETER_NAMES)})")
+            if isinstance(spec, (int, float)):
+                spec = {"rel": spec}
+            if not isinstance(spec, dict) or set(spec) - {"rel", "distribution"} or "rel" not in spec:
+                raise ConfigError(f"{where}: expected a number or {{rel = 0.2, distribution = \"uniform\"}}")
+            dist = spec.get("distribution", "uniform")
+            if dist not in DISTRIBUTIONS:
+                raise ConfigError(f"{where}.distribution: {dist!r} is not one of {', '.join(DISTRIBUTIONS)}")
+            rel = spec["rel"]
+            if not isinstance(rel, (int, float)) or not 0 <= rel < 1:
+                raise ConfigError(f"{where}.rel: expected a fraction in [0, 1), got {rel!r}")
+            spreads.append(ParameterSpread(name, float(rel), dist))
+        dist = data.get("disturbance") or {}
+        for k in dist:
+            if k not in ("sigma", "tau"):
+                raise ConfigError(f"{path}: disturbance.{k}: unknown field (allowed: sigma, tau)")
+        sigma = dist.get("sigma", [0.0, 0.0, 0.0])
+        if (not isinstance(sigma, list) or len(sigma) != 3
+                or not all(isinstance(x, (int, float)) and x >= 0 for x in sigma)):
+            raise ConfigError(f"{path}: disturbance.sigma: expected three non-negative numbers (u, v, r)")
+        tau = dist.get("tau", 2.0)
+        if not isinstance(tau, (int, float)) or tau <= 0:
+            raise ConfigError(f"{path}: disturbance.tau: expected a positive correlation time in s")
+        seed = data.get("seed", 0)
+        if not isinstance(seed, int):
+            raise ConfigError(f"{path}: seed: expected an integer")
+        return cls(tuple(spreads), tuple(float(x) for x in sigma), float(tau), seed, str(path))
+
+
+def gauss_markov(seed: int, n: int, T: float, sigma: Sequence[float], tau: float) -> np.ndarray:
+    """(n, 3) samples of a first-order Gauss-Markov process (stationary, std ``sigma``)."""
+    rng = np.random.default_rng(seed)
+    a = math.exp(-T / tau)
+    b = math.sqrt(1.0 - a * a)
+    w = rng.standard_normal((n, 3)) * np.asarray(sigma)
+    x = np.empty((n, 3))
+    x[0] = w[0]
+    # scipy.signal.lfilter does this recursion in C: x(k) = a x(k-1) + b w(k)
+    from scipy.signal import lfilter
+    x[1:] = lfilter([b], [1.0, -a], w[1:], axis=0, zi=(a * w[0])[None, :])[0]
+    return x
+
+
+# -- the job ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class MonteCarloJob(ClosedLoopJob):
+    """A :class:`ClosedLoopJob` whose tasks may also carry a disturbance realisation.
+
+    A task's labels hold ``sample`` and, when the perturbation asks for noise, ``disturbance_seed``;
+    the random acceleration is added to the scenario's own disturbance in the worker.
+    """
+
+    disturbance_sigma: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    disturbance_tau: float = 2.0
+
+    def setup(self):
+        ctx = super().setup()
+        if any(s > 0 for s in self.disturbance_sigma) and ctx.loop.disturbance is None:
+            # rebuild with a disturbance source: the scenario itself has no disturbance
+            ctx.loop.close()
+            ctx.loop = self.spec.build(disturbance_source=True)
+            ctx.base = dict(getattr(ctx.loop.plant, "parameters", {}) or {})
+        if ctx.loop.disturbance is not None:
+            sc = ctx.loop.scenario
+            ctx.base_disturbance = sc.disturbance_samples()
+        return ctx
+
+    def run(self, context, task):
+        labels = dict(task.labels) if isinstance(task, LoopTask) else {}
+        seed = labels.get("disturbance_seed")
+        loop = context.loop
+        if loop.disturbance is not None:
+            base = context.base_disturbance
+            if seed is not None and seed >= 0:
+                names = list(base)
+                noise = gauss_markov(int(seed), len(base[names[0]]), loop.scenario.step,
+                                     self.disturbance_sigma, self.disturbance_tau)
+                if loop.scenario.disturbance_channel == "force":
+                    # the same acceleration as a force, with Table 2's M (the plant's own M is
+                    # not visible from here; documented in docs/compare.md)
+                    noise = noise @ VesselParameters().M.T
+                loop.disturbance.set_signals({n: base[n] + noise[:, i] for i, n in enumerate(names)})
+            else:
+                loop.disturbance.set_signals(base)
+        return super().run(context, task)
+
+
+# -- running the matrix ----------------------------------------------------------------------------
+@dataclass
+class CompareSettings:
+    plants: Sequence[str] = ("nominal", "linear", "nonlinear", "actuated")
+    controllers: Sequence[str] = ("ga-dsta", "dsta", "dsmr")
+    scenarios: Sequence[str] = ("paper_s1", "paper_s2")
+    samples: int = 0
+    perturbation: Perturbation | None = None
+    mapping: str | None = None
+    reference: str | None = None
+    nominal: str | None = None
+    tde_order: int | None = None
+    fmi_version: int = 2
+
+
+def run_matrix(settings: CompareSettings, executor=None, progress: bool = True) -> pd.DataFrame:
+    """Run every cell; return the compare.csv frame (one row per run)."""
+    from tqdm import tqdm
+    if settings.samples and settings.perturbation is None:
+        raise ConfigError("--samples needs --perturb FILE (what a Monte Carlo sample changes)")
+    pert = settings.perturbation or Perturbation()
+    own = executor is None
+    executor = executor or make_executor()
+    n_samples = settings.samples + 1 if settings.samples else 1
+    tasks = []
+    for i in range(n_samples):
+        params, seed = pert.sample(i)
+        labels = {"sample": i, "disturbance_seed": -1 if seed is None else seed}
+        for c in settings.controllers:
+            tasks.append(LoopTask(c, tuple(sorted(params.items())),
+                                  tuple(sorted({**labels, "controller": controller_label(c)}.items()))))
+    jobs = []
+    for sc in settings.scenarios:
+        for pl in settings.plants:
+            spec = LoopSpec.create(sc, pl, mapping=settings.mapping if str(pl).endswith(".fmu") else None,
+                                   nominal=settings.nominal, tde_order=settings.tde_order,
+                                   reference=settings.reference, fmi_version=settings.fmi_version).resolved()
+            # the label the user gave (a fidelity name or the FMU's stem), not the resolved path
+            jobs.append((plant_label(pl), MonteCarloJob(spec, keep_series=False,
+                                                        disturbance_sigma=pert.disturbance_sigma,
+                                                        disturbance_tau=pert.disturbance_tau)))
+    total = len(jobs) * len(tasks)
+    bar = tqdm(total=total, desc="compare", unit="run", disable=not progress)
+    rows = []
+    try:
+        for label, job in jobs:
+            done0 = bar.n
+
+            def tick(done, _total, _base=done0):
+                bar.update(_base + done - bar.n)
+            results = executor.map(job, tasks, progress=tick)
+            for task, r in zip(tasks, results):
+                rows.append(_row(job, label, task, r))
+    finally:
+        bar.close()
+        if own:
+            executor.close()
+    return _frame(rows)
+
+
+def _row(job, plant: str, task, r) -> dict[str, Any]:
+    from cosim.vessel.metrics import METRIC_COLUMNS
+    labels = dict(task.labels)
+    if isinstance(r, TaskFailure):          # the worker died twice on this task
+        base = {"scenario": Path(job.spec.scenario).stem, "controller": labels["controller"],
+                **{c: math.nan for c in METRIC_COLUMNS}, "diverged": False, "diverged_at": math.nan,
+                "failed": True, "message": str(getattr(r, "message", r))}
+    else:
+        base = r.row()
+        base["message"] = r.message
+        base["controller"] = labels["controller"]
+    base["plant"] = plant
+    base["sample"] = labels["sample"]
+    base["disturbance_seed"] = labels["disturbance_seed"]
+    sat = base.get("saturation_time", math.nan)
+    base["saturated"] = bool(isinstance(sat, float) and sat > 0)
+    for k, v in task.plant_parameters:
+        base[f"param_{k}"] = v
+    return base
+
+
+def _frame(rows: list[dict]) -> pd.DataFrame:
+    from cosim.cli.commands._common import METRICS_CSV_COLUMNS
+    df = pd.DataFrame(rows)
+    first = [c for c in METRICS_CSV_COLUMNS if c in df] + [c for c in ("sample", "diverged", "diverged_at",
+                                                                          "failed", "saturated") if c in df]
+    return df[first + [c for c in df.columns if c not in first]]
+
+
+# -- summary (computed from the CSV) --------------------------------------------------------------
+def _fidelity_sorted(df: pd.DataFrame) -> pd.DataFrame:
+    from cosim.studies.plots import FIDELITY_ORDER, _order
+    plants = _order(df.plant, FIDELITY_ORDER)
+    key = {p: i for i, p in enumerate(plants)}
+    scen = {s: i for i, s in enumerate(dict.fromkeys(df.scenario))}
+    return df.sort_values(["scenario", "plant", "controller"], kind="stable",
+                          key=lambda c: c.map(key) if c.name == "plant" else c.map(scen) if c.name == "scenario" else c)
+
+
+def cell_stats(df: pd.DataFrame, metric: str = SUMMARY_METRIC) -> pd.DataFrame:
+    """Per (scenario, plant, controller): median and IQR of ``metric`` over the converged samples,
+    their number, and the share of samples lost (diverged or failed)."""
+    lost = df.diverged.astype(bool) | df.failed.astype(bool)
+    rows = []
+    for (sc, pl, c), g in _fidelity_sorted(df).groupby(["scenario", "plant", "controller"], sort=False):
+        ok = g.loc[~lost.loc[g.index], metric]
+        rows.append(dict(scenario=sc, plant=pl, controller=c, median=float(ok.median()) if len(ok) else math.nan,
+                         q25=float(ok.quantile(0.25)) if len(ok) else math.nan,
+                         q75=float(ok.quantile(0.75)) if len(ok) else math.nan, n=int(len(ok)),
+                         lost=float(lost.loc[g.index].mean())))
+    return pd.DataFrame(rows)
+
+
+def best_per_fidelity(df: pd.DataFrame, metric: str = SUMMARY_METRIC) -> pd.DataFrame:
+    """Per (scenario, plant): among the controllers that lost the fewest samples to divergence, the
+    one with the lowest median ``metric`` (none when every run diverged)."""
+    st = cell_stats(df, metric)
+    rows = []
+    for (sc, pl), g in st.groupby(["scenario", "plant"], sort=False):
+        alive = g[g.n > 0]
+        if alive.empty:
+            rows.append(dict(scenario=sc, plant=pl, best="none (all diverged)", median=math.nan, lost=1.0))
+            continue
+        fewest = alive[alive.lost == alive.lost.min()]
+        b = fewest.loc[fewest["median"].idxmin()]
+        rows.append(dict(scenario=sc, plant=pl, best=b.controller, median=float(b["median"]), lost=float(b.lost)))
+    return pd.DataFrame(rows)
+
+
+def paper_ranking(df: pd.DataFrame) -> pd.DataFrame:
+    """Per (scenario, plant, metric): our ranking of the paper's three controllers by median over the
+    converged samples, and whether it is the paper's (GA-DSTA < DSTA < DSMR)."""
+    rows = []
+    sub = df[df.controller.isin(PAPER_RANKING)]
+    for metric in RANK_METRICS:
+        st = cell_stats(sub, metric)
+        for (sc, pl), g in st.groupby(["scenario", "plant"], sort=False):
+            if len(g) < len(PAPER_RANKING) or (g.n == 0).any():
+                rows.append(dict(scenario=sc, plant=pl, metric=metric, ranking="—", holds=False,
+                                 note="a controller diverged in every sample"))
+                continue
+            order = tuple(g.sort_values("median").controller)
+            note = "; ".join(f"{r.controller} lost {r.lost:.0%}" for r in g.itertuples() if r.lost > 0)
+            rows.append(dict(scenario=sc, plant=pl, metric=metric, ranking=" < ".join(order),
+                             holds=order == PAPER_RANKING, note=note))
+    return pd.DataFrame(rows)
+
+
+def write_summary(df: pd.DataFrame, out: Path, settings: CompareSettings, seconds: float) -> Path:
+    from cosim.core.io import atomic_write_text
+    L = ["# Controller comparison across plant fidelities", "",
+         f"{len(df)} runs ({df.scenario.nunique()} scenarios x {df.plant.nunique()} plants x "
+         f"{df.controller.nunique()} controllers x {df['sample'].nunique()} samples) in {seconds:.1f} s. "
+         f"Controller options: reference {settings.reference or 'preview (default)'}, nominal model "
+         f"{settings.nominal or 'paper (default)'}, TDE order {settings.tde_order or 2}. "
+         "Every figure below is computed from `compare.csv` (`cosim.studies.compare.cell_stats`, "
+         "`best_per_fidelity`, `paper_ranking`).", ""]
+    if df["sample"].nunique() > 1:
+        pert = settings.perturbation
+        L += [f"Monte Carlo: sample 0 is the nominal plant; samples 1..{df['sample'].max()} perturb "
+              + (", ".join(f"{p.name} ±{p.rel:.0%} ({p.distribution})" for p in pert.parameters) or "nothing")
+              + (f" and add a Gauss-Markov acceleration disturbance (sigma {pert.disturbance_sigma}, "
+                 f"tau {pert.disturbance_tau} s)" if pert.has_disturbance else "")
+              + f" (perturbation file {pert.source}, seed {pert.seed}). Cells give the median and the "
+                "inter-quartile range over the converged samples.", ""]
+    best = best_per_fidelity(df)
+    L += [f"## Best controller per fidelity (lowest median {SUMMARY_METRIC}, eq. 42, among the controllers "
+          "that lost the fewest samples to divergence)", "",
+          "| scenario | plant | best | median J | samples lost |", "|---|---|---|---|---|"]
+    for _, r in best.iterrows():
+        L.append(f"| {r.scenario} | {r.plant} | {r.best} | {_num(r['median'])} | {r.lost:.0%} |")
+    st = cell_stats(df)
+    L += ["", f"## {SUMMARY_METRIC} per cell (median [q25, q75]; share of samples lost to divergence)", "",
+          "| scenario | plant | controller | median | IQR | lost |", "|---|---|---|---|---|---|"]
+    for _, r in st.iterrows():
+        L.append(f"| {r.scenario} | {r.plant} | {r.controller} | {_num(r['median'])} | "
+                 f"[{_num(r.q25)}, {_num(r.q75)}] | {r.lost:.0%} |")
+    rk = paper_ranking(df)
+    if len(rk):
+        L += ["", "## Does the paper's ranking (GA-DSTA < DSTA < DSMR) survive?", "",
+              "| scenario | plant | metric | our ranking (by median) | paper's holds |", "|---|---|---|---|---|"]
+        for _, r in rk.iterrows():
+            L.append(f"| {r.scenario} | {r.plant} | {r.metric} | {r.ranking}{' (' + r.note + ')' if r.note else ''} | "
+                     f"{'yes' if r.holds else 'no'} |")
+        held = rk[rk.holds]
+        broke = rk[~rk.holds]
+        L += ["", f"The paper's ranking holds in {len(held)} of {len(rk)} (scenario, plant, metric) cells"
+              + (f"; it breaks on {', '.join(sorted(set(broke.plant)))}." if len(broke) else ".")]
+    div = df[df.diverged.astype(bool) | df.failed.astype(bool)]
+    if len(div):
+        L += ["", "## Diverged or failed runs", "", "| scenario | plant | controller | runs | earliest t (s) |",
+              "|---|---|---|---|---|"]
+        for (sc, pl, c), g in div.groupby(["scenario", "plant", "controller"]):
+            L.append(f"| {sc} | {pl} | {c} | {len(g)} | {_num(g.diverged_at.min())} |")
+    L.append("")
+    path = Path(out) / "summary.md"
+    atomic_write_text("\n".join(L), path)
+    return path
+
+
+def _num(x) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "—"
+    return f"{x:.4g}"
+
+
+def compare_figures(df: pd.DataFrame, out: Path) -> list[Path]:
+    from cosim.studies import plots
+    specs = []
+    for metric in ("u_rmse", "v_rmse", "r_rmse", "energy_fro", "cost_J", "chattering"):
+        specs.append(("heatmap_figure", (df, metric), Path(out) / f"heatmap_{metric}.png"))
+        specs.append(("grouped_bar_figure", (df, metric), Path(out) / f"bars_{metric}.png"))
+    return plots.render_all(specs)
+
+
+def compare(out: str | Path, settings: CompareSettings, executor=None, progress: bool = True,
+            figures: bool = True) -> tuple[pd.DataFrame, Path]:
+    """Run the matrix and write compare.csv, figures and summary.md into ``out``."""
+    import time
+    from cosim.core.io import atomic_write_csv
+    t0 = time.perf_counter()
+    df = run_matrix(settings, executor, progress)
+    seconds = time.perf_counter() - t0
+    out = Path(out)
+    atomic_write_csv(df, out / "compare.csv", index=False)
+    if figures:
+        compare_figures(df, out)
+    return df, write_summary(df, out, settings, seconds)

@@ -1,0 +1,266 @@
+"""The 3-DOF surface-vessel model of SPEC §2 in Python (Fossen's notation, ASCII-spelled).
+
+This is the *reference* implementation of the plant equations: the C sources in ``fmus/src``
+implement the same equations for the FMUs, and the tests integrate this module with
+``scipy.integrate.solve_ivp`` as the independent truth the FMUs are checked against. The
+controllers take their nominal model (M_hat, D_hat) from :class:`VesselParameters` so that no
+model constant is copied into a controller.
+
+State nu = [u, v, r] (m/s, m/s, rad/s) in BODY; eta = [x, y, psi] (m, m, rad) in NED.
+
+    eta_dot = J(psi) nu                                   (paper eq. 1-2)
+    M nu_dot + C(nu) nu + D(nu) nu = tau + tau_ext        (paper eq. 3)
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+FIDELITIES = ("nominal", "linear", "nonlinear", "actuated")
+"""The plant fidelity ladder F0..F3 (SPEC §2), by name."""
+
+
+@dataclass(frozen=True)
+class VesselParameters:
+    """Table 2 of the paper with its garbled labels resolved (SPEC §2).
+
+    Hydrodynamic derivatives follow SNAME/Fossen sign conventions (added mass and damping
+    derivatives are negative; ``N_vv`` > 0 is kept as published).
+    """
+
+    m: float = 125.37        #: mass, kg
+    x_g: float = 0.232       #: longitudinal centre of gravity, m
+    I_z: float = 1.5         #: yaw moment of inertia, kg m^2
+    X_udot: float = -3.5     #: added mass in surge, kg
+    Y_vdot: float = -41.55   #: added mass in sway, kg
+    Y_rdot: float = -14.0    #: sway-yaw added mass, kg m
+    N_vdot: float = -14.0    #: yaw-sway added mass, kg m (= Y_rdot, fore-aft symmetry)
+    N_rdot: float = -28.0    #: added inertia in yaw, kg m^2
+    X_u: float = -4.27       #: linear surge damping, kg/s
+    Y_v: float = -25.63      #: linear sway damping, kg/s
+    Y_r: float = -19.44      #: sway-yaw linear damping, kg m/s
+    N_v: float = -19.44      #: yaw-sway linear damping, kg m/s (= Y_r at low speed)
+    N_r: float = -32.65      #: linear yaw damping, kg m^2/s
+    X_uu: float = -6.822     #: quadratic surge damping X_|u|u, kg/m
+    Y_vv: float = -71.0      #: quadratic sway damping Y_|v|v, kg/m
+    Y_rr: float = -35.52     #: Y_|r|r, kg m
+    N_vv: float = 20.6       #: N_|v|v, kg m (positive as published)
+    N_rr: float = -11.52     #: N_|r|r, kg m^2
+
+    # -- matrices ----------------------------------------------------------------------
+    @property
+    def M_RB(self) -> np.ndarray:
+        """Rigid-body mass matrix, kg / kg m / kg m^2 (not positive definite: I_z < m x_g^2)."""
+        m, mx = self.m, self.m * self.x_g
+        return np.array([[m, 0.0, 0.0], [0.0, m, mx], [0.0, mx, self.I_z]])
+
+    @property
+    def M_A(self) -> np.ndarray:
+        """Added-mass matrix M_A = -[[X_udot,0,0],[0,Y_vdot,Y_rdot],[0,N_vdot,N_rdot]]."""
+        return -np.array([[self.X_udot, 0.0, 0.0],
+                          [0.0, self.Y_vdot, self.Y_rdot],
+                          [0.0, self.N_vdot, self.N_rdot]])
+
+    @property
+    def M(self) -> np.ndarray:
+        """Total mass matrix M = M_RB + M_A (positive definite)."""
+        return self.M_RB + self.M_A
+
+    @property
+    def D_L(self) -> np.ndarray:
+        """Linear damping matrix, kg/s / kg m/s / kg m^2/s."""
+        return -np.array([[self.X_u, 0.0, 0.0],
+                          [0.0, self.Y_v, self.Y_r],
+                          [0.0, self.N_v, self.N_r]])
+
+    def D_NL(self, nu: np.ndarray) -> np.ndarray:
+        """Quadratic (nonlinear) damping matrix D_NL(nu)."""
+        u, v, r = nu
+        return -np.array([[self.X_uu * abs(u), 0.0, 0.0],
+                          [0.0, self.Y_vv * abs(v), self.Y_rr * abs(r)],
+                          [0.0, self.N_vv * abs(v), self.N_rr * abs(r)]])
+
+    def C_RB(self, nu: np.ndarray) -> np.ndarray:
+        """Fossen's rigid-body Coriolis-centripetal matrix (the paper's eq. 4b is incomplete)."""
+        u, v, r = nu
+        m, xg = self.m, self.x_g
+        c = m * (xg * r + v)
+        return np.array([[0.0, 0.0, -c], [0.0, 0.0, m * u], [c, -m * u, 0.0]])
+
+    def C_A(self, nu: np.ndarray) -> np.ndarray:
+        """Fossen's added-mass Coriolis-centripetal matrix."""
+        u, v, r = nu
+        a = self.Y_vdot * v + self.Y_rdot * r
+        b = self.X_udot * u
+        return np.array([[0.0, 0.0, a], [0.0, 0.0, -b], [-a, b, 0.0]])
+
+    # -- the controllers' nominal (design) models, SPEC §3 ----------------------------
+    def nominal_model(self, option: str = "paper") -> tuple[np.ndarray, np.ndarray]:
+        """Return (M_hat, D_hat) for a nominal-model option of SPEC §3.
+
+        ``paper``: (diag(m, m, I_z), diag(-X_u, -Y_v, -N_r)) as Assumption 1;
+        ``diagonal``: (diag of M_RB + M_A, same D_hat); ``full``: (M_RB + M_A, full D_L).
+        """
+        D_diag = np.diag([-self.X_u, -self.Y_v, -self.N_r])
+        if option == "paper":
+            return np.diag([self.m, self.m, self.I_z]), D_diag
+        if option == "diagonal":
+            return np.diag(np.diag(self.M)), D_diag
+        if option == "full":
+            return self.M.copy(), self.D_L.copy()
+        from cosim.core.errors import ConfigError
+        raise ConfigError(f"unknown nominal model {option!r}; choose one of {', '.join(NOMINAL_OPTIONS)}")
+
+    def replace(self, **changes: float) -> "VesselParameters":
+        """A copy with some parameters changed (e.g. for Monte Carlo perturbations)."""
+        return dataclasses.replace(self, **changes)
+
+    def as_dict(self) -> dict[str, float]:
+        """Parameter values by their FMU names (SPEC §2 FMU interface)."""
+        return dataclasses.asdict(self)
+
+
+NOMINAL_OPTIONS = ("paper", "diagonal", "full")
+
+PARAMETER_NAMES = tuple(f.name for f in dataclasses.fields(VesselParameters))
+"""Table 2 parameters, ASCII-named as the FMU parameters are."""
+
+
+@dataclass(frozen=True)
+class ThrusterLayout:
+    """F3 ``actuated``: port/starboard stern thrusters and a bow tunnel thruster (not in the paper).
+
+    Values are chosen for a 2.53 m, 125 kg vessel driven along the paper's references, which ask
+    for surge forces near 1 kN at 10 m/s; they are FMU parameters and documented in
+    ``docs/model.md``. Thrust of thruster i is ``T_i = k_i n_i |n_i|`` (n in rpm), limited to
+    ``[-T_max_i, T_max_i]``; rpm follows the command with a first-order lag ``T_motor``.
+
+    Geometry (BODY frame, x forward, y starboard): port at (x_stern, -y_stern) and starboard at
+    (x_stern, +y_stern) push along x; the bow thruster at (x_bow, 0) pushes along y. Hence
+        X = T_port + T_stbd,  Y = T_bow,  N = y_stern (T_port - T_stbd) + x_bow T_bow.
+    """
+
+    x_stern: float = -1.1        #: m
+    y_stern: float = 0.25        #: m
+    x_bow: float = 1.0           #: m
+    k_stern: float = 1.2e-4      #: N/rpm^2  (1080 N at 3000 rpm)
+    k_bow: float = 4.0e-5        #: N/rpm^2  (360 N at 3000 rpm)
+    n_max: float = 3000.0        #: rpm limit of every thruster
+    T_max_stern: float = 1000.0  #: N
+    T_max_bow: float = 300.0     #: N
+    T_motor: float = 0.05        #: first-order motor time constant, s
+
+    @property
+    def B_thr(self) -> np.ndarray:
+        """Thrust configuration matrix: tau = B_thr @ [T_port, T_stbd, T_bow]."""
+        return np.array([[1.0, 1.0, 0.0],
+                         [0.0, 0.0, 1.0],
+                         [self.y_stern, -self.y_stern, self.x_bow]])
+
+    @property
+    def k(self) -> np.ndarray:
+        return np.array([self.k_stern, self.k_stern, self.k_bow])
+
+    @property
+    def T_max(self) -> np.ndarray:
+        return np.array([self.T_max_stern, self.T_max_stern, self.T_max_bow])
+
+
+def J(psi: float) -> np.ndarray:
+    """Planar rotation BODY -> NED (paper eq. 2)."""
+    c, s = math.cos(psi), math.sin(psi)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@dataclass
+class VesselODE:
+    """Right-hand side of a fidelity's ODE, for scipy and for analytic linearisation.
+
+    State x = [u, v, r, x, y, psi] (F0-F2) or additionally the thruster rpm [n_port, n_stbd,
+    n_bow] (F3). Inputs are given as callables of time returning arrays (N, N, N m) so that
+    piecewise-constant (sample-and-hold) inputs can be integrated exactly between breakpoints.
+    """
+
+    fidelity: str = "nonlinear"
+    params: VesselParameters = field(default_factory=VesselParameters)
+    thrusters: ThrusterLayout = field(default_factory=ThrusterLayout)
+    current_speed: float = 0.0   #: m/s, F3 only
+    current_dir: float = 0.0     #: rad (NED direction the current flows towards), F3 only
+
+    def nu_dot(self, nu: np.ndarray, force: np.ndarray, psi: float = 0.0) -> np.ndarray:
+        """Body acceleration for total generalised force ``force`` (tau + tau_ext + M a_ext)."""
+        p = self.params
+        if self.fidelity == "nominal":
+            Mh = np.diag([p.m, p.m, p.I_z])
+            Dh = np.diag([-p.X_u, -p.Y_v, -p.N_r])
+            return np.linalg.solve(Mh, force - Dh @ nu)
+        if self.fidelity == "linear":
+            return np.linalg.solve(p.M, force - p.D_L @ nu)
+        if self.fidelity == "nonlinear":
+            n = p.C_RB(nu) @ nu + p.C_A(nu) @ nu + (p.D_L + p.D_NL(nu)) @ nu
+            return np.linalg.solve(p.M, force - n)
+        if self.fidelity == "actuated":
+            # Fossen (2021) eq. 10.138 with a constant irrotational current in NED:
+            # M_RB nu_dot + C_RB(nu) nu + M_A nu_r_dot + C_A(nu_r) nu_r + D(nu_r) nu_r = tau,
+            # nu_r = nu - nu_c, nu_c = [Vc cos(beta_c - psi), Vc sin(beta_c - psi), 0] and
+            # nu_c_dot = [r v_c, -r u_c, 0] because the current is constant in NED.
+            uc = self.current_speed * math.cos(self.current_dir - psi)
+            vc = self.current_speed * math.sin(self.current_dir - psi)
+            nu_c = np.array([uc, vc, 0.0])
+            nu_r = nu - nu_c
+            nu_c_dot = np.array([nu[2] * vc, -nu[2] * uc, 0.0])
+            n = (p.C_RB(nu) @ nu + p.C_A(nu_r) @ nu_r + (p.D_L + p.D_NL(nu_r)) @ nu_r
+                 - p.M_A @ nu_c_dot)
+            return np.linalg.solve(p.M, force - n)
+        from cosim.core.errors import ConfigError
+        raise ConfigError(f"unknown fidelity {self.fidelity!r}; choose one of {', '.join(FIDELITIES)}")
+
+    def thrust(self, n: np.ndarray) -> np.ndarray:
+        """Thrust of each thruster for rpm ``n``: k n|n|, limited to +-T_max, N."""
+        th = self.thrusters
+        return np.clip(th.k * n * np.abs(n), -th.T_max, th.T_max)
+
+    def rhs(self, t: float, x: np.ndarray, tau: Callable[[float], np.ndarray],
+            tau_ext: Callable[[float], np.ndarray] | None = None,
+            a_ext: Callable[[float], np.ndarray] | None = None) -> np.ndarray:
+        """``x_dot = rhs(t, x, ...)`` for ``scipy.integrate.solve_ivp``.
+
+        ``tau(t)`` returns [X, Y, N] (F0-F2) or rpm commands [n_port, n_stbd, n_bow] (F3).
+        ``a_ext(t)`` is a generalised acceleration applied as M a_ext with the plant's own M
+        (SPEC §4); for F0 that M is diag(m, m, I_z).
+        """
+        nu = x[0:3]
+        psi = x[5]
+        force = np.zeros(3)
+        xdot_extra: list[np.ndarray] = []
+        if self.fidelity == "actuated":
+            th = self.thrusters
+            n_cmd = np.clip(tau(t), -th.n_max, th.n_max)
+            n = x[6:9]
+            force = force + th.B_thr @ self.thrust(n)
+            xdot_extra.append((n_cmd - n) / th.T_motor)
+        else:
+            force = force + tau(t)
+        if tau_ext is not None:
+            force = force + tau_ext(t)
+        if a_ext is not None:
+            force = force + self.mass_matrix @ a_ext(t)
+        nud = self.nu_dot(nu, force, psi)
+        etad = J(psi) @ nu
+        return np.concatenate([nud, etad, *xdot_extra])
+
+    @property
+    def mass_matrix(self) -> np.ndarray:
+        """The plant's own M (used to apply a_ext as M a_ext)."""
+        p = self.params
+        if self.fidelity == "nominal":
+            return np.diag([p.m, p.m, p.I_z])
+        return p.M
+
+    @property
+    def n_states(self) -> int:
+        return 9 if self.fidelity == "actuated" else 6

@@ -1,0 +1,34 @@
+"""Plant FMUs by fidelity name or by file (SPEC section 2 fidelity ladder).
+
+``plant_fmu("nonlinear")`` builds ``fmus/build/vessel_nonlinear.fmu`` on demand (see
+:mod:`cosim.vessel.fmu_build`); ``plant_fmu("my_vessel.fmu")`` returns an existing FMU exported by
+another tool as is (it is mapped onto the SPEC interface elsewhere).
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from cosim.core.errors import FMUError
+from cosim.vessel.model import FIDELITIES
+
+PLANTS = FIDELITIES
+"""Plant fidelities F0..F3: ("nominal", "linear", "nonlinear", "actuated")."""
+
+
+def plant_fmu(plant: str | os.PathLike, fmi_version: int = 2) -> Path:
+    """Path of the plant FMU ``plant``: a fidelity name (built on demand) or an ``.fmu`` file.
+
+    ``fmi_version`` (2 or 3) selects the build of a fidelity; it is ignored for a file.
+    Raises :class:`~cosim.core.errors.FMUError` naming the plant if it is neither.
+    """
+    if isinstance(plant, str) and plant in PLANTS:
+        from cosim.vessel.fmu_build import fmu_path
+        return fmu_path(plant, fmi_version)
+    path = Path(plant).expanduser()
+    if path.suffix.lower() == ".fmu" and path.is_file():
+        return path.resolve()
+    if path.suffix.lower() == ".fmu":
+        raise FMUError(f"plant FMU file {str(plant)!r} does not exist")
+    raise FMUError(f"unknown plant {str(plant)!r}: give one of {', '.join(PLANTS)} "
+                   "or the path of an existing .fmu file")
