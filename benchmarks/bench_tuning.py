@@ -28,7 +28,8 @@ import time
 
 import numpy as np
 
-from cosim.parallel.executors import ClosedLoopJob, LocalExecutor, LoopSpec, LoopTask
+from cosim.loop.jobs import ClosedLoopJob, LoopSpec, LoopTask
+from cosim.parallel import LocalExecutor
 from cosim.studies.tuning import space_for
 
 T = 0.01

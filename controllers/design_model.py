@@ -22,7 +22,8 @@ from typing import Sequence
 import numpy as np
 
 from cosim.core.errors import ConfigError
-from cosim.vessel.model import NOMINAL_OPTIONS, VesselParameters
+from cosim.vessel.model import VesselParameters
+from cosim.vessel.names import NOMINAL_OPTIONS
 
 __all__ = ["DesignModel", "NOMINAL_OPTIONS", "row_major"]
 

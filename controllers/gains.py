@@ -31,7 +31,7 @@ import numpy as np
 import tomli_w
 
 from cosim.core.errors import ConfigError
-from cosim.vessel.model import NOMINAL_OPTIONS
+from cosim.vessel.names import NOMINAL_OPTIONS
 
 from controllers.base import REFERENCE_OPTIONS
 from controllers.tde import TDE_ORDERS

@@ -10,7 +10,7 @@ import pytest
 
 from cosim.cli.main import main
 from cosim.studies.compare import CompareSettings, Perturbation, gauss_markov, run_matrix
-from cosim.parallel.executors import LocalExecutor
+from cosim.parallel import LocalExecutor
 
 SHORT = """
 name = "short"

@@ -16,7 +16,8 @@ from plants_py import DesignModelPlant, run_loop
 from controllers import (CONTROLLER_NAMES, CONTROLLERS, DSMR, DSTA, PRESETS, DSMRGains, DSTAGains,
                          SlidingModeController, make_controller, save_gains)
 from cosim.core.errors import ConfigError
-from cosim.vessel.model import NOMINAL_OPTIONS, VesselParameters
+from cosim.vessel.model import VesselParameters
+from cosim.vessel.names import NOMINAL_OPTIONS
 
 T = 0.01
 P = VesselParameters()

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from cosim.core.errors import CosimError
-from cosim.parallel.executors import (ClosedLoopJob, DaskExecutor, Job, LocalExecutor, LoopSpec, LoopTask,
-                             TaskFailure, make_executor)
+from cosim.loop.jobs import ClosedLoopJob, LoopSpec, LoopTask
+from cosim.parallel import DaskExecutor, Job, LocalExecutor, TaskFailure, make_executor
 from cosim.studies.tuning import space_for
 
 

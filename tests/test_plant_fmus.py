@@ -26,7 +26,8 @@ from scipy.integrate import solve_ivp
 
 from cosim.vessel import fmu_build
 from cosim.core.errors import FMUError
-from cosim.vessel.plants import PLANTS, plant_fmu
+from cosim.vessel.names import FIDELITIES
+from cosim.vessel.plants import plant_fmu
 from cosim.vessel.model import VesselODE
 
 T = 0.01          # communication step, s
@@ -35,14 +36,14 @@ STATES = ("u", "v", "r", "x", "y", "psi")
 CURRENT = (0.4, 2.0)   # F3 current: 0.4 m/s towards 2 rad (roughly south-east)
 
 cases = pytest.mark.parametrize("fidelity,fmi_version",
-                                [(f, v) for f in PLANTS for v in (2, 3)])
+                                [(f, v) for f in FIDELITIES for v in (2, 3)])
 
 
 @pytest.fixture(scope="session")
 def plant_fmu_paths() -> dict[tuple[str, int], str]:
     """Every plant FMU, built once per session: {(fidelity, fmi_version): path}."""
     paths = fmu_build.build_fmus()
-    keys = [(n, v) for n in fmu_build.FMU_NAMES for v in (2, 3)]
+    keys = [(n, v) for n in FIDELITIES for v in (2, 3)]
     return {k: str(p) for k, p in zip(keys, paths)}
 
 
@@ -206,7 +207,7 @@ def test_cs_matches_independent_integration(plant_fmu_paths, fidelity, fmi_versi
     assert err[3:].max() <= 1e-5   # x, y, psi integrate the velocity error over 40 s
 
 
-@pytest.mark.parametrize("fidelity", PLANTS)
+@pytest.mark.parametrize("fidelity", FIDELITIES)
 def test_fmi2_and_fmi3_agree(plant_fmu_paths, fidelity):
     a = run_cs(plant_fmu_paths[fidelity, 2], fidelity)
     b = run_cs(plant_fmu_paths[fidelity, 3], fidelity)
@@ -294,7 +295,7 @@ def test_do_step_refuses_bad_steps(plant_fmu_paths, fidelity, fmi_version):
         plant.close()
 
 
-@pytest.mark.parametrize("fidelity", PLANTS)
+@pytest.mark.parametrize("fidelity", FIDELITIES)
 def test_substeps_parameter(plant_fmu_paths, fidelity):
     """substeps is honoured: one RK4 step per interval is less accurate than the default."""
     ref = reference(fidelity)
@@ -336,7 +337,7 @@ def test_interface(plant_fmu_paths, fidelity, fmi_version):
 
 
 def test_plant_fmu_names_and_paths(plant_fmu_paths, tmp_path):
-    for name in PLANTS:
+    for name in FIDELITIES:
         assert str(plant_fmu(name)) == plant_fmu_paths[name, 2]
         assert str(plant_fmu(name, fmi_version=3)) == plant_fmu_paths[name, 3]
     path = plant_fmu_paths["linear", 2]

@@ -7,7 +7,8 @@ import pytest
 from controllers.design_model import DesignModel
 from controllers.tde import TDE_ORDERS, TimeDelayEstimator
 from cosim.core.errors import ConfigError
-from cosim.vessel.model import NOMINAL_OPTIONS, VesselParameters
+from cosim.vessel.model import VesselParameters
+from cosim.vessel.names import NOMINAL_OPTIONS
 
 T = 0.01
 P = VesselParameters()

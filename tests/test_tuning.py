@@ -11,7 +11,8 @@ import pytest
 from controllers import load_gains, make_controller
 from cosim.cli.main import main
 from cosim.core.errors import ConfigError
-from cosim.parallel.executors import DaskExecutor, LocalExecutor, LoopSpec, TaskFailure
+from cosim.loop.jobs import LoopSpec
+from cosim.parallel import DaskExecutor, LocalExecutor, TaskFailure
 from cosim.studies.tuning import (CMASettings, DESettings, GASettings, GeneSpace, GeneticAlgorithm, Objective,
                           scaled_expectation, space_for, tune)
 from cosim.studies.tuning.checkpoint import load_checkpoint

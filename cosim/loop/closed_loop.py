@@ -28,17 +28,14 @@ from cosim.vessel.scenario import CHANNEL_INPUTS, REFERENCE_NAMES, Scenario, loa
 from cosim.core.slave import Slave
 from cosim.core.sources import TableSource
 from cosim.vessel.model import ThrusterLayout, VesselParameters
+from cosim.vessel.names import ETA, NU, TAU, THRUSTER_INPUTS
+from cosim.vessel.names import INITIAL as INITIAL_PARAMETERS
 
 #: Divergence bounds on the plant's body velocities (documented in docs/closed_loop.md): a run
 #: whose |u|, |v| or |r| exceeds them is stopped and reported as diverged. They are ~7-20x the
 #: paper's stated maxima (15 m/s, 2 m/s, 1 rad/s), far outside anything a converging run reaches.
 NU_BOUNDS = {"u": 100.0, "v": 40.0, "r": 20.0}
 
-TAU = ("tau_X", "tau_Y", "tau_N")
-NU = ("u", "v", "r")
-ETA = ("x", "y", "psi")
-THRUSTER_INPUTS = ("n_port", "n_stbd", "n_bow")
-INITIAL_PARAMETERS = {"u": "u0", "v": "v0", "r": "r0", "x": "x0", "y": "y0", "psi": "psi0"}
 
 
 @dataclass

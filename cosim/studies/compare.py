@@ -1,7 +1,7 @@
 """Compare controllers across plant fidelities and scenarios, with optional Monte Carlo robustness.
 
 The matrix (plant x controller x scenario x sample) runs on the shared executor
-(:mod:`cosim.parallel.executors`): one :class:`MonteCarloJob` per (plant, scenario), whose worker keeps the
+(:mod:`cosim.parallel`): one :class:`MonteCarloJob` per (plant, scenario), whose worker keeps the
 plant FMU loaded, and one task per (controller, sample). Sample 0 is the nominal plant; samples
 1..N draw plant-parameter perturbations and disturbance realisations from a perturbation file
 (:class:`Perturbation`, format in ``docs/compare.md``) with a seeded generator, so the matrix is the
@@ -25,7 +25,8 @@ import pandas as pd
 
 from cosim.core.errors import ConfigError
 from cosim.loop.closed_loop import controller_label, plant_label
-from cosim.parallel.executors import ClosedLoopJob, LoopSpec, LoopTask, TaskFailure, make_executor
+from cosim.loop.jobs import ClosedLoopJob, LoopSpec, LoopTask
+from cosim.parallel import TaskFailure, make_executor
 from cosim.vessel.model import PARAMETER_NAMES, VesselParameters
 
 PAPER_RANKING = ("ga-dsta", "dsta", "dsmr")
@@ -287,8 +288,9 @@ def _frame(rows: list[dict]) -> pd.DataFrame:
 
 # -- summary (computed from the CSV) --------------------------------------------------------------
 def _fidelity_sorted(df: pd.DataFrame) -> pd.DataFrame:
-    from cosim.studies.plots import FIDELITY_ORDER, _order
-    plants = _order(df.plant, FIDELITY_ORDER)
+    from cosim.studies.plots import _order
+    from cosim.vessel.names import FIDELITIES
+    plants = _order(df.plant, FIDELITIES)
     key = {p: i for i, p in enumerate(plants)}
     scen = {s: i for i, s in enumerate(dict.fromkeys(df.scenario))}
     return df.sort_values(["scenario", "plant", "controller"], kind="stable",

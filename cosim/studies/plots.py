@@ -17,6 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from cosim.core.io import atomic_path  # noqa: E402
+from cosim.vessel.names import FIDELITIES  # noqa: E402
 
 #: one colour and line style per controller, the same in every figure
 STYLE = {
@@ -143,9 +144,6 @@ def bars_figure(rmse: Mapping[str, Sequence[float]], energy: Mapping[str, float]
     return fig
 
 
-FIDELITY_ORDER = ("nominal", "linear", "nonlinear", "actuated")
-
-
 def _order(values, preferred) -> list:
     vals = list(dict.fromkeys(values))
     return [v for v in preferred if v in vals] + [v for v in vals if v not in preferred]
@@ -154,7 +152,7 @@ def _order(values, preferred) -> list:
 def heatmap_figure(df, metric: str) -> plt.Figure:
     """Median ``metric`` per (plant, controller), one panel per scenario; diverged cells marked."""
     scen = list(dict.fromkeys(df.scenario))
-    plants = _order(df.plant, FIDELITY_ORDER)
+    plants = _order(df.plant, FIDELITIES)
     ctrls = _order(df.controller, tuple(STYLE))
     fig, axes = plt.subplots(1, len(scen), figsize=(3.2 * len(scen) + 1.2, 0.55 * len(plants) + 1.6), squeeze=False)
     lost = df.diverged.astype(bool) | df.failed.astype(bool)
@@ -188,7 +186,7 @@ def heatmap_figure(df, metric: str) -> plt.Figure:
 def grouped_bar_figure(df, metric: str) -> plt.Figure:
     """Median ``metric`` per plant, bars per controller, IQR as error bars; one panel per scenario."""
     scen = list(dict.fromkeys(df.scenario))
-    plants = _order(df.plant, FIDELITY_ORDER)
+    plants = _order(df.plant, FIDELITIES)
     ctrls = _order(df.controller, tuple(STYLE))
     lost = df.diverged.astype(bool) | df.failed.astype(bool)
     fig, axes = plt.subplots(1, len(scen), figsize=(4.2 * len(scen), 3.2), squeeze=False)

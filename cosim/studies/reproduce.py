@@ -26,8 +26,8 @@ from cosim.studies import paper
 from cosim.loop.closed_loop import RunResult, run_controllers
 from cosim.vessel.scenario import REFERENCE_NAMES, Scenario, load_scenario
 from cosim.vessel.model import VesselParameters
+from cosim.vessel.names import NU
 
-NU = ("u", "v", "r")
 
 
 @dataclass(frozen=True)

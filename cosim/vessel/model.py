@@ -20,7 +20,8 @@ from typing import Callable
 
 import numpy as np
 
-FIDELITIES = ("nominal", "linear", "nonlinear", "actuated")
+from cosim.vessel.names import FIDELITIES, NOMINAL_OPTIONS
+
 """The plant fidelity ladder F0..F3 (SPEC §2), by name."""
 
 
@@ -124,7 +125,6 @@ class VesselParameters:
         return dataclasses.asdict(self)
 
 
-NOMINAL_OPTIONS = ("paper", "diagonal", "full")
 
 PARAMETER_NAMES = tuple(f.name for f in dataclasses.fields(VesselParameters))
 """Table 2 parameters, ASCII-named as the FMU parameters are."""

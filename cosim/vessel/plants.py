@@ -10,10 +10,7 @@ import os
 from pathlib import Path
 
 from cosim.core.errors import FMUError
-from cosim.vessel.model import FIDELITIES
-
-PLANTS = FIDELITIES
-"""Plant fidelities F0..F3: ("nominal", "linear", "nonlinear", "actuated")."""
+from cosim.vessel.names import FIDELITIES
 
 
 def plant_fmu(plant: str | os.PathLike, fmi_version: int = 2) -> Path:
@@ -22,7 +19,7 @@ def plant_fmu(plant: str | os.PathLike, fmi_version: int = 2) -> Path:
     ``fmi_version`` (2 or 3) selects the build of a fidelity; it is ignored for a file.
     Raises :class:`~cosim.core.errors.FMUError` naming the plant if it is neither.
     """
-    if isinstance(plant, str) and plant in PLANTS:
+    if isinstance(plant, str) and plant in FIDELITIES:
         from cosim.vessel.fmu_build import fmu_path
         return fmu_path(plant, fmi_version)
     path = Path(plant).expanduser()
@@ -30,5 +27,5 @@ def plant_fmu(plant: str | os.PathLike, fmi_version: int = 2) -> Path:
         return path.resolve()
     if path.suffix.lower() == ".fmu":
         raise FMUError(f"plant FMU file {str(plant)!r} does not exist")
-    raise FMUError(f"unknown plant {str(plant)!r}: give one of {', '.join(PLANTS)} "
+    raise FMUError(f"unknown plant {str(plant)!r}: give one of {', '.join(FIDELITIES)} "
                    "or the path of an existing .fmu file")

@@ -25,19 +25,20 @@ import numpy as np
 
 from cosim.core.errors import ConfigError
 from cosim.core.expr import compile_expression
+from cosim.vessel.names import A_EXT, ETA, NU, REFERENCES, TAU_EXT
 
 __all__ = [
     "Piece", "Signal", "Scenario", "load_scenario", "scenarios_dir", "available_scenarios",
     "REFERENCE_NAMES", "DISTURBANCE_DOFS", "STATE_NAMES", "CHANNELS", "CHANNEL_INPUTS",
 ]
 
-REFERENCE_NAMES = ("u_d", "v_d", "r_d")
+REFERENCE_NAMES = REFERENCES
 """Reference signals: surge speed (m/s), sway speed (m/s), yaw rate (rad/s)."""
 
-DISTURBANCE_DOFS = ("u", "v", "r")
+DISTURBANCE_DOFS = NU
 """Disturbance signals, one per body-fixed DOF (paper eqs. 48-50)."""
 
-STATE_NAMES = ("u", "v", "r", "x", "y", "psi")
+STATE_NAMES = NU + ETA
 """Initial-state fields: m/s, m/s, rad/s, m, m, rad."""
 
 CHANNELS = ("acceleration", "force")
@@ -45,9 +46,9 @@ CHANNELS = ("acceleration", "force")
 
 CHANNEL_INPUTS: dict[str, tuple[str, str, str]] = {
     # a_ext is applied by the plant as M a_ext with its own M (m/s^2, m/s^2, rad/s^2).
-    "acceleration": ("a_ext_u", "a_ext_v", "a_ext_r"),
+    "acceleration": A_EXT,
     # tau_ext is added to tau as is (N, N, N m).
-    "force": ("tau_ext_X", "tau_ext_Y", "tau_ext_N"),
+    "force": TAU_EXT,
 }
 """Plant FMU inputs fed by the disturbances ``u v r``, by channel."""
 

@@ -25,7 +25,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from cosim.core.errors import ConfigError
-from cosim.vessel.model import FIDELITIES, NOMINAL_OPTIONS
+from controllers import CONTROLLER_NAMES
+from cosim.vessel.names import FIDELITIES, FIDELITY_IDS, NOMINAL_OPTIONS
 
 #: (u0 m/s, v0 m/s, r0 rad/s) and where in the paper's scenarios the point comes from
 DEFAULT_POINTS: tuple[tuple[tuple[float, float, float], str], ...] = (
@@ -37,8 +38,6 @@ DEFAULT_POINTS: tuple[tuple[tuple[float, float, float], str], ...] = (
     ((6.0, -1.5, 0.0), "Scenario 1, phase 3: u_d = 0.01 t^2 - 2 sin(0.05 pi t) ~ 4..11, v_d = -1.5"),
     ((1.5, 0.8, round(math.pi / 3, 4)), "Scenario 1, phase 4: |u_d| <= 2.4, |v_d| <= 0.8, r_d = pi/3"),
 )
-PRESET_CONTROLLERS = ("ga-dsta", "dsta", "dsmr")
-FIDELITY_ID = {"nominal": "F0", "linear": "F1", "nonlinear": "F2", "actuated": "F3"}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -100,7 +99,7 @@ def _resolve_controllers(specs: Sequence[str]) -> list[_Controller]:
     out = []
     for spec in specs:
         ctrl = make_controller(spec)              # ConfigError for an unknown one
-        label = spec if spec in PRESET_CONTROLLERS else Path(spec).stem
+        label = spec if spec in CONTROLLER_NAMES else Path(spec).stem
         out.append(_Controller(label, ctrl.gains))
     return out
 
@@ -121,7 +120,6 @@ def _finite(x):
 
 
 def run(args: argparse.Namespace) -> int:
-    from controllers import DesignModel
     from cosim.studies.analysis.closed_loop import analyze_loop
     from cosim.studies.analysis.linearize import format_mismatch, linearize_plant
     from cosim.loop.closed_loop import plant_label
@@ -139,7 +137,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--step {args.step!r}: must be a positive number of seconds")
     plants = list(args.plant or FIDELITIES)
     _check_plants(plants, args.fmi_version)
-    controllers = _resolve_controllers(args.controller or PRESET_CONTROLLERS)
+    controllers = _resolve_controllers(args.controller or CONTROLLER_NAMES)
     lipschitz = _parse_triple(args.lipschitz, "--lipschitz") if args.lipschitz else None
     out = Path(args.out)
     T = float(args.step)
@@ -348,7 +346,7 @@ def _summary(doc, labels, points, point_notes, controllers, args, figures) -> st
     if "paper" not in args.nominal:
         L.append("The `paper` nominal option was not analysed (see --nominal).\n")
     else:
-        head = "| controller | TDE order | " + " | ".join(f"{lab} ({FIDELITY_ID.get(lab, 'ext')})" for lab in labels) + " |"
+        head = "| controller | TDE order | " + " | ".join(f"{lab} ({FIDELITY_IDS.get(lab, 'ext')})" for lab in labels) + " |"
         L.append(head)
         L.append("|" + "---|" * (2 + len(labels)))
         for c in controllers:

@@ -27,7 +27,7 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     from cosim.studies.compare import CompareSettings, Perturbation, best_per_fidelity, compare
     from cosim.core.errors import ConfigError
-    from cosim.parallel.executors import make_executor
+    from cosim.parallel import make_executor
     if args.samples < 0:
         raise ConfigError("--samples: expected a non-negative number")
     pert = Perturbation.load(args.perturb) if args.perturb else None

@@ -63,7 +63,8 @@ def run(args) -> int:
     from tqdm import tqdm
 
     from cosim.core.errors import ConfigError
-    from cosim.parallel.executors import LoopSpec, make_executor
+    from cosim.loop.jobs import LoopSpec
+    from cosim.parallel import make_executor
     from cosim.studies.tuning import tune
     from cosim.studies.tuning.run import CHECKPOINT_NAME
 
@@ -97,7 +98,7 @@ def run(args) -> int:
 
     # worker deaths: one line above the bar (the executor logs them as warnings)
     handler = _TqdmHandler()
-    exlog = logging.getLogger("cosim.parallel.executors")
+    exlog = logging.getLogger("cosim.parallel")
     exlog.addHandler(handler)
     exlog.propagate = False
     try:

@@ -64,7 +64,7 @@ the input sensitivity S_i = u_p/d (whose inverse is the modulus margin) and of e
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 import control as ct
 import numpy as np

@@ -15,7 +15,8 @@ import numpy as np  # noqa: E402
 from matplotlib.colors import TwoSlopeNorm  # noqa: E402
 
 from cosim.core.io import atomic_path  # noqa: E402
-from cosim.vessel.model import NOMINAL_OPTIONS, VesselParameters  # noqa: E402
+from cosim.vessel.model import VesselParameters  # noqa: E402
+from cosim.vessel.names import NOMINAL_OPTIONS  # noqa: E402
 
 plt.rcParams.update({"figure.dpi": 120, "savefig.dpi": 150, "font.size": 9, "axes.grid": True,
                      "grid.alpha": 0.3, "legend.fontsize": 7.5, "axes.titlesize": 9.5})

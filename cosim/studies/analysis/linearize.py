@@ -52,7 +52,6 @@ of the central difference is zero for the quadratic terms and the round-off is ~
 from __future__ import annotations
 
 import ctypes
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -62,21 +61,14 @@ import numpy as np
 import scipy.linalg
 
 from cosim.core.errors import ConfigError, FMUError
-from cosim.vessel.model import NOMINAL_OPTIONS, VesselParameters
+from cosim.vessel.model import VesselParameters
+from cosim.vessel.names import INITIAL, NOMINAL_OPTIONS, NU, TAU, TAU_EXT, THRUSTER_INPUTS
 
 __all__ = [
     "NU", "TAU", "TAU_EXT", "PlantLinearization", "equilibrium_force_me", "me_linearize",
     "cs_linearize", "linearize_plant", "design_mismatch", "lag_augmented", "signal_names",
 ]
 
-NU = ("u", "v", "r")
-"""Velocity states and outputs: surge m/s, sway m/s, yaw rate rad/s."""
-TAU = ("tau_X", "tau_Y", "tau_N")
-"""Control force inputs of F0-F2 (N, N, N m)."""
-TAU_EXT = ("tau_ext_X", "tau_ext_Y", "tau_ext_N")
-"""External force inputs (N, N, N m); the force channel used to linearise F3."""
-THRUSTER_INPUTS = ("n_port", "n_stbd", "n_bow")
-INITIAL = {"u": "u0", "v": "v0", "r": "r0", "x": "x0", "y": "y0", "psi": "psi0"}
 
 ME_STEP = 1e-7
 CS_STEP = 1e-6

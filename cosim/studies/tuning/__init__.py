@@ -1,6 +1,6 @@
 """Gain tuning with the plant FMU in the loop (paper §4, Table 1; SPEC §6).
 
->>> from cosim.parallel.executors import LocalExecutor, LoopSpec
+>>> from cosim.loop.jobs import LoopSpec; from cosim.parallel import LocalExecutor
 >>> from cosim.studies.tuning import GASettings, tune
 >>> spec = LoopSpec.create("paper_s1", "nonlinear", disturbance=False, nominal="full")
 >>> with LocalExecutor(2) as ex:

@@ -7,9 +7,9 @@ the paper's tuning) with the candidate's gains; its cost is ``RunResult.metrics.
 
 A run that diverges (NaN/Inf, |nu| beyond :data:`cosim.loop.closed_loop.NU_BOUNDS`, or an FMU that
 refuses a step) costs +inf, and so does a candidate whose worker died twice (a
-:class:`~cosim.parallel.executors.TaskFailure`); the optimiser goes on.
+:class:`~cosim.parallel.TaskFailure`); the optimiser goes on.
 
-Batches go through an :class:`~cosim.parallel.executors.Executor` (one ``map`` per generation). Costs are
+Batches go through an :class:`~cosim.parallel.Executor` (one ``map`` per generation). Costs are
 cached by candidate: J is a deterministic function of the gains, so the elite individuals and
 the mutation children that mutation left unchanged (most of them at a 0.01 per-gene rate) are not
 simulated again. ``requested`` counts candidates evaluated, ``runs`` closed-loop simulations.
@@ -22,7 +22,8 @@ from typing import Callable
 
 import numpy as np
 
-from cosim.parallel.executors import ClosedLoopJob, Executor, LoopSpec, LoopTask, TaskFailure
+from cosim.loop.jobs import ClosedLoopJob, LoopSpec, LoopTask
+from cosim.parallel import Executor, TaskFailure
 
 from cosim.studies.tuning.space import GeneSpace
 

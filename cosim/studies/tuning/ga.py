@@ -163,7 +163,7 @@ class GeneticAlgorithm(Optimizer):
 
     Examples
     --------
-    >>> from cosim.parallel.executors import LocalExecutor, LoopSpec
+    >>> from cosim.loop.jobs import LoopSpec; from cosim.parallel import LocalExecutor
     >>> from cosim.studies.tuning import GeneticAlgorithm, GASettings, Objective, space_for
     >>> spec = LoopSpec.create("paper_s1", "nominal", disturbance=False).resolved()
     >>> with LocalExecutor(2) as ex:

@@ -21,19 +21,18 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import shutil
 import time
 from pathlib import Path
 
-import pandas as pd
 
 from cosim.core.errors import ConfigError
-from cosim.parallel.executors import ClosedLoopJob, LoopSpec, LoopTask, make_executor
+from cosim.loop.jobs import ClosedLoopJob, LoopSpec, LoopTask
+from cosim.parallel import make_executor
 
 from cosim.studies.tuning.ga import GASettings
 from cosim.studies.tuning.optimizers import CMASettings, DESettings
-from cosim.studies.tuning.result import GenerationRecord, best_per_budget
+from cosim.studies.tuning.result import best_per_budget
 from cosim.studies.tuning.run import CHECKPOINT_NAME, tune
 
 PLANTS = {"F0": ("nominal", "paper"), "F2": ("nonlinear", "full")}

@@ -27,7 +27,8 @@ from typing import Any, Callable
 import pandas as pd
 
 from cosim.core.errors import ConfigError
-from cosim.parallel.executors import Executor, LoopSpec
+from cosim.loop.jobs import LoopSpec
+from cosim.parallel import Executor
 
 from cosim.studies.tuning.cost import Objective
 from cosim.studies.tuning.ga import GASettings, GeneticAlgorithm

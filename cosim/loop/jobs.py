@@ -1,0 +1,205 @@
+"""Closed-loop jobs for the executors: what tuning, ``compare`` and Monte Carlo send to workers.
+
+A :class:`LoopSpec` says how a worker builds a :class:`~cosim.loop.closed_loop.ClosedLoop` (it is
+picklable and hashable: the worker's context cache is keyed by it); a :class:`LoopTask` is one run
+(controller, plant perturbation, labels); :class:`ClosedLoopJob` runs tasks in the cached loop.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Hashable, Mapping
+
+from cosim.core.errors import ConfigError
+from cosim.parallel.job import Job
+
+__all__ = ["ClosedLoopJob", "LoopSpec", "LoopTask"]
+
+
+@dataclass(frozen=True)
+class LoopSpec:
+    """How to build a :class:`~cosim.loop.closed_loop.ClosedLoop` in a worker (picklable, hashable).
+
+    Attributes
+    ----------
+    scenario : str
+        Scenario TOML path or bundled name (``paper_s1``); loaded in the worker (a Scenario holds
+        compiled expressions, which do not pickle).
+    plant : str
+        Fidelity name or FMU path. :meth:`resolved` turns a name into the built FMU's path in the
+        calling process, so that workers never build FMUs concurrently.
+    mapping : str, optional
+        Plant mapping TOML for an external FMU.
+    plant_parameters : tuple of (name, value)
+        FMU start values applied to every run (besides the scenario's initial state).
+    disturbance : bool
+        False drops the scenario's disturbances (GA tuning on Scenario 1, SPEC §6).
+    nominal, tde_order, reference : optional
+        Controller options (SPEC §3); None = the gains file's or the default.
+    fmi_version, method : FMI version of our plant FMUs; master method.
+    design_parameters : VesselParameters, optional
+        Source of the controllers' nominal model (default Table 2).
+    """
+
+    scenario: str
+    plant: str = "nonlinear"
+    mapping: str | None = None
+    plant_parameters: tuple[tuple[str, float], ...] = ()
+    disturbance: bool = True
+    nominal: str | None = None
+    tde_order: int | None = None
+    reference: str | None = None
+    fmi_version: int = 2
+    method: str = "gauss-seidel"
+    design_parameters: Any = None
+
+    @classmethod
+    def create(cls, scenario: str | Path, plant: str | Path = "nonlinear", *,
+               plant_parameters: Mapping[str, float] | None = None, mapping: str | Path | None = None,
+               **kw) -> "LoopSpec":
+        """Normalise paths and mappings (absolute paths, sorted parameter items)."""
+        sc = str(scenario)
+        if sc.endswith(".toml") or os.sep in sc:
+            sc = str(Path(sc).resolve())
+        pl = str(plant)
+        if pl.endswith(".fmu"):
+            pl = str(Path(pl).resolve())
+        return cls(scenario=sc, plant=pl, mapping=str(Path(mapping).resolve()) if mapping else None,
+                   plant_parameters=tuple(sorted((str(k), float(v)) for k, v in (plant_parameters or {}).items())),
+                   **kw)
+
+    def resolved(self) -> "LoopSpec":
+        """The same spec with a fidelity name replaced by its FMU path (built now if needed)."""
+        if self.plant.endswith(".fmu"):
+            return self
+        from cosim.vessel.plants import plant_fmu
+        return replace(self, plant=str(Path(plant_fmu(self.plant, fmi_version=self.fmi_version)).resolve()))
+
+    @property
+    def plant_label(self) -> str:
+        from cosim.loop.closed_loop import plant_label
+        return plant_label(self.plant)
+
+    def load_scenario(self):
+        from cosim.vessel.scenario import load_scenario
+        sc = load_scenario(self.scenario)
+        return sc if self.disturbance else sc.without_disturbance()
+
+    def controller_options(self) -> dict[str, Any]:
+        return {k: v for k, v in (("nominal", self.nominal), ("tde_order", self.tde_order),
+                                  ("reference", self.reference)) if v is not None}
+
+    def build(self, controller: Any = "ga-dsta", disturbance_source: bool | None = None):
+        """Build the loop here (in a worker or in the calling process)."""
+        from cosim.loop.closed_loop import build_loop
+        return build_loop(self.load_scenario(), self.plant, controller, fmi_version=self.fmi_version,
+                          mapping=self.mapping, plant_parameters=dict(self.plant_parameters),
+                          method=self.method, design_parameters=self.design_parameters,
+                          disturbance_source=disturbance_source, **self.controller_options())
+
+
+@dataclass(frozen=True)
+class LoopTask:
+    """One run of a :class:`ClosedLoopJob`.
+
+    Attributes
+    ----------
+    controller : preset name, gains file path, or DSTAGains / DSMRGains
+    plant_parameters : tuple of (name, value)
+        Extra FMU start values for this run only (e.g. a Monte Carlo perturbation); the job's
+        values are restored for the next task.
+    labels : tuple of (key, value)
+        Copied into ``RunResult.labels`` (and the metrics row).
+    """
+
+    controller: Any
+    plant_parameters: tuple[tuple[str, float], ...] = ()
+    labels: tuple[tuple[str, Any], ...] = ()
+
+
+@dataclass
+class _LoopContext:
+    loop: Any
+    base: dict[str, float]            # start values the job sets (scenario initial state + spec)
+    touched: set[str] = field(default_factory=set)
+
+
+@dataclass(frozen=True)
+class ClosedLoopJob(Job):
+    """Closed-loop runs of one loop spec; a task is a :class:`LoopTask`, a result a RunResult.
+
+    Each worker assembles the loop (FMU loaded) once; a task swaps the controller in
+    (:meth:`~cosim.loop.closed_loop.ClosedLoop.set_controller`) and the master resets the FMU before
+    the run. A run the FMU refuses comes back from
+    :meth:`~cosim.loop.closed_loop.ClosedLoop.run` as ``failed`` (the plant is re-instantiated for the
+    next task), a diverging run as ``diverged``; both cost +inf in tuning.
+
+    Attributes
+    ----------
+    spec : LoopSpec
+    keep_series : bool
+        False returns RunResults without their time series (metrics only: far less to send back).
+    """
+
+    spec: LoopSpec
+    keep_series: bool = True
+
+    preload = ("cosim.loop.jobs", "cosim.loop.closed_loop", "controllers")
+
+    def cache_key(self) -> Hashable:
+        return ("loop", self.spec)   # keep_series does not change the context
+
+    def setup(self) -> _LoopContext:
+        loop = self.spec.build()
+        return _LoopContext(loop, dict(getattr(loop.plant, "parameters", {}) or {}))
+
+    def close(self, context: _LoopContext) -> None:
+        context.loop.close()
+
+    def describe(self, task: Any) -> str:
+        c = task.controller if isinstance(task, LoopTask) else task
+        text = f"controller {c!r}"
+        if isinstance(task, LoopTask) and task.plant_parameters:
+            text += f", plant {dict(task.plant_parameters)}"
+        return text
+
+    def _apply_parameters(self, ctx: _LoopContext, extra: Mapping[str, float]) -> None:
+        if not extra and not ctx.touched:
+            return
+        plant = ctx.loop.plant
+        values = {k: _start_value(plant, k) for k in ctx.touched if k not in extra}
+        values.update({k: v for k, v in ctx.base.items() if k in ctx.touched})
+        values.update(extra)
+        plant.set_parameters(values)
+        ctx.touched = set(extra)
+
+    def run(self, context: _LoopContext, task: Any):
+        from controllers import make_controller
+        if not isinstance(task, LoopTask):
+            task = LoopTask(task)
+        loop = context.loop
+        self._apply_parameters(context, dict(task.plant_parameters))
+        ctrl = make_controller(task.controller, params=self.spec.design_parameters, T=loop.scenario.step,
+                               name="ctrl", **self.spec.controller_options())
+        loop.set_controller(ctrl)
+        # ClosedLoop.run reports divergence and a refused step (FMUError: failed, with the FMU
+        # freed and re-created for the next run) as results; nothing to catch here
+        result = loop.run(plant=self.spec.plant_label, **dict(task.labels))
+        if not self.keep_series:
+            import pandas as pd
+            result.series = pd.DataFrame()
+        return result
+
+
+def _start_value(plant, name: str) -> float:
+    """The FMU's own start value of a variable (to undo a task's perturbation)."""
+    md = getattr(plant, "model_description", None)
+    if md is not None:
+        for v in md.modelVariables:
+            if v.name == name and v.start not in (None, ""):
+                return float(v.start)
+    raise ConfigError(f"plant {getattr(plant, 'name', '?')!r}: cannot restore {name!r} "
+                      f"(no start value in the model description)")
+
+

@@ -1,0 +1,35 @@
+"""Build the plant FMUs ``fmus/build/vessel_<name>[_fmi3].fmu`` from the C sources in ``fmus/src``.
+
+One Python table (:data:`VARIABLES`) defines every FMU variable: name, causality, variability,
+unit, start value, description, value reference and where it lives in the C model. From it this
+module generates, per FMU,
+
+* ``modelDescription.xml`` for FMI 2.0 or FMI 3.0 (UnitDefinitions, ModelVariables and a
+  ModelStructure whose dependencies are derived from the reference model
+  :class:`cosim.vessel.model.VesselODE`, so the XML says what the equations do), and
+* the C header ``vessel_vars.h`` (value references, start values and the C field of each
+  variable as X-macros), so the C code and the XML cannot disagree;
+
+then compiles the sources with fmpy's CMake project (``fmpy.build``) and zips the FMU. Start
+values of the parameters are the defaults of :class:`~cosim.vessel.model.VesselParameters` and
+:class:`~cosim.vessel.model.ThrusterLayout`: no model constant is copied here.
+
+Modules: :mod:`~cosim.vessel.fmu_build.variables` (the table),
+:mod:`~cosim.vessel.fmu_build.descriptions` (generated files), :mod:`~cosim.vessel.fmu_build.builder`
+(compile, zip, cache), :mod:`~cosim.vessel.fmu_build.sources` (where the C sources are).
+
+Public API: :func:`build_fmus`, :func:`fmu_path`, :data:`DEFAULT_SUBSTEPS`,
+:func:`variables_for`, and :func:`build_fmu` for variants outside the default set (an FMI 1.0
+co-simulation FMU, an FMI 3.0 model-exchange-only FMU, ...) used to test the import paths.
+"""
+from __future__ import annotations
+
+from cosim.vessel.fmu_build.builder import build_dir, build_fmu, build_fmus, fmu_path
+from cosim.vessel.fmu_build.descriptions import (generate_header, generate_model_description,
+                                                 model_identifier)
+from cosim.vessel.fmu_build.variables import (DEFAULT_SUBSTEPS, FIDELITY_CODE, KINDS, VARIABLES,
+                                              Variable, variables_for)
+
+__all__ = ["DEFAULT_SUBSTEPS", "FIDELITY_CODE", "KINDS", "VARIABLES", "Variable", "build_dir",
+           "build_fmu", "build_fmus", "fmu_path", "generate_header", "generate_model_description",
+           "model_identifier", "variables_for"]

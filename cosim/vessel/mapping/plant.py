@@ -1,0 +1,298 @@
+"""The mapped plant: an external FMU slave presented with the project's plant interface.
+
+Inputs ``tau_X tau_Y tau_N`` (and ``tau_ext_* a_ext_*`` when mapped), outputs ``u v r`` (and
+``x y psi`` when mapped; ``saturated`` with thrusters), in Fossen's FRD/NED frames and SI units.
+"""
+from __future__ import annotations
+
+__all__ = ["MappedPlant", "mapped_plant"]
+
+import ctypes
+import math
+from pathlib import Path
+from typing import Mapping
+
+from cosim.core.errors import ConfigError
+from cosim.core.slave import Port, Slave
+from cosim.vessel.mapping.resolve import Resolution, _allocator, resolve_mapping
+from cosim.vessel.mapping.schema import (_BODY_OUT, _EARTH_OUT, INITIAL, QUANTITY_UNIT, PlantMapping,
+                                         _body_sign, load_mapping)
+from cosim.vessel.names import A_EXT, ETA, NU, TAU, TAU_EXT
+
+# -- the slave --------------------------------------------------------------------------------------
+class MappedPlant(Slave):
+    """An external FMU slave presented with the SPEC plant interface (see the module doc).
+
+    Per step: the mapped inputs are converted (unit gain and bias, frame sign) into the inner
+    slave's input buffer, tau is allocated to the thrusters if there are any, the inner slave
+    steps, and the mapped outputs are converted back (heading made continuous, velocities
+    estimated from positions if asked). All conversions are precomputed floats and indices.
+
+    Outputs depend on no input (they are plant states at t + dt), whatever the FMU declares.
+
+    Parameters
+    ----------
+    inner : Slave
+        The FMU slave (:func:`cosim.fmi.importer.open_fmu_slave`).
+    resolution : Resolution
+        :func:`resolve_mapping` of the mapping on that FMU; its first problem is raised.
+    name : str
+
+    Raises
+    ------
+    ConfigError
+        The mapping does not fit the FMU (first problem of the resolution).
+    """
+
+    def __init__(self, inner: Slave, resolution: Resolution, name: str = "plant"):
+        resolution.check()
+        self.name = name
+        self.inner = inner
+        self.resolution = res = resolution
+        m = self.mapping = res.mapping
+        in_index = {p.name: i for i, p in enumerate(inner.inputs)}
+        out_index = {p.name: i for i, p in enumerate(inner.outputs)}
+        sb = _body_sign(m.body)
+
+        # outputs: spec = sign * (gain * raw + bias) + offset
+        frame = {**_BODY_OUT[m.body], **_EARTH_OUT[m.earth]}
+        present = [k for k in NU + ETA if res.get("outputs", frame[k][0]) is not None]
+        estimate = m.velocity is not None
+        names = list(NU) + [k for k in ETA if k in present]
+        units = {**{k: QUANTITY_UNIT[k] for k in NU + ETA}}
+        self.outputs = tuple(Port(n, units[n], 0.0, self._describe_output(n, frame, estimate)) for n in names)
+        self._out_plan = []
+        for i, n in enumerate(names):
+            key, sign, off = frame[n]
+            r = res.get("outputs", key)
+            if r is None:
+                continue        # an estimated velocity
+            self._out_plan.append((i, out_index[r.var], sign * r.gain, sign * r.bias + off))
+        self._out_plan = tuple(self._out_plan)
+        self._i_psi = names.index("psi") if "psi" in names else -1
+        self._i_eta = tuple(names.index(k) for k in ETA) if set(ETA) <= set(names) else ()
+        self._estimate = m.velocity
+        self._alpha_tc = m.time_constant
+
+        # inputs: raw = (sign * spec - bias) / gain
+        # tau_X tau_Y tau_N come first (the allocation reads u[0:3] when there are thrusters)
+        in_names = list(TAU) + [k for k in TAU_EXT + A_EXT if res.get("inputs", k) is not None]
+        lateral = {"tau_Y", "tau_N", "tau_ext_Y", "tau_ext_N", "a_ext_v", "a_ext_r"}
+        self.inputs = tuple(Port(n, QUANTITY_UNIT[n], 0.0) for n in in_names)
+        plan = []
+        for i, n in enumerate(in_names):
+            r = res.get("inputs", n)
+            if r is None:
+                continue         # tau, allocated to the thrusters
+            sign = sb if n in lateral else 1.0
+            plan.append((in_index[r.var], i, sign / r.gain, -r.bias / r.gain))
+        self._in_plan = tuple(plan)
+
+        # thrusters: (force dst, force gain, bias, rpm k | 0, max rpm, angle dst | -1, angle gain, bias)
+        self._alloc = None
+        if m.thrusters:
+            self._alloc = _allocator(m)
+            th = []
+            for t in m.thrusters:
+                cmd = res.get("thrusters", f"{t.name} {'rpm' if t.rpm is not None else 'force'}")
+                ang = res.get("thrusters", f"{t.name} angle")
+                th.append((in_index[cmd.var], 1.0 / cmd.gain, -cmd.bias / cmd.gain, t.k or 0.0, t.max_rpm,
+                           in_index[ang.var] if ang else -1, sb / ang.gain if ang else 0.0,
+                           -ang.bias / ang.gain if ang else 0.0))
+            self._thr_plan = tuple(th)
+            self._force = [0.0] * len(th)
+            self._angle = [0.0] * len(th)
+            self.outputs = self.outputs + (Port("saturated", "", 0.0, "1 while a thruster is at its limit"),)
+        self._i_sat = len(self.outputs) - 1 if m.thrusters else -1
+        self.feedthrough = {}
+
+        # initial states: fmu = (sign * (spec - offset) - bias) / gain, keyed by the SPEC name
+        self._init_plan: dict[str, tuple[str, float, float]] = {}
+        for spec_key, (fmu_key, sign, off) in frame.items():
+            r = res.get("initial", f"{fmu_key}0")
+            if r is not None:
+                self._init_plan[f"{spec_key}0"] = (r.var, sign / r.gain, (-sign * off - r.bias) / r.gain)
+        self._nu0 = [0.0, 0.0, 0.0]
+
+        # the inner slave's buffers are ours
+        self._iu = (ctypes.c_double * len(inner.inputs))()
+        self._iy = (ctypes.c_double * len(inner.outputs))()
+        inner.bind(self._iu, self._iy)
+        if m.parameters and hasattr(inner, "set_parameters"):
+            inner.set_parameters(m.parameters)
+
+    @staticmethod
+    def _describe_output(n: str, frame, estimate: bool) -> str:
+        if n in NU and estimate:
+            return "estimated from x y psi (see docs/plant_mapping.md)"
+        return f"from the FMU's {frame[n][0]}"
+
+    # -- construction from files ----------------------------------------------------------------
+    @classmethod
+    def from_files(cls, plant: str | Path, mapping: str | Path | PlantMapping, name: str = "plant",
+                   parameters: Mapping[str, float] | None = None) -> "MappedPlant":
+        """Open the FMU ``plant`` (path, or one of our fidelities) and wrap it with ``mapping``.
+
+        ``parameters`` are set with :meth:`set_parameters` (SPEC initial-state names such as
+        ``u0`` through the mapping, anything else as FMU variables).
+        """
+        from cosim.fmi.importer import open_fmu_slave
+        from cosim.fmi.cs_slave import read_description
+        from cosim.vessel.plants import plant_fmu
+        m = mapping if isinstance(mapping, PlantMapping) else load_mapping(mapping)
+        path = plant_fmu(plant)
+        res = resolve_mapping(m, read_description(path))
+        res.check()
+        inner = open_fmu_slave(path, name=name, kind=m.kind, out_of_process=m.out_of_process,
+                               integrator=m.integrator, substeps=m.substeps, rtol=m.rtol, timeout=m.timeout)
+        try:
+            plant_ = cls(inner, res, name=name)
+            if parameters:
+                plant_.set_parameters(parameters)
+        except BaseException:
+            inner.terminate()
+            raise
+        return plant_
+
+    # -- configuration ------------------------------------------------------------------------------
+    @property
+    def parameters(self) -> dict[str, float]:
+        return dict(getattr(self.inner, "parameters", {}) or {})
+
+    def variable_names(self) -> list[str]:
+        """The SPEC initial-state names the mapping handles, then the FMU's own variables."""
+        inner = self.inner.variable_names() if hasattr(self.inner, "variable_names") else []
+        return list(self._init_plan) + [n for n in inner if n not in self._init_plan]
+
+    def set_parameters(self, values: Mapping[str, float]) -> None:
+        """Start values: SPEC initial states (``u0 ... psi0``: SI, FRD/NED) through ``[initial]``,
+        any other name as an FMU variable (FMU units)."""
+        raw: dict[str, float] = {}
+        for k, v in values.items():
+            if k in self._init_plan:
+                var, g, b = self._init_plan[k]
+                raw[var] = g * float(v) + b
+                if k in ("u0", "v0", "r0"):
+                    self._nu0[("u0", "v0", "r0").index(k)] = float(v)
+            elif k in INITIAL and k not in self.inner.variable_names():
+                raise ConfigError(f"{self.mapping.source}: cannot set the initial state {k}: the mapping has "
+                                  f"no [initial] entry for it")
+            else:
+                raw[k] = v
+        if raw:
+            self.inner.set_parameters(raw)
+
+    # -- life cycle -----------------------------------------------------------------------------------
+    def start(self, start_time: float) -> None:
+        self._write_inputs()
+        if self._alloc is not None:
+            self._alloc.reset()
+        self.inner.start(start_time)
+        self._inner_step = self.inner.step      # an FMU slave rebinds its step closure on start
+        self._psi_raw = None
+        self._hist: list[tuple[float, float, float]] = []
+        self._nu_f = list(self._nu0)
+        self._read_outputs(0.0)
+
+    def _write_inputs(self) -> None:
+        u, iu = self.u, self._iu
+        for dst, src, g, b in self._in_plan:
+            iu[dst] = g * u[src] + b
+        if self._alloc is not None:
+            force, angle = self._force, self._angle
+            sat = self._alloc.allocate(u[0], u[1], u[2], force, angle)
+            sqrt = math.sqrt
+            for i, (dst, g, b, k, n_max, adst, ag, ab) in enumerate(self._thr_plan):
+                f = force[i]
+                if k:
+                    n = sqrt(abs(f) / k)
+                    if n > n_max:
+                        n, sat = n_max, True
+                    f = n if f >= 0.0 else -n
+                iu[dst] = g * f + b
+                if adst >= 0:
+                    iu[adst] = ag * angle[i] + ab
+            self._sat = 1.0 if sat else 0.0
+
+    def step(self, t: float, dt: float) -> None:
+        """Inputs in, allocation, one step of the FMU, outputs back (see the class doc)."""
+        self._write_inputs()
+        self._inner_step(t, dt)
+        self._read_outputs(dt)
+
+    def _read_outputs(self, dt: float) -> None:
+        y, iy = self.y, self._iy
+        for dst, src, g, b in self._out_plan:
+            y[dst] = g * iy[src] + b
+        ip = self._i_psi
+        if ip >= 0:
+            # a continuous heading: FMUs often wrap theirs to [0, 360) or (-180, 180]
+            p = y[ip]
+            if self._psi_raw is None:
+                self._psi_cont = p
+            else:
+                self._psi_cont += math.remainder(p - self._psi_raw, 2.0 * math.pi)
+            self._psi_raw = p
+            y[ip] = self._psi_cont
+        if self._estimate is not None:
+            self._estimate_velocity(dt)
+        if self._i_sat >= 0:
+            y[self._i_sat] = self._sat
+
+    def _estimate_velocity(self, dt: float) -> None:
+        y = self.y
+        ix, iy_, ip = self._i_eta
+        eta = (y[ix], y[iy_], y[ip])
+        h = self._hist
+        if dt <= 0.0 or not h:                 # at the start: the initial velocity
+            nu = list(self._nu0)
+        else:
+            if len(h) == 1:                    # one sample back: first-order difference
+                d = [(a - b) / dt for a, b in zip(eta, h[-1])]
+            else:                              # second-order backward difference (no lag)
+                d = [(3.0 * a - 4.0 * b + c) / (2.0 * dt) for a, b, c in zip(eta, h[-1], h[-2])]
+            c, s = math.cos(eta[2]), math.sin(eta[2])
+            nu = [c * d[0] + s * d[1], -s * d[0] + c * d[1], d[2]]     # J(psi)^T eta_dot
+            if self._estimate == "filtered":
+                a = dt / (self._alpha_tc + dt)
+                nu = [f + a * (x - f) for f, x in zip(self._nu_f, nu)]
+        self._nu_f = nu
+        h.append(eta)
+        del h[:-2]
+        y[0], y[1], y[2] = nu
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def terminate(self) -> None:
+        self.inner.terminate()
+
+    # -- state ---------------------------------------------------------------------------------------
+    def get_state(self):
+        """(inner FMU state, the mapping's own memory: heading, velocity history, azimuth angles)."""
+        mine = (list(self.y), self._psi_raw, getattr(self, "_psi_cont", 0.0), list(self._hist),
+                list(self._nu_f), list(self._alloc.angles) if self._alloc else None)
+        return (self.inner.get_state(), mine)
+
+    def set_state(self, state) -> None:
+        inner_state, (y, psi_raw, psi_cont, hist, nu_f, angles) = state
+        self.inner.set_state(inner_state)
+        for i, v in enumerate(y):
+            self.y[i] = v
+        self._psi_raw, self._psi_cont, self._hist, self._nu_f = psi_raw, psi_cont, list(hist), list(nu_f)
+        if angles is not None:
+            self._alloc.reset(angles)
+
+    def free_state(self, state) -> None:
+        if hasattr(self.inner, "free_state"):
+            self.inner.free_state(state[0])
+
+    def get_value(self, name: str) -> float:
+        return self.inner.get_value(name)
+
+
+def mapped_plant(plant: str | Path, mapping: str | Path, name: str = "plant",
+                 parameters: Mapping[str, float] | None = None) -> MappedPlant:
+    """Shorthand for :meth:`MappedPlant.from_files`."""
+    return MappedPlant.from_files(plant, mapping, name=name, parameters=parameters)
+

@@ -1,0 +1,232 @@
+"""Plant mapping files against an FMU: variables, causalities, units, required signals.
+
+:func:`resolve_mapping` checks a :class:`~cosim.vessel.mapping.schema.PlantMapping` against an
+FMU's modelDescription and returns a :class:`Resolution` that lists every problem and note
+(``vessel-cosim check-fmu`` prints them).
+"""
+from __future__ import annotations
+
+import difflib
+import math
+from dataclasses import dataclass, field
+
+from cosim.core.errors import ConfigError
+from cosim.fmi.units import conversion, declared_unit, equivalent, parse_unit, same_quantity
+from cosim.vessel.allocation import Thruster, ThrusterAllocator
+from cosim.vessel.mapping.schema import (_QUANTITY_NAME, INITIAL, QUANTITY_UNIT, PlantMapping, SignalSpec,
+                                         _body_sign)
+from cosim.vessel.names import ETA, NU, TAU
+
+# -- against an FMU ---------------------------------------------------------------------------------
+@dataclass
+class ResolvedSignal:
+    """A mapped variable checked against the FMU: ``value = gain * raw + bias`` in SI.
+
+    ``unit_note`` says where the unit came from (mapping, FMU, assumed SI).
+    """
+
+    spec: SignalSpec
+    var: str
+    gain: float
+    bias: float
+    unit_note: str
+
+
+@dataclass
+class Resolution:
+    """What a mapping resolves to on one FMU (see :func:`resolve_mapping`).
+
+    Attributes
+    ----------
+    mapping : PlantMapping
+    signals : dict "section key" -> ResolvedSignal
+        E.g. ``"outputs u"``, ``"inputs tau_ext_X"``, ``"initial psi0"``, ``"thrusters port force"``.
+    problems : list of str
+        Each one makes the mapping unusable (one line each; the first is raised by
+        :meth:`check`).
+    notes : list of str
+        Things a user may want to know (units assumed, inputs left at their start values).
+    """
+
+    mapping: PlantMapping
+    signals: dict[str, ResolvedSignal] = field(default_factory=dict)
+    problems: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+    def check(self) -> "Resolution":
+        """Raise ConfigError with the first problem (and how many more there are)."""
+        if self.problems:
+            more = len(self.problems) - 1
+            raise ConfigError(self.problems[0] + (f" (and {more} more problem{'s' * (more > 1)}; "
+                                                  "see vessel-cosim check-fmu)" if more else ""))
+        return self
+
+    def get(self, section: str, key: str) -> ResolvedSignal | None:
+        return self.signals.get(f"{section} {key}")
+
+
+def _resolve_signal(res: Resolution, md, variables: dict, sig: SignalSpec, quantity: str,
+                    causalities: tuple[str, ...]) -> ResolvedSignal | None:
+    src = res.mapping.source
+    var = variables.get(sig.var)
+    if var is None:
+        near = difflib.get_close_matches(sig.var, list(variables), n=1)
+        res.problems.append(f"{src}: {sig.where} names {sig.var!r}, which is not a variable of the FMU"
+                            + (f" (did you mean {near[0]!r}?)" if near else ""))
+        return None
+    causality = var.causality or "local"
+    settable = causality in ("parameter", "input") or var.initial in ("exact", "approx")
+    ok = causality in causalities if causalities != ("start",) else settable and var.variability != "constant"
+    if not ok:
+        want = {"output": "an output", "input": "an input", "start": "a parameter or start value"}[causalities[0]]
+        res.problems.append(f"{src}: {sig.where}: {sig.var!r} is {causality} ({var.variability}), "
+                            f"not {want} of the FMU")
+        return None
+    if var.type not in ("Real", "Float64", "Float32") and causalities != ("start",):
+        res.problems.append(f"{src}: {sig.where}: {sig.var!r} is {var.type}; mapped signals must be reals")
+        return None
+    target = parse_unit(QUANTITY_UNIT[quantity])
+    what = _QUANTITY_NAME.get(QUANTITY_UNIT[quantity], QUANTITY_UNIT[quantity])
+    declared = declared_unit(md, var)
+    declared_name = var.unit or (var.declaredType.unit if getattr(var, "declaredType", None) is not None else None)
+    if sig.scale is not None or sig.offset is not None:
+        gain = sig.scale if sig.scale is not None else 1.0
+        bias = sig.offset if sig.offset is not None else 0.0
+        note = f"scale {gain:g}, offset {bias:g} (mapping)"
+        if declared is not None:
+            if not same_quantity(declared, target):
+                res.problems.append(f"{src}: {sig.where}: the FMU declares {sig.var!r} in {declared_name}, "
+                                    f"which is not {what} ({QUANTITY_UNIT[quantity]})")
+                return None
+            g, b = conversion(declared, target)
+            if not (math.isclose(g, gain, rel_tol=1e-9) and math.isclose(b, bias, rel_tol=1e-9, abs_tol=1e-12)):
+                res.problems.append(f"{src}: {sig.where}: scale {gain:g}, offset {bias:g} contradict the unit "
+                                    f"{declared_name} the FMU declares for {sig.var!r} (that would be scale "
+                                    f"{g:.6g}, offset {b:.6g})")
+                return None
+        return ResolvedSignal(sig, sig.var, gain, bias, note)
+    if sig.unit is not None:
+        unit = parse_unit(sig.unit)
+        note = f"{sig.unit} (mapping)"
+        if declared is not None and not equivalent(unit, declared):
+            res.problems.append(f"{src}: {sig.where}: the mapping says {sig.var!r} is in {sig.unit}, but the "
+                                f"FMU declares {declared.describe()}")
+            return None
+        if declared is None and declared_name:
+            res.notes.append(f"{sig.where}: the FMU's unit {declared_name!r} of {sig.var!r} is unknown here; "
+                             f"the mapping's {sig.unit} is used unchecked")
+    elif declared is not None:
+        unit, note = declared, f"{declared_name} (declared by the FMU)"
+    elif declared_name:
+        res.problems.append(f"{src}: {sig.where}: the FMU declares {sig.var!r} in {declared_name!r}, a unit "
+                            f"not known here; give unit = \"...\" or scale = ... in the mapping")
+        return None
+    else:
+        unit, note = target, f"{QUANTITY_UNIT[quantity]} (assumed: neither the FMU nor the mapping gives a unit)"
+    if not same_quantity(unit, target):
+        res.problems.append(f"{src}: {sig.where}: unit {unit.name} of {sig.var!r} is not {what} "
+                            f"({QUANTITY_UNIT[quantity]})")
+        return None
+    gain, bias = conversion(unit, target)
+    return ResolvedSignal(sig, sig.var, gain, bias, note)
+
+
+def resolve_mapping(mapping: PlantMapping, model_description) -> Resolution:
+    """Check a mapping against an FMU's modelDescription (fmpy); never raises for problems.
+
+    Collects in :attr:`Resolution.problems` every mapped variable that does not exist, has the
+    wrong causality or a declared unit that contradicts the mapping, and every required signal
+    that is not mapped: u v r (or x y psi with ``[velocity]``), and tau_X tau_Y tau_N or
+    ``[[thrusters]]``.
+    """
+    res = Resolution(mapping)
+    src = mapping.source
+    md = model_description
+    variables = {v.name: v for v in md.modelVariables}
+
+    def put(section: str, key: str, sig: SignalSpec, quantity: str, causalities):
+        r = _resolve_signal(res, md, variables, sig, quantity, causalities)
+        if r is not None:
+            res.signals[f"{section} {key}"] = r
+
+    for s in mapping.outputs:
+        put("outputs", s.key, s, s.key, ("output",))
+    for s in mapping.inputs:
+        put("inputs", s.key, s, s.key, ("input",))
+    for s in mapping.initial:
+        put("initial", s.key, s, s.key, ("start",))
+    for t in mapping.thrusters:
+        for part, quantity in (("force", "force"), ("angle", "angle"), ("rpm", "rpm")):
+            sig = getattr(t, part)
+            if sig is not None:
+                put("thrusters", f"{t.name} {part}", sig, quantity, ("input",))
+    for k in mapping.parameters:
+        if k not in variables:
+            near = difflib.get_close_matches(k, list(variables), n=1)
+            res.problems.append(f"{src}: [parameters] {k}: not a variable of the FMU"
+                                + (f" (did you mean {near[0]!r}?)" if near else ""))
+
+    have_out = {s.key for s in mapping.outputs}
+    if mapping.velocity is None:
+        missing = [k for k in NU if k not in have_out]
+        if missing:
+            hint = (" (or estimate the velocities from x y psi with [velocity] method = \"backward\")"
+                    if set(ETA) <= have_out else "")
+            res.problems.append(f"{src}: [outputs] {', '.join(missing)}: not mapped; the controllers measure "
+                                f"u v r, so map {'them' if len(missing) > 1 else 'it'} to FMU outputs{hint}")
+    else:
+        if have_out & set(NU):
+            res.problems.append(f"{src}: [velocity] estimates u v r from positions, but [outputs] also maps "
+                                f"{', '.join(k for k in NU if k in have_out)}; use one or the other")
+        missing = [k for k in ETA if k not in have_out]
+        if missing:
+            res.problems.append(f"{src}: [velocity] needs x, y and psi to estimate u v r; not mapped: "
+                                f"{', '.join(missing)}")
+    have_in = {s.key for s in mapping.inputs}
+    if mapping.thrusters:
+        both = [k for k in TAU if k in have_in]
+        if both:
+            res.problems.append(f"{src}: [inputs] {', '.join(both)} and [[thrusters]] both take the control "
+                                "force; map either the generalised force or the thrusters")
+        else:
+            try:
+                _allocator(mapping)
+            except ConfigError as e:
+                res.problems.append(f"{src}: {e}")
+    else:
+        missing = [k for k in TAU if k not in have_in]
+        if missing:
+            res.problems.append(f"{src}: [inputs] {', '.join(missing)}: not mapped; the controllers command "
+                                "tau_X tau_Y tau_N, so map them to FMU inputs or describe the "
+                                "[[thrusters]] to allocate them to")
+    used: dict[str, str] = {}
+    for key, r in res.signals.items():
+        if not key.startswith(("inputs", "thrusters")):
+            continue
+        if r.var in used:
+            res.problems.append(f"{src}: {r.spec.where} and {used[r.var]} both drive the FMU input {r.var!r}")
+        used[r.var] = r.spec.where
+    unmapped = [v.name for v in md.modelVariables if v.causality == "input" and v.name not in used]
+    if unmapped:
+        res.notes.append(f"FMU inputs left at their start values: {', '.join(unmapped)}")
+    if not any(k in have_out for k in ETA):
+        res.notes.append("x y psi are not mapped: the run records no path")
+    missing_init = [k for k in INITIAL if f"initial {k}" not in res.signals]
+    if missing_init and len(missing_init) < len(INITIAL):
+        res.notes.append(f"initial states not mapped (the FMU's own start values apply): {', '.join(missing_init)}")
+    elif missing_init:
+        res.notes.append("no [initial] mapping: scenarios start from the FMU's own initial state")
+    return res
+
+
+def _allocator(mapping: PlantMapping) -> ThrusterAllocator:
+    """The allocation of :class:`MappedPlant`, in Fossen's FRD BODY frame."""
+    s = _body_sign(mapping.body)
+    return ThrusterAllocator([Thruster(t.name, t.x, s * t.y, t.azimuth, s * math.radians(t.direction_deg),
+                                       t.max_force, t.min_force, t.weight) for t in mapping.thrusters])
+
+

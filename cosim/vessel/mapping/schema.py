@@ -1,0 +1,334 @@
+"""Plant mapping files, the file itself: TOML -> :class:`PlantMapping` (checked, not yet resolved).
+
+The format is documented in ``docs/plant_mapping.md``; resolution against an FMU is in
+:mod:`cosim.vessel.mapping.resolve`, the runtime slave in :mod:`cosim.vessel.mapping.plant`.
+"""
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from cosim.core.errors import ConfigError
+from cosim.fmi.units import parse_unit
+from cosim.vessel.names import A_EXT, ETA, NU, TAU, TAU_EXT
+from cosim.vessel.names import INITIAL as _INITIAL_OF
+
+#: start-value parameters of the states, in state order
+INITIAL = tuple(_INITIAL_OF.values())
+
+#: the unit every quantity is converted to (SPEC section 2), by SPEC name
+QUANTITY_UNIT = {
+    "u": "m/s", "v": "m/s", "r": "rad/s", "x": "m", "y": "m", "psi": "rad",
+    "tau_X": "N", "tau_Y": "N", "tau_N": "N.m",
+    "tau_ext_X": "N", "tau_ext_Y": "N", "tau_ext_N": "N.m",
+    "a_ext_u": "m/s2", "a_ext_v": "m/s2", "a_ext_r": "rad/s2",
+    "u0": "m/s", "v0": "m/s", "r0": "rad/s", "x0": "m", "y0": "m", "psi0": "rad",
+    "force": "N", "angle": "rad", "rpm": "rpm",
+}
+_QUANTITY_NAME = {"m/s": "a speed", "rad/s": "a rotation rate", "m": "a length", "rad": "an angle",
+                  "N": "a force", "N.m": "a moment", "m/s2": "an acceleration",
+                  "rad/s2": "an angular acceleration", "rpm": "a rotation speed"}
+
+BODY_FRAMES = ("FRD", "FLU")
+EARTH_FRAMES = ("NED", "NWU", "ENU")
+VELOCITY_METHODS = ("backward", "filtered")
+
+# SPEC output <- (FMU key, sign, offset): spec = sign * fmu + offset (in SI, after the units)
+_BODY_OUT = {"FRD": {"u": ("u", 1.0, 0.0), "v": ("v", 1.0, 0.0), "r": ("r", 1.0, 0.0)},
+             "FLU": {"u": ("u", 1.0, 0.0), "v": ("v", -1.0, 0.0), "r": ("r", -1.0, 0.0)}}
+_EARTH_OUT = {"NED": {"x": ("x", 1.0, 0.0), "y": ("y", 1.0, 0.0), "psi": ("psi", 1.0, 0.0)},
+              "NWU": {"x": ("x", 1.0, 0.0), "y": ("y", -1.0, 0.0), "psi": ("psi", -1.0, 0.0)},
+              # ENU: x east, y north, yaw counter-clockwise from east
+              "ENU": {"x": ("y", 1.0, 0.0), "y": ("x", 1.0, 0.0), "psi": ("psi", -1.0, math.pi / 2)}}
+_Z_UP = {"FRD": False, "FLU": True, "NED": False, "NWU": True, "ENU": True}
+
+
+def _body_sign(body: str) -> float:
+    """Sign of the lateral and yaw components (y, N, v, r, angles) in the FMU's BODY frame."""
+    return -1.0 if body == "FLU" else 1.0
+
+
+# -- the file -------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SignalSpec:
+    """One mapped variable: ``var`` in ``unit`` (or ``value = scale * raw + offset``).
+
+    ``where`` is the file position for messages, e.g. ``"[outputs] u"``.
+    """
+
+    where: str
+    key: str
+    var: str
+    unit: str | None = None
+    scale: float | None = None
+    offset: float | None = None
+
+
+@dataclass(frozen=True)
+class ThrusterSpec:
+    """One ``[[thrusters]]`` entry (FMU BODY frame, SI except ``direction_deg``)."""
+
+    where: str
+    name: str
+    azimuth: bool
+    x: float
+    y: float
+    direction_deg: float
+    max_force: float
+    min_force: float | None
+    weight: float
+    force: SignalSpec | None
+    angle: SignalSpec | None
+    rpm: SignalSpec | None
+    k: float | None
+    max_rpm: float
+
+
+@dataclass(frozen=True)
+class PlantMapping:
+    """A plant mapping file, parsed and checked on its own (see the module doc).
+
+    Attributes
+    ----------
+    source : str
+        The file (for messages).
+    kind, out_of_process, integrator, substeps, rtol, timeout
+        ``[fmu]``: how to import the FMU (see :func:`cosim.fmi.importer.open_fmu_slave`).
+    body, earth : str
+        ``[frames]``: the FMU's BODY (FRD, FLU) and earth (NED, NWU, ENU) frames.
+    outputs, inputs, initial : tuple of SignalSpec
+    parameters : dict
+        ``[parameters]``: FMU start values, in the FMU's units.
+    velocity, time_constant
+        ``[velocity]``: how to estimate u v r from x y psi (None: u v r are mapped).
+    thrusters : tuple of ThrusterSpec
+    """
+
+    source: str
+    kind: str = "auto"
+    out_of_process: str | bool = "auto"
+    integrator: str = "rk4"
+    substeps: int = 4
+    rtol: float = 1e-8
+    timeout: float | None = None
+    body: str = "FRD"
+    earth: str = "NED"
+    outputs: tuple[SignalSpec, ...] = ()
+    inputs: tuple[SignalSpec, ...] = ()
+    initial: tuple[SignalSpec, ...] = ()
+    parameters: dict[str, Any] = field(default_factory=dict)
+    velocity: str | None = None
+    time_constant: float = 0.05
+    thrusters: tuple[ThrusterSpec, ...] = ()
+    description: str = ""
+
+    def output(self, key: str) -> SignalSpec | None:
+        return next((s for s in self.outputs if s.key == key), None)
+
+
+_SECTIONS = {"description", "fmu", "frames", "outputs", "inputs", "initial", "parameters", "velocity",
+             "thrusters"}
+_FMU_KEYS = {"kind", "out_of_process", "integrator", "substeps", "rtol", "timeout"}
+_THRUSTER_KEYS = {"name", "type", "x", "y", "direction_deg", "max_force", "min_force", "weight",
+                  "force", "angle", "rpm", "k", "max_rpm"}
+
+
+def _unknown(where: str, key: str, known) -> ConfigError:
+    near = difflib.get_close_matches(key, sorted(known), n=1)
+    hint = f"; did you mean {near[0]!r}?" if near else f"; known: {', '.join(sorted(known))}"
+    return ConfigError(f"{where}: unknown key {key!r}{hint}")
+
+
+def _number(src: str, where: str, value, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ConfigError(f"{src}: {where} must be a finite number, got {value!r}")
+    if positive and value <= 0:
+        raise ConfigError(f"{src}: {where} must be positive, got {value!r}")
+    return float(value)
+
+
+def _signal(src: str, where: str, key: str, value) -> SignalSpec:
+    if isinstance(value, str):
+        if not value:
+            raise ConfigError(f"{src}: {where}: empty variable name")
+        return SignalSpec(where, key, value)
+    if not isinstance(value, dict):
+        raise ConfigError(f"{src}: {where} must be a variable name or a table "
+                          f"{{ var = \"...\", unit = \"...\" }}, got {value!r}")
+    extra = set(value) - {"var", "unit", "scale", "offset"}
+    if extra:
+        raise _unknown(f"{src}: {where}", sorted(extra)[0], {"var", "unit", "scale", "offset"})
+    var = value.get("var")
+    if not isinstance(var, str) or not var:
+        raise ConfigError(f"{src}: {where}: give the FMU variable as var = \"name\"")
+    unit = value.get("unit")
+    if unit is not None:
+        if not isinstance(unit, str):
+            raise ConfigError(f"{src}: {where}: unit must be a string such as \"deg\", got {unit!r}")
+        try:
+            parse_unit(unit)
+        except ConfigError as e:
+            raise ConfigError(f"{src}: {where}: {e}") from None
+    scale = value.get("scale")
+    offset = value.get("offset")
+    if unit is not None and (scale is not None or offset is not None):
+        raise ConfigError(f"{src}: {where}: give either unit or scale/offset, not both")
+    if scale is not None:
+        scale = _number(src, f"{where} scale", scale)
+        if scale == 0.0:
+            raise ConfigError(f"{src}: {where}: scale must not be 0")
+    if offset is not None:
+        offset = _number(src, f"{where} offset", offset)
+    return SignalSpec(where, key, var, unit, scale, offset)
+
+
+def _signals(src: str, section: str, table, allowed: Sequence[str]) -> tuple[SignalSpec, ...]:
+    if table is None:
+        return ()
+    if not isinstance(table, dict):
+        raise ConfigError(f"{src}: [{section}] must be a table")
+    out = []
+    for key, value in table.items():
+        if key not in allowed:
+            raise _unknown(f"{src}: [{section}]", key, allowed)
+        out.append(_signal(src, f"[{section}] {key}", key, value))
+    return tuple(out)
+
+
+def _thruster(src: str, i: int, t) -> ThrusterSpec:
+    where = f"[[thrusters]] #{i + 1}"
+    if not isinstance(t, dict):
+        raise ConfigError(f"{src}: {where} must be a table")
+    for k in t:
+        if k not in _THRUSTER_KEYS:
+            raise _unknown(f"{src}: {where}", k, _THRUSTER_KEYS)
+    name = str(t.get("name", f"thruster{i + 1}"))
+    where = f"[[thrusters]] {name}"
+    kind = t.get("type", "fixed")
+    if kind not in ("azimuth", "fixed"):
+        raise ConfigError(f"{src}: {where}: type must be \"azimuth\" or \"fixed\", got {kind!r}")
+    for k in ("x", "y"):
+        if k not in t:
+            raise ConfigError(f"{src}: {where}: give its position {k} (m, FMU BODY frame)")
+    force = _signal(src, f"{where} force", "force", t["force"]) if "force" in t else None
+    rpm = _signal(src, f"{where} rpm", "rpm", t["rpm"]) if "rpm" in t else None
+    if (force is None) == (rpm is None):
+        raise ConfigError(f"{src}: {where}: give exactly one command, force = ... or rpm = ...")
+    k = None
+    if rpm is not None:
+        if "k" not in t:
+            raise ConfigError(f"{src}: {where}: an rpm command needs the thrust coefficient k "
+                              "(N/rpm2, thrust = k n|n|)")
+        k = _number(src, f"{where} k", t["k"], positive=True)
+    angle = _signal(src, f"{where} angle", "angle", t["angle"]) if "angle" in t else None
+    if kind == "azimuth" and angle is None:
+        raise ConfigError(f"{src}: {where}: an azimuth thruster needs its angle command, angle = ...")
+    if kind == "fixed" and angle is not None:
+        raise ConfigError(f"{src}: {where}: a fixed thruster has no angle command (give direction_deg)")
+    if kind == "azimuth" and "direction_deg" in t:
+        raise ConfigError(f"{src}: {where}: an azimuth thruster has no fixed direction_deg")
+    min_force = t.get("min_force")
+    if min_force is not None:
+        if kind == "azimuth":
+            raise ConfigError(f"{src}: {where}: min_force applies to fixed thrusters only")
+        min_force = _number(src, f"{where} min_force", min_force)
+    max_force = _number(src, f"{where} max_force", t["max_force"], positive=True) if "max_force" in t else math.inf
+    max_rpm = _number(src, f"{where} max_rpm", t["max_rpm"], positive=True) if "max_rpm" in t else math.inf
+    return ThrusterSpec(where, name, kind == "azimuth", _number(src, f"{where} x", t["x"]),
+                        _number(src, f"{where} y", t["y"]),
+                        _number(src, f"{where} direction_deg", t.get("direction_deg", 0.0)),
+                        max_force, min_force, _number(src, f"{where} weight", t.get("weight", 1.0), True),
+                        force, angle, rpm, k, max_rpm)
+
+
+def load_mapping(path: str | Path) -> PlantMapping:
+    """Read and check a plant mapping TOML file (ConfigError naming the file and the key)."""
+    p = Path(path)
+    src = str(p)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"{src}: no such mapping file") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{src}: not valid TOML ({e})") from None
+    except OSError as e:
+        raise ConfigError(f"{src}: cannot read the mapping ({e.strerror})") from None
+    return parse_mapping(data, src)
+
+
+def parse_mapping(data: Mapping[str, Any], source: str = "<mapping>") -> PlantMapping:
+    """A :class:`PlantMapping` from a parsed TOML document (see :func:`load_mapping`)."""
+    src = source
+    for k in data:
+        if k not in _SECTIONS:
+            raise _unknown(src, k, _SECTIONS)
+    fmu = data.get("fmu", {})
+    for k in fmu:
+        if k not in _FMU_KEYS:
+            raise _unknown(f"{src}: [fmu]", k, _FMU_KEYS)
+    kind = fmu.get("kind", "auto")
+    if kind not in ("auto", "cs", "me"):
+        raise ConfigError(f"{src}: [fmu] kind must be \"auto\", \"cs\" or \"me\", got {kind!r}")
+    oop = fmu.get("out_of_process", "auto")
+    if oop not in ("auto", True, False):
+        raise ConfigError(f"{src}: [fmu] out_of_process must be \"auto\", true or false, got {oop!r}")
+    integrator = fmu.get("integrator", "rk4")
+    if integrator not in ("rk4", "cvode"):
+        raise ConfigError(f"{src}: [fmu] integrator must be \"rk4\" or \"cvode\", got {integrator!r}")
+    substeps = fmu.get("substeps", 4)
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+        raise ConfigError(f"{src}: [fmu] substeps must be a positive integer, got {substeps!r}")
+    rtol = _number(src, "[fmu] rtol", fmu.get("rtol", 1e-8), positive=True)
+    timeout = fmu.get("timeout")
+    if timeout is not None:
+        timeout = _number(src, "[fmu] timeout", timeout, positive=True)
+    frames = data.get("frames", {})
+    for k in frames:
+        if k not in ("body", "earth"):
+            raise _unknown(f"{src}: [frames]", k, ("body", "earth"))
+    body = frames.get("body", "FRD")
+    earth = frames.get("earth", "NED" if body == "FRD" else "NWU")
+    if body not in BODY_FRAMES:
+        raise ConfigError(f"{src}: [frames] body must be one of {', '.join(BODY_FRAMES)}, got {body!r}")
+    if earth not in EARTH_FRAMES:
+        raise ConfigError(f"{src}: [frames] earth must be one of {', '.join(EARTH_FRAMES)}, got {earth!r}")
+    if _Z_UP[body] != _Z_UP[earth]:
+        raise ConfigError(f"{src}: [frames] body {body} has z {'up' if _Z_UP[body] else 'down'} but earth "
+                          f"{earth} has z {'up' if _Z_UP[earth] else 'down'}: a heading and a yaw rate "
+                          "must turn about the same axis")
+    outputs = _signals(src, "outputs", data.get("outputs"), NU + ETA)
+    inputs = _signals(src, "inputs", data.get("inputs"), TAU + TAU_EXT + A_EXT)
+    initial = _signals(src, "initial", data.get("initial"), INITIAL)
+    params = data.get("parameters", {})
+    if not isinstance(params, dict):
+        raise ConfigError(f"{src}: [parameters] must be a table of FMU variable = value")
+    for k, v in params.items():
+        if isinstance(v, (dict, list)):
+            raise ConfigError(f"{src}: [parameters] {k}: give a plain value (in the FMU's units)")
+    vel = data.get("velocity")
+    method, tc = None, 0.05
+    if vel is not None:
+        for k in vel:
+            if k not in ("method", "time_constant"):
+                raise _unknown(f"{src}: [velocity]", k, ("method", "time_constant"))
+        method = vel.get("method", "backward")
+        if method not in VELOCITY_METHODS:
+            raise ConfigError(f"{src}: [velocity] method must be one of {', '.join(VELOCITY_METHODS)}, "
+                              f"got {method!r}")
+        tc = _number(src, "[velocity] time_constant", vel.get("time_constant", 0.05), positive=True)
+    thr = data.get("thrusters", [])
+    if not isinstance(thr, list):
+        raise ConfigError(f"{src}: thrusters must be an array of tables, [[thrusters]]")
+    thrusters = tuple(_thruster(src, i, t) for i, t in enumerate(thr))
+    if len({t.name for t in thrusters}) != len(thrusters):
+        raise ConfigError(f"{src}: [[thrusters]] names must be unique")
+    return PlantMapping(source=src, kind=kind, out_of_process=oop, integrator=integrator, substeps=substeps,
+                        rtol=rtol, timeout=timeout, body=body, earth=earth, outputs=outputs, inputs=inputs,
+                        initial=initial, parameters=dict(params), velocity=method, time_constant=tc,
+                        thrusters=thrusters, description=str(data.get("description", "")))
+
+

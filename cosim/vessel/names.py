@@ -1,0 +1,36 @@
+"""The vessel vocabulary: signal, fidelity and design-model names, defined once for the project.
+
+Fossen's notation, ASCII-spelled. Every plant FMU (ours, or an external one through a mapping)
+offers these names; the controllers, the closed loop, the analyses and the CLI use them.
+"""
+from __future__ import annotations
+
+#: body-fixed velocities nu: surge m/s, sway m/s, yaw rate rad/s (FRD)
+NU: tuple[str, str, str] = ("u", "v", "r")
+#: earth-fixed pose eta: north m, east m, heading rad (NED)
+ETA: tuple[str, str, str] = ("x", "y", "psi")
+#: generalised control force tau: N, N, N.m
+TAU: tuple[str, str, str] = ("tau_X", "tau_Y", "tau_N")
+#: external generalised force (disturbance channel ``force``): N, N, N.m
+TAU_EXT: tuple[str, str, str] = ("tau_ext_X", "tau_ext_Y", "tau_ext_N")
+#: external generalised acceleration (disturbance channel ``acceleration``), applied as M a_ext:
+#: m/s2, m/s2, rad/s2
+A_EXT: tuple[str, str, str] = ("a_ext_u", "a_ext_v", "a_ext_r")
+#: thruster commands of the actuated plant (F3), rpm
+THRUSTER_INPUTS: tuple[str, str, str] = ("n_port", "n_stbd", "n_bow")
+#: uniform ocean current of the actuated plant (F3): speed m/s, direction rad (NED, going to)
+CURRENT_INPUTS: tuple[str, str] = ("current_speed", "current_dir")
+#: state -> the plant parameter that holds its initial value
+INITIAL: dict[str, str] = {"u": "u0", "v": "v0", "r": "r0", "x": "x0", "y": "y0", "psi": "psi0"}
+#: references of the body velocities at t_k (m/s, m/s, rad/s)
+REFERENCES: tuple[str, str, str] = ("u_d", "v_d", "r_d")
+#: references at t_{k+1} (the ``preview`` reference option)
+REFERENCES_NEXT: tuple[str, str, str] = ("u_d_next", "v_d_next", "r_d_next")
+
+#: the plant fidelity ladder, F0..F3 (see docs/model.md)
+FIDELITIES: tuple[str, str, str, str] = ("nominal", "linear", "nonlinear", "actuated")
+#: fidelity name -> its short id
+FIDELITY_IDS: dict[str, str] = {name: f"F{i}" for i, name in enumerate(FIDELITIES)}
+
+#: the built-in design models (M_hat, D_hat) of the paper's vessel (see docs/model.md)
+NOMINAL_OPTIONS: tuple[str, str, str] = ("paper", "diagonal", "full")
