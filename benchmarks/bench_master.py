@@ -18,11 +18,11 @@ import time
 
 import numpy as np
 
-from cosim.fmi.cs_slave import FMUSlave
 from cosim.core.master import Master
-from cosim.vessel.plants import plant_fmu
 from cosim.core.slave import Port, Slave
 from cosim.core.sources import TableSource
+from cosim.fmi.cs_slave import FMUSlave
+from cosim.vessel.plants import plant_fmu
 
 T = 0.01
 N = 4000

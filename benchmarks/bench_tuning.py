@@ -204,6 +204,7 @@ def _budget(args, job, warm) -> None:
 
 def _ga(args, spec) -> None:
     import tempfile
+
     from cosim.studies.tuning import GASettings, tune
     print(f"\n[GA] population 250, 15 generations, LocalExecutor(2) ({load()})")
     with tempfile.TemporaryDirectory() as d, LocalExecutor(2) as ex:

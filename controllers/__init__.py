@@ -13,16 +13,14 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from cosim.core.errors import ConfigError
-from cosim.vessel.model import VesselParameters
-
 from controllers.base import REFERENCE_OPTIONS, SlidingModeController
 from controllers.design_model import DesignModel
 from controllers.dsmr import DSMR
 from controllers.dsta import DSTA
-from controllers.gains import (GAINS_TYPES, PRESETS, DSMRGains, DSTAGains, Gains, check_options, load_gains,
-                    save_gains)
+from controllers.gains import GAINS_TYPES, PRESETS, DSMRGains, DSTAGains, Gains, check_options, load_gains, save_gains
 from controllers.tde import TDE_ORDERS, TimeDelayEstimator
+from cosim.core.errors import ConfigError
+from cosim.vessel.model import VesselParameters
 
 __all__ = [
     "CONTROLLER_NAMES", "CONTROLLERS", "DEFAULT_OPTIONS", "DSMR", "DSMRGains", "DSTA", "DSTAGains",
@@ -71,7 +69,7 @@ def make_controller(spec: str | Path | Gains, *, params: VesselParameters | None
     T : float
         Sampling time, s.
     nominal, tde_order, reference : optional
-        ``paper|diagonal|full``, ``0|1|2``, ``preview|causal`` (SPEC §3).
+        ``paper|diagonal|full``, ``0|1|2``, ``preview|causal`` (docs/controllers.md).
     name : str
         Slave name.
 

@@ -18,7 +18,7 @@ so the closed loop on the design model is
 ``v_d+`` is the reference option: ``preview`` takes v_d(k+1) as eq. 17 is written (the middle
 term vanishes: a reference step is anticipated), ``causal`` takes v_d(k) because guidance often
 delivers only the current sample (a step of size Delta then enters s as K_p Delta one sample
-later and decays by the reaching law). See SPEC §3.
+later and decays by the reaching law). See docs/controllers.md.
 
 Performance: the GA runs ~1.5e7 closed-loop steps, so :meth:`SlidingModeController.step` is plain
 float arithmetic on constants precomputed as tuples of floats (3x3 matrices as 9 floats,
@@ -31,12 +31,11 @@ from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
 
 import numpy as np
 
+from controllers.design_model import DesignModel, row_major
+from controllers.tde import TimeDelayEstimator
 from cosim.core.errors import ConfigError
 from cosim.core.slave import Port, Slave
 from cosim.vessel.model import VesselParameters
-
-from controllers.design_model import DesignModel, row_major
-from controllers.tde import TimeDelayEstimator
 
 if TYPE_CHECKING:  # gains imports this module for REFERENCE_OPTIONS
     from controllers.gains import Gains
@@ -44,7 +43,7 @@ if TYPE_CHECKING:  # gains imports this module for REFERENCE_OPTIONS
 __all__ = ["REFERENCE_OPTIONS", "ControllerState", "SlidingModeController"]
 
 REFERENCE_OPTIONS = ("preview", "causal")
-"""``v_d+`` in the control law: v_d(k+1) (eq. 17 as written) or v_d(k) (SPEC §3)."""
+"""``v_d+`` in the control law: v_d(k+1) (eq. 17 as written) or v_d(k) (docs/controllers.md)."""
 
 # input indices of v_d+ for each reference option (port order below)
 _PLUS_INDEX = {"preview": (3, 4, 5), "causal": (0, 1, 2)}
@@ -76,7 +75,7 @@ class ControllerState(NamedTuple):
 
 
 class SlidingModeController(Slave):
-    """Discrete sliding-mode controller with TDE as a slave (SPEC §3).
+    """Discrete sliding-mode controller with TDE as a slave (docs/controllers.md).
 
     Ports: inputs ``u_d v_d r_d`` (m/s, m/s, rad/s; reference at t_k), ``u_d_next v_d_next
     r_d_next`` (reference at t_k+1), ``u v r`` (measured); outputs ``tau_X tau_Y tau_N`` (N, N,
@@ -91,7 +90,7 @@ class SlidingModeController(Slave):
     T : float
         Sampling time, s (the controller must be stepped every T).
     nominal : ``"paper" | "diagonal" | "full"``
-        Nominal-model option of SPEC §3.
+        Nominal-model option of docs/controllers.md.
     tde_order : ``0 | 1 | 2``
         TDE order (eqs. 14-16); 0 switches the TDE off.
     reference : ``"preview" | "causal"``
@@ -110,7 +109,7 @@ class SlidingModeController(Slave):
     outputs = _OUTPUTS
     feedthrough = {p.name: tuple(q.name for q in _INPUTS) for p in _OUTPUTS}
 
-    def __init__(self, gains: "Gains", *, params: VesselParameters | None = None, T: float = 0.01,
+    def __init__(self, gains: Gains, *, params: VesselParameters | None = None, T: float = 0.01,
                  nominal: str = "paper", tde_order: int = 2, reference: str = "preview",
                  name: str = "ctrl") -> None:
         if not isinstance(gains, self.gains_type):

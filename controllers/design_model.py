@@ -1,4 +1,4 @@
-"""The controllers' discrete design model (paper eq. 7, Assumption 1, SPEC §3).
+"""The controllers' discrete design model (paper eq. 7, Assumption 1, docs/controllers.md).
 
 Integrating ``M_hat nu_dot + D_hat nu = tau`` over one sample with nu and tau held (paper
 Assumption 2, i.e. forward Euler) gives
@@ -8,7 +8,7 @@ Assumption 2, i.e. forward Euler) gives
 where Gamma(k) collects everything the nominal pair (M_hat, D_hat) does not model (added mass,
 Coriolis, nonlinear damping, disturbances) and is estimated by the TDE. The paper prints
 ``A = I - T M_RB D_L``; dimensional analysis (M_RB D_L has units kg^2/s) shows the inverse is
-missing, and SPEC §3 restores it.
+missing, and docs/controllers.md restores it.
 
 The nominal pair comes from :meth:`cosim.vessel.model.VesselParameters.nominal_model` so that no model
 constant is copied into a controller.
@@ -16,8 +16,8 @@ constant is copied into a controller.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 
@@ -91,8 +91,8 @@ class DesignModel:
 
     @classmethod
     def from_vessel(cls, params: VesselParameters | None = None, T: float = 0.01,
-                    option: str = "paper") -> "DesignModel":
-        """Design model from a vessel's nominal pair (SPEC §3 option ``paper|diagonal|full``).
+                    option: str = "paper") -> DesignModel:
+        """Design model from a vessel's nominal pair (docs/controllers.md option ``paper|diagonal|full``).
 
         Raises :class:`~cosim.core.errors.ConfigError` listing the valid options for an unknown one.
         """

@@ -11,7 +11,7 @@ model with exact Gamma_hat and the preview reference, s(k+1) = -w(k). Hence
     =>  s(k+1) = -w(k) = (I - q T) s(k) - epsilon T sgn s(k).
 
 i.e. K_p B tau = K_p v_d+ - K_p A v - K_p Gamma_hat - (I - qT) s + eps T sgn s, the DSMR law
-"solved for tau the same way" as eq. 13 (SPEC §3). The TDE is the shared one (order 0 = off).
+"solved for tau the same way" as eq. 13 (docs/controllers.md). The TDE is the shared one (order 0 = off).
 """
 from __future__ import annotations
 

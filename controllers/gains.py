@@ -1,7 +1,7 @@
 """Typed controller gains, the paper's Table 3 presets, and TOML gains files.
 
 All gains are diagonal matrices and are stored as 3-tuples of their diagonal entries in the DOF
-order (u, v, r) = (surge, sway, yaw). The GA (SPEC §6) sees them as flat gene vectors:
+order (u, v, r) = (surge, sway, yaw). The GA (docs/tuning.md) sees them as flat gene vectors:
 ``DSTAGains`` has 15 genes (K_p, K_1, K_2, Omega_1, Omega_2), ``DSMRGains`` 9 (K_p, q, epsilon).
 
 A gains file looks like::
@@ -22,19 +22,19 @@ from __future__ import annotations
 
 import math
 import numbers
-import tomllib
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar, Mapping, Sequence
+from typing import Any, ClassVar
 
 import numpy as np
 import tomli_w
-
-from cosim.core.errors import ConfigError
-from cosim.vessel.names import NOMINAL_OPTIONS
+import tomllib
 
 from controllers.base import REFERENCE_OPTIONS
 from controllers.tde import TDE_ORDERS
+from cosim.core.errors import ConfigError
+from cosim.vessel.names import NOMINAL_OPTIONS
 
 __all__ = ["DOF", "DSTAGains", "DSMRGains", "Gains", "GAINS_TYPES", "PRESETS", "OPTION_CHOICES",
            "load_gains", "save_gains", "check_options"]
@@ -151,7 +151,7 @@ GAINS_TYPES: dict[str, type[_DiagonalGains]] = {cls.law: cls for cls in (DSTAGai
 """Control-law name -> its gains dataclass."""
 
 PRESETS: dict[str, Gains] = {
-    # Table 3 of the paper, exactly as SPEC §3 transcribes it.
+    # Table 3 of the paper, exactly as docs/controllers.md transcribes it.
     "ga-dsta": DSTAGains(K_p=(0.0023, 0.1006, 0.3481), K_1=(0.0081, 0.0145, 0.0037),
                          K_2=(0.8750, 0.8628, 0.3212), Omega_1=(0.0009, 0.0008, 0.0006),
                          Omega_2=(0.0009, 0.0003, 0.0008)),

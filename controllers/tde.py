@@ -12,7 +12,7 @@ and the TDE uses it as the estimate of the current one:
   the paper's default)
 * order 0: ``Gamma_hat(k) = 0`` (TDE off, for ablations).
 
-The histories v(k-1), tau(k-1) and Gamma(k-2) start at zero (SPEC §3), so at k = 0 the estimate
+The histories v(k-1), tau(k-1) and Gamma(k-2) start at zero (docs/controllers.md), so at k = 0 the estimate
 is Gamma(-1) = v(0), which is 0 for a vessel starting at rest.
 
 Per sample, call :meth:`TimeDelayEstimator.estimate` with v(k), compute tau(k), then
@@ -21,13 +21,12 @@ plain floats; they are the allocation-free path used inside the controllers' ``s
 """
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
-from cosim.core.errors import ConfigError
-
 from controllers.design_model import DesignModel, row_major
+from cosim.core.errors import ConfigError
 
 __all__ = ["TDE_ORDERS", "TimeDelayEstimator"]
 

@@ -1,7 +1,11 @@
 """Fixtures shared by the test modules."""
 from __future__ import annotations
 
+from collections.abc import Callable
+from pathlib import Path
+
 import pytest
+from external_fmus import build_faulty, build_sea_vessel
 
 SHORT_SCENARIO = """\
 # 2 s version of scenarios/paper_s1.toml (same format) for fast tests
@@ -30,3 +34,43 @@ def short_scenario(tmp_path_factory):
     p = tmp_path_factory.mktemp("scenario") / "short.toml"
     p.write_text(SHORT_SCENARIO)
     return p
+
+
+# -- external FMUs, each built once per session (tests/external_fmus.py) ----------------------------
+_CACHE: dict[str, Path] = {}
+
+
+def _once(key: str, factory, build: Callable[[Path], Path]) -> Path:
+    if key not in _CACHE or not _CACHE[key].exists():
+        _CACHE[key] = build(factory.mktemp(key))
+    return _CACHE[key]
+
+
+@pytest.fixture(scope="session")
+def sea_vessel_fmu(tmp_path_factory) -> Path:
+    """SeaVessel.fmu (PythonFMU) with declared units."""
+    return _once("sea_vessel", tmp_path_factory, build_sea_vessel)
+
+
+@pytest.fixture(scope="session")
+def faulty_fmu(tmp_path_factory) -> Path:
+    return _once("faulty", tmp_path_factory, build_faulty)
+
+
+@pytest.fixture(scope="session")
+def own_fmu() -> Path:
+    """Our F2 FMU (FMI 2.0; the FMI 3.0 build lies beside it)."""
+    from cosim.vessel.fmu_build import build_fmus
+    return build_fmus(["nonlinear"], versions=(2, 3))[0]
+
+
+@pytest.fixture(scope="session")
+def fmi1_fmu(tmp_path_factory) -> Path:
+    from cosim.vessel.fmu_build import build_fmu
+    return _once("fmi1", tmp_path_factory, lambda d: build_fmu("nonlinear", 1, ("CS",), out_dir=d))
+
+
+@pytest.fixture(scope="session")
+def fmi3_me_fmu(tmp_path_factory) -> Path:
+    from cosim.vessel.fmu_build import build_fmu
+    return _once("fmi3_me", tmp_path_factory, lambda d: build_fmu("nonlinear", 3, ("ME",), out_dir=d))

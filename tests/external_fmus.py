@@ -1,6 +1,6 @@
 """Build the "external" FMUs the import tests need (never committed; written to tmp dirs).
 
-* :func:`build_sea_vessel`: ``tests/fmu_sources/SeaVessel.py`` exported with PythonFMU (the SPEC
+* :func:`build_sea_vessel`: ``tests/fmu_sources/SeaVessel.py`` exported with PythonFMU (the plant
   F2 vessel under other names, units, frames and with azimuth thrusters). PythonFMU writes no
   units, so the modelDescription is edited afterwards to declare them, as a tool that knows its
   units would (``units=False`` keeps it unit-less).
@@ -20,8 +20,8 @@ import subprocess
 import sys
 import tempfile
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 SOURCES = Path(__file__).resolve().parent / "fmu_sources"
 
@@ -137,50 +137,10 @@ if __name__ == "__main__":  # pragma: no cover - developer convenience
         print(f)
 
 
-# -- pytest fixtures (imported by the test modules; each FMU is built once per session) -----------
-import pytest  # noqa: E402
-
 MAPPINGS = Path(__file__).resolve().parent.parent / "docs" / "examples" / "mappings"
-_CACHE: dict[str, Path] = {}
 
 
-def _once(key: str, factory, build: Callable[[Path], Path]) -> Path:
-    if key not in _CACHE or not _CACHE[key].exists():
-        _CACHE[key] = build(factory.mktemp(key))
-    return _CACHE[key]
-
-
-@pytest.fixture(scope="session")
-def sea_vessel_fmu(tmp_path_factory) -> Path:
-    """SeaVessel.fmu (PythonFMU) with declared units."""
-    return _once("sea_vessel", tmp_path_factory, build_sea_vessel)
-
-
-@pytest.fixture(scope="session")
-def faulty_fmu(tmp_path_factory) -> Path:
-    return _once("faulty", tmp_path_factory, build_faulty)
-
-
-@pytest.fixture(scope="session")
-def own_fmu() -> Path:
-    """Our F2 FMU (FMI 2.0; the FMI 3.0 build lies beside it)."""
-    from cosim.vessel.fmu_build import build_fmus
-    return build_fmus(["nonlinear"], versions=(2, 3))[0]
-
-
-@pytest.fixture(scope="session")
-def fmi1_fmu(tmp_path_factory) -> Path:
-    from cosim.vessel.fmu_build import build_fmu
-    return _once("fmi1", tmp_path_factory, lambda d: build_fmu("nonlinear", 1, ("CS",), out_dir=d))
-
-
-@pytest.fixture(scope="session")
-def fmi3_me_fmu(tmp_path_factory) -> Path:
-    from cosim.vessel.fmu_build import build_fmu
-    return _once("fmi3_me", tmp_path_factory, lambda d: build_fmu("nonlinear", 3, ("ME",), out_dir=d))
-
-
-def short_scenario(directory: Path, duration: float = 2.0, initial: dict | None = None) -> Path:
+def write_short_scenario(directory: Path, duration: float = 2.0, initial: dict | None = None) -> Path:
     """A Scenario-1-like TOML of ``duration`` s (references eqs. 43-45 for t < 10 s)."""
     init = "\n".join(f"{k} = {float(v)!r}" for k, v in (initial or {}).items())
     text = f'''name = "short_s1"

@@ -7,7 +7,7 @@ machine precision.
 from __future__ import annotations
 
 import ctypes
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 

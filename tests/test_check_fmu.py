@@ -3,9 +3,9 @@ stderr and exit code 2; a usable FMU exits 0 with a report on stdout."""
 from __future__ import annotations
 
 import pytest
+from external_fmus import MAPPINGS, edit_fmu, write_short_scenario
 
 from cosim.cli.main import main
-from external_fmus import MAPPINGS, edit_fmu, faulty_fmu, own_fmu, sea_vessel_fmu, short_scenario  # noqa: F401
 
 SEA = MAPPINGS / "sea_vessel.toml"
 FAULTY_MAP = '''[parameters]
@@ -51,7 +51,7 @@ def test_usable_external_fmu_with_its_mapping(capsys, sea_vessel_fmu):
 def test_our_fmu_needs_no_mapping(capsys, own_fmu):
     code, out, err = cli(capsys, "check-fmu", own_fmu, "--duration", "0.2")
     assert code == 0, err
-    assert "SPEC plant interface: yes" in out and "result: usable" in out
+    assert "plant interface: yes" in out and "result: usable" in out
 
 
 def test_external_fmu_without_a_mapping(capsys, sea_vessel_fmu):
@@ -114,14 +114,14 @@ def test_faulty_pythonfmu(capsys, sea_vessel_fmu, tmp_path, fault, expected):
 def test_run_with_a_bad_mapping_is_one_line(capsys, sea_vessel_fmu, tmp_path):
     m = tmp_path / "m.toml"
     m.write_text(SEA.read_text().replace('unit = "deg/s" }', 'unit = "rad/s" }', 1))
-    sc = short_scenario(tmp_path, duration=0.1)
+    sc = write_short_scenario(tmp_path, duration=0.1)
     line = one_error(capsys, "run", sc, "--plant", sea_vessel_fmu, "--mapping", m, "--controllers", "dsmr",
                      "--out", tmp_path / "out", "--no-figures")
     assert "the mapping says 'yaw_rate_deg' is in rad/s, but the FMU declares deg/s" in line
 
 
 def test_run_with_a_mapped_external_fmu(capsys, sea_vessel_fmu, tmp_path):
-    sc = short_scenario(tmp_path, duration=0.5)
+    sc = write_short_scenario(tmp_path, duration=0.5)
     code, out, err = cli(capsys, "run", sc, "--plant", sea_vessel_fmu, "--mapping", SEA, "--controllers", "dsmr",
                          "--nominal", "full", "--out", tmp_path / "out", "--no-figures")
     assert code == 0, err

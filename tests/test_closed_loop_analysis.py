@@ -9,11 +9,11 @@ import control as ct
 import numpy as np
 import pytest
 
-from controllers import DSMRGains, DSTAGains, PRESETS, make_controller
+from controllers import PRESETS, DSMRGains, DSTAGains, make_controller
+from cosim.core.expr import compile_expression
+from cosim.loop.closed_loop import ClosedLoop, make_plant
 from cosim.studies.analysis.closed_loop import analyze_loop, closed_loop_system, controller_lti
 from cosim.studies.analysis.linearize import linearize_plant, signal_names
-from cosim.loop.closed_loop import ClosedLoop, make_plant
-from cosim.core.expr import compile_expression
 from cosim.vessel.scenario import Piece, Scenario, Signal
 
 T = 0.01

@@ -1,16 +1,13 @@
 """The compare matrix: its summary is computed from its CSV, Monte Carlo is reproducible."""
 from __future__ import annotations
 
-import re
-from pathlib import Path
-
 import numpy as np
 import pandas as pd
 import pytest
 
 from cosim.cli.main import main
-from cosim.studies.compare import CompareSettings, Perturbation, gauss_markov, run_matrix
 from cosim.parallel import LocalExecutor
+from cosim.studies.compare import CompareSettings, Perturbation, gauss_markov, run_matrix
 
 SHORT = """
 name = "short"

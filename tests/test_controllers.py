@@ -1,6 +1,6 @@
-"""DSTA and DSMR controller slaves: single steps against the SPEC formulas, closed-loop theory.
+"""DSTA and DSMR controller slaves: single steps against the control-law equations (docs/controllers.md), closed-loop theory.
 
-The reference values are computed here with numpy from SPEC §3 written out independently of the
+The reference values are computed here with numpy from docs/controllers.md written out independently of the
 controllers' float kernels (np.linalg.solve instead of a precomputed inverse, np.sign, ...).
 """
 from __future__ import annotations
@@ -13,8 +13,18 @@ import numpy as np
 import pytest
 from plants_py import DesignModelPlant, run_loop
 
-from controllers import (CONTROLLER_NAMES, CONTROLLERS, DSMR, DSTA, PRESETS, DSMRGains, DSTAGains,
-                         SlidingModeController, make_controller, save_gains)
+from controllers import (
+    CONTROLLER_NAMES,
+    CONTROLLERS,
+    DSMR,
+    DSTA,
+    PRESETS,
+    DSMRGains,
+    DSTAGains,
+    SlidingModeController,
+    make_controller,
+    save_gains,
+)
 from cosim.core.errors import ConfigError
 from cosim.vessel.model import VesselParameters
 from cosim.vessel.names import NOMINAL_OPTIONS
@@ -43,7 +53,7 @@ def _step(ctrl, u, y, k: int, inputs: np.ndarray) -> np.ndarray:
 
 
 def reference_taus(gains, nominal: str, order: int, reference: str, inputs: np.ndarray):
-    """SPEC §3 by numpy: inputs rows are [v_d(k), v_d(k+1), v(k)] -> tau(k) rows, zeta(k+1)."""
+    """docs/controllers.md by numpy: inputs rows are [v_d(k), v_d(k+1), v(k)] -> tau(k) rows, zeta(k+1)."""
     A, B = _design(nominal)
     Kp = np.diag(gains.K_p)
     v_prev, tau_prev, G_prev2, zeta = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)

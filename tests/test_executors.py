@@ -13,7 +13,6 @@ from cosim.parallel import DaskExecutor, Job, LocalExecutor, TaskFailure, make_e
 from cosim.studies.tuning import space_for
 
 
-
 @pytest.fixture(scope="session")
 def local2():
     with LocalExecutor(2) as ex:

@@ -15,10 +15,10 @@ pytest.importorskip("pythonfmu")
 
 from controllers import DSTAGains, make_controller, save_gains
 from cosim.cli.main import main
-from cosim.loop.closed_loop import ClosedLoop, make_plant
 from cosim.core.errors import ConfigError
-from cosim.export import bundled_modules, export_controller, CONTROLLER_SCRIPT
+from cosim.export import CONTROLLER_SCRIPT, bundled_modules, export_controller
 from cosim.fmi.cs_slave import FMUSlave, read_description
+from cosim.loop.closed_loop import ClosedLoop, make_plant
 from cosim.vessel.scenario import load_scenario
 
 SIGNALS = ["u", "v", "r", "x", "y", "psi", "tau_X", "tau_Y", "tau_N"]

@@ -1,6 +1,6 @@
 """FMUs from other exporters and other FMI versions, plugged in as plants (issue 6).
 
-* The SPEC F2 vessel exported with PythonFMU (tests/fmu_sources/SeaVessel.py: FLU/NWU frames,
+* The F2 vessel exported with PythonFMU (tests/fmu_sources/SeaVessel.py: FLU/NWU frames,
   knots and degrees, azimuth thrusters), mapped with docs/examples/mappings/sea_vessel.toml,
   gives the closed-loop metrics of our own F2 FMU on Scenario 1 for GA-DSTA, DSTA and DSMR.
 * FMI 1.0 co-simulation and FMI 3.0 model exchange (only) builds of our own plant import.
@@ -14,17 +14,16 @@ import math
 
 import numpy as np
 import pytest
+from external_fmus import MAPPINGS, SOURCES, edit_fmu, write_short_scenario
 
-from cosim.loop.closed_loop import ClosedLoop, run_controllers
 from cosim.core.errors import ConfigError, FMUError
+from cosim.fmi.cs_slave import FMUSlave
 from cosim.fmi.importer import inspect_fmu, open_fmu_slave
 from cosim.fmi.me_slave import MEFMUSlave
-from cosim.fmi.cs_slave import FMUSlave
-from cosim.vessel.mapping import MappedPlant
 from cosim.fmi.process_slave import ProcessSlave
+from cosim.loop.closed_loop import ClosedLoop, run_controllers
+from cosim.vessel.mapping import MappedPlant
 from cosim.vessel.scenario import load_scenario
-from external_fmus import (MAPPINGS, SOURCES, edit_fmu, faulty_fmu, fmi1_fmu, fmi3_me_fmu,  # noqa: F401
-                           own_fmu, sea_vessel_fmu, short_scenario)
 
 CONTROLLERS = ("ga-dsta", "dsta", "dsmr")
 METRICS = ("u_rmse", "v_rmse", "r_rmse", "energy_fro", "cost_J", "chattering", "peak_tau")
@@ -38,7 +37,7 @@ def _bound(slave):
 
 
 def _drive(slave, n: int = 200, T: float = 0.01) -> np.ndarray:
-    """Outputs after each of n steps of a rich tau input (our SPEC input names)."""
+    """Outputs after each of n steps of a rich tau input (our plant input names)."""
     u, y = _bound(slave)
     names = [p.name for p in slave.inputs]
     slave.start(0.0)
@@ -133,7 +132,7 @@ def test_mapped_pythonfmu_vessel_diverges_with_f2_under_the_papers_nominal_model
 
 
 def test_scenario_initial_state_goes_through_the_mapping(sea_vessel_fmu, tmp_path):
-    sc = short_scenario(tmp_path, duration=0.5, initial={"u": 2.0, "v": 0.3, "r": 0.1, "psi": 0.5, "y": 1.0})
+    sc = write_short_scenario(tmp_path, duration=0.5, initial={"u": 2.0, "v": 0.3, "r": 0.1, "psi": 0.5, "y": 1.0})
     f2 = run_controllers(sc, "nonlinear", ("dsmr",), nominal="full", reference="causal")[0]
     ext = run_controllers(sc, str(sea_vessel_fmu), ("dsmr",), nominal="full", reference="causal",
                           mapping=MAPPINGS / "sea_vessel.toml")[0]
@@ -162,7 +161,7 @@ def test_fmi1_cosimulation_import(fmi1_fmu, own_fmu):
 
 
 def test_fmi1_plant_runs_the_closed_loop(fmi1_fmu, tmp_path):
-    sc = short_scenario(tmp_path, duration=2.0)
+    sc = write_short_scenario(tmp_path, duration=2.0)
     a = run_controllers(sc, "nonlinear", ("dsta",), nominal="full", reference="causal")[0]
     b = run_controllers(sc, str(fmi1_fmu), ("dsta",), nominal="full", reference="causal")[0]
     assert a.metrics.as_dict() == b.metrics.as_dict()
@@ -202,7 +201,7 @@ def test_fmi3_model_exchange_with_cvode(fmi3_me_fmu, own_fmu):
 
 
 def test_fmi3_model_exchange_plant_through_a_mapping(fmi3_me_fmu, tmp_path):
-    sc = short_scenario(tmp_path, duration=1.0)
+    sc = write_short_scenario(tmp_path, duration=1.0)
     a = run_controllers(sc, "nonlinear", ("ga-dsta",), nominal="full", reference="causal", fmi_version=3)[0]
     b = run_controllers(sc, str(fmi3_me_fmu), ("ga-dsta",), nominal="full", reference="causal",
                         mapping=MAPPINGS / "own_fmu_model_exchange.toml")[0]
@@ -212,7 +211,7 @@ def test_fmi3_model_exchange_plant_through_a_mapping(fmi3_me_fmu, tmp_path):
 
 # -- thrusters in rpm, velocities from positions --------------------------------------------------------
 def test_rpm_thruster_mapping_reproduces_the_builtin_allocation(tmp_path):
-    sc = short_scenario(tmp_path, duration=2.0)
+    sc = write_short_scenario(tmp_path, duration=2.0)
     a = run_controllers(sc, "actuated", ("dsmr",), nominal="full", reference="causal")[0]
     b = run_controllers(sc, "actuated", ("dsmr",), nominal="full", reference="causal",
                         mapping=MAPPINGS / "actuated_rpm.toml")[0]
@@ -286,7 +285,7 @@ def test_error_status_from_dostep_is_one_fmu_error(faulty_fmu, fault, expected):
 
 
 def test_crashing_fmu_in_a_worker_is_an_error_not_a_dead_master(faulty_fmu, tmp_path):
-    sc = short_scenario(tmp_path, duration=1.0)
+    sc = write_short_scenario(tmp_path, duration=1.0)
     mapping = tmp_path / "faulty.toml"
     mapping.write_text('[fmu]\nout_of_process = true\n[parameters]\nfault = 3\n'
                        '[outputs]\nu = "u"\nv = "v"\nr = "r"\n[inputs]\ntau_X = "tau_X"\ntau_Y = "tau_Y"\ntau_N = "tau_N"\n')
@@ -314,9 +313,9 @@ def test_pythonfmu_process_exit_in_a_worker(sea_vessel_fmu):
 
 def test_tune_and_analyze_take_a_mapped_fmu(sea_vessel_fmu, tmp_path):
     """`--plant PATH.fmu --mapping FILE` in tune (through LoopSpec) and analyze (linearize_plant)."""
-    from cosim.studies.analysis.linearize import linearize_plant
     from cosim.cli.main import main
-    sc = short_scenario(tmp_path, duration=0.3)
+    from cosim.studies.analysis.linearize import linearize_plant
+    sc = write_short_scenario(tmp_path, duration=0.3)
     code = main(["tune", str(sc), "--controller", "dsmr", "--plant", str(sea_vessel_fmu), "--mapping",
                  str(MAPPINGS / "sea_vessel.toml"), "--nominal", "full", "--population", "4", "--generations", "1",
                  "--workers", "1", "--quiet", "--out", str(tmp_path / "tune")])

@@ -10,10 +10,10 @@ import pytest
 
 from cosim.cli.main import main
 from cosim.core.errors import ConnectionError_, FMUError
-from cosim.fmi.cs_slave import FMUSlave
 from cosim.core.master import Master
-from cosim.vessel.plants import plant_fmu
 from cosim.core.sources import TableSource
+from cosim.fmi.cs_slave import FMUSlave
+from cosim.vessel.plants import plant_fmu
 
 T = 0.01
 

@@ -6,8 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from controllers.gains import (GAINS_TYPES, PRESETS, DSMRGains, DSTAGains, load_gains,
-                               save_gains)
+from controllers.gains import GAINS_TYPES, PRESETS, DSMRGains, DSTAGains, load_gains, save_gains
 from cosim.core.errors import ConfigError
 
 DSTA_KW = dict(K_p=(0.4, 0.4, 0.4), K_1=(0.5, 0.5, 0.5), K_2=(0.3, 0.3, 0.3),
@@ -15,7 +14,7 @@ DSTA_KW = dict(K_p=(0.4, 0.4, 0.4), K_1=(0.5, 0.5, 0.5), K_2=(0.3, 0.3, 0.3),
 DSMR_KW = dict(K_p=(0.8, 0.8, 0.8), q=(20.0, 20.0, 20.0), epsilon=(0.02, 0.02, 0.02))
 
 
-# -- presets (SPEC §3, Table 3) --------------------------------------------------------------
+# -- presets (docs/controllers.md, Table 3) --------------------------------------------------------------
 @pytest.mark.parametrize("name, expected", [
     ("ga-dsta", DSTAGains(K_p=(0.0023, 0.1006, 0.3481), K_1=(0.0081, 0.0145, 0.0037),
                           K_2=(0.8750, 0.8628, 0.3212), Omega_1=(0.0009, 0.0008, 0.0006),

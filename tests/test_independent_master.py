@@ -27,7 +27,7 @@ def stable():
 
 @pytest.fixture(scope="module")
 def tde2():
-    """The SPEC's default TDE order 2: stable with Gauss-Seidel, diverges with Jacobi."""
+    """The default TDE order 2: stable with Gauss-Seidel, diverges with Jacobi."""
     return independent_master_check("paper_s1", "nonlinear", "dsta", nominal="full",
                                     reference="causal", tde_order=2)
 

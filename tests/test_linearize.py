@@ -1,6 +1,6 @@
-"""Plant FMU linearisation (ME and CS) against the analytic Jacobian of the SPEC model.
+"""Plant FMU linearisation (ME and CS) against the analytic Jacobian of the plant model (docs/model.md).
 
-The Jacobian is derived by hand from the M, C(nu), D(nu) of cosim/vessel/model.py (SPEC §2), not by
+The Jacobian is derived by hand from the M, C(nu), D(nu) of cosim/vessel/model.py (docs/model.md), not by
 differencing the Python model. With n(nu) = C_RB(nu) nu + C_A(nu) nu + D_L nu + D_NL(nu) nu:
 
     C_RB nu = [-m x_g r^2 - m v r,  m u r,  m x_g u r]
@@ -22,8 +22,8 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from cosim.studies.analysis.linearize import linearize_plant
 from cosim.core.errors import FMUError
+from cosim.studies.analysis.linearize import linearize_plant
 from cosim.vessel.model import VesselParameters
 
 T = 0.01

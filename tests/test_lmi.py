@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from controllers import DSTAGains, PRESETS, DesignModel
-from cosim.studies.analysis.lmi import (lipschitz_from_series, psi_matrix, solve_lmi, theorem1, theorem1_gains)
+from controllers import PRESETS, DesignModel, DSTAGains
+from cosim.studies.analysis.lmi import lipschitz_from_series, psi_matrix, solve_lmi, theorem1, theorem1_gains
 
 T = 0.01
 

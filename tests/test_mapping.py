@@ -8,13 +8,13 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from external_fmus import MAPPINGS
 
-from cosim.vessel.allocation import Thruster, ThrusterAllocator
 from cosim.core.errors import ConfigError
-from cosim.vessel.mapping import MappedPlant, load_mapping, parse_mapping, resolve_mapping
 from cosim.core.slave import Port, Slave
 from cosim.fmi.units import conversion, equivalent, parse_unit
-from external_fmus import MAPPINGS
+from cosim.vessel.allocation import Thruster, ThrusterAllocator
+from cosim.vessel.mapping import MappedPlant, load_mapping, parse_mapping, resolve_mapping
 
 DEG = math.pi / 180.0
 KN = 1852.0 / 3600.0
@@ -176,7 +176,7 @@ FULL = {"outputs": {"u": "a", "v": "b", "r": "c", "x": "px", "y": "py", "psi": "
 
 
 @pytest.mark.parametrize("body,earth,expect", [
-    # FMU values a b c px py h = 1 2 3 4 5 6 -> SPEC u v r x y psi
+    # FMU values a b c px py h = 1 2 3 4 5 6 -> plant u v r x y psi
     ("FRD", "NED", (1, 2, 3, 4, 5, 6)),
     ("FLU", "NWU", (1, -2, -3, 4, -5, -6)),
     ("FLU", "ENU", (1, -2, -3, 5, 4, math.pi / 2 - 6)),
@@ -189,7 +189,7 @@ def test_frames(body, earth, expect):
     np.testing.assert_allclose(list(y), expect, atol=1e-12)
     s = -1.0 if body == "FLU" else 1.0
     assert (inner.got("X"), inner.got("Y"), inner.got("N"), inner.got("EY")) == (10.0, s * 20.0, s * 30.0, s * 40.0)
-    # initial states (SPEC, SI) -> FMU start values: the inverse of the output map
+    # initial states (plant names, SI) -> FMU start values: the inverse of the output map
     plant.set_parameters({"u0": 1.5, "psi0": 0.25, "x0": 7.0, "y0": 8.0})
     sv = inner.start_values
     assert sv["u_init"] == 1.5
@@ -232,7 +232,9 @@ def test_thrusters_get_their_share_in_the_fmus_units_and_frame():
     plant.start(0.0)
     # rebuild the generalised force the FMU receives (FLU commands -> FRD force)
     F1, A1, F2, A2, n = (inner.got(k) for k in ("F1", "A1", "F2", "A2", "n"))
-    thr = [(1e3 * F1, -A1 * DEG, -1.0, -0.3), (1e3 * F2, -A2 * DEG, -1.0, 0.3), (1e-4 * n * abs(n), -math.pi / 2, 1.0, 0.0)]  # FLU 90 deg = FRD -90
+    # FLU 90 deg = FRD -90
+    thr = [(1e3 * F1, -A1 * DEG, -1.0, -0.3), (1e3 * F2, -A2 * DEG, -1.0, 0.3),
+           (1e-4 * n * abs(n), -math.pi / 2, 1.0, 0.0)]
     X = sum(F * math.cos(a) for F, a, _, _ in thr)
     Y = sum(F * math.sin(a) for F, a, _, _ in thr)
     N = sum(x * F * math.sin(a) - yy * F * math.cos(a) for F, a, x, yy in thr)

@@ -5,10 +5,10 @@ import math
 
 import numpy as np
 import pytest
+from pyslaves import Clock, Gain, Integrator
 
 from cosim.core.errors import AlgebraicLoopError, ConnectionError_, CosimError, DivergenceError
 from cosim.core.master import Master
-from pyslaves import Clock, Gain, Integrator
 
 T = 0.01
 A = 3.0      # loop gain: x(k+1) = x(k) - T A x(.)

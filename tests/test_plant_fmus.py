@@ -18,17 +18,22 @@ import numpy as np
 import pytest
 from fmpy import calloc, extract, free, read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
-from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
 from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
-from cosim.vessel import fmu_build
 from cosim.core.errors import FMUError
+from cosim.vessel import fmu_build
+from cosim.vessel.model import VesselODE
 from cosim.vessel.names import FIDELITIES
 from cosim.vessel.plants import plant_fmu
-from cosim.vessel.model import VesselODE
 
 T = 0.01          # communication step, s
 T_END = 40.0      # s
@@ -156,7 +161,7 @@ def run_cs(path: str, fidelity: str, substeps: int | None = None) -> np.ndarray:
 
 
 # -- the independent reference ------------------------------------------------------------------
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def reference(fidelity: str) -> np.ndarray:
     """States on the grid from solve_ivp(DOP853, rtol 1e-10, atol 1e-12; F3 1e-12, 1e-14),
     interval by interval with the inputs held."""
@@ -308,7 +313,7 @@ def test_substeps_parameter(plant_fmu_paths, fidelity):
 
 @cases
 def test_interface(plant_fmu_paths, fidelity, fmi_version):
-    """SPEC section 2 interface: names, units, parameters; outputs u..psi first, input-free."""
+    """docs/model.md interface: names, units, parameters; outputs u..psi first, input-free."""
     md = read_model_description(plant_fmu_paths[fidelity, fmi_version])
     by_name = {v.name: v for v in md.modelVariables}
     outputs = [u.variable.name for u in md.outputs]

@@ -1,4 +1,4 @@
-"""Time-delay estimator (paper eqs. 14-16) and design model (eq. 7, SPEC §3)."""
+"""Time-delay estimator (paper eqs. 14-16) and design model (eq. 7, docs/controllers.md)."""
 from __future__ import annotations
 
 import numpy as np

@@ -13,11 +13,19 @@ from cosim.cli.main import main
 from cosim.core.errors import ConfigError
 from cosim.loop.jobs import LoopSpec
 from cosim.parallel import DaskExecutor, LocalExecutor, TaskFailure
-from cosim.studies.tuning import (CMASettings, DESettings, GASettings, GeneSpace, GeneticAlgorithm, Objective,
-                          scaled_expectation, space_for, tune)
+from cosim.studies.tuning import (
+    CMASettings,
+    DESettings,
+    GASettings,
+    GeneSpace,
+    GeneticAlgorithm,
+    Objective,
+    scaled_expectation,
+    space_for,
+    tune,
+)
 from cosim.studies.tuning.checkpoint import load_checkpoint
 from cosim.studies.tuning.result import GenerationRecord
-
 
 SMALL = dict(population=12, generations=3, seed=1)
 

@@ -1,4 +1,4 @@
-"""Safe evaluator of expressions of time ``t`` for scenario files (SPEC §4).
+"""Safe evaluator of expressions of time ``t`` for scenario files (docs/scenarios.md).
 
 Scenario files (``scenarios/*.toml``) describe references and disturbances as piecewise
 expressions such as ``"100*exp(-t/8)*sin(0.8*t)"`` (paper eq. 43) or ``"1.5*sawtooth(2*pi*t)"``
@@ -20,7 +20,7 @@ boolean operators, conditional expressions, unknown names, ...) is refused with 
 from __future__ import annotations
 
 import ast
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 import scipy.signal

@@ -15,8 +15,8 @@ up per step.
 from __future__ import annotations
 
 import ctypes
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
@@ -186,7 +186,7 @@ class Master:
     def _topological(self, edges: set[tuple[str, str]]) -> list[Slave]:
         names = list(self.slaves)
         indeg = {n: 0 for n in names}
-        for a, b in edges:
+        for _a, b in edges:
             indeg[b] += 1
         order: list[str] = []
         ready = [n for n in names if indeg[n] == 0]

@@ -18,8 +18,9 @@ from __future__ import annotations
 
 import ctypes
 from abc import ABC, abstractmethod
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 DoubleArray = ctypes.Array  # a ctypes (c_double * n) array
 

@@ -1,7 +1,7 @@
 """Sampled signal sources (references, disturbances) as slaves."""
 from __future__ import annotations
 
-from typing import Mapping
+from collections.abc import Mapping
 
 import numpy as np
 

@@ -30,14 +30,15 @@ import math
 import shutil
 import sys
 import tempfile
+from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Mapping
+from typing import TYPE_CHECKING, Any
 
 from cosim.core.errors import ConfigError, FMUError
 
 if TYPE_CHECKING:
-    from cosim.vessel.scenario import Scenario
     from cosim.core.sources import TableSource
+    from cosim.vessel.scenario import Scenario
 
 __all__ = ["bundled_modules", "export_controller", "export_scenario_sources", "export_table_source"]
 
@@ -47,7 +48,7 @@ _PACKAGES = ("cosim", "controllers")
 CONTROLLER_SCRIPT = _HERE / "controller_fmu.py"
 TABLE_SCRIPT = _HERE / "table_source_fmu.py"
 
-#: units of the disturbance sources' outputs, by the plant inputs they feed (SPEC §4)
+#: units of the disturbance sources' outputs, by the plant inputs they feed (docs/scenarios.md)
 _DISTURBANCE_UNITS = {"a_ext_u": "m/s2", "a_ext_v": "m/s2", "a_ext_r": "rad/s2",
                       "tau_ext_X": "N", "tau_ext_Y": "N", "tau_ext_N": "N.m"}
 
@@ -220,7 +221,7 @@ def export_controller(spec: Any, out: str | Path, *, nominal: str | None = None,
         The ``.fmu`` file to write (parent directories are created).
     nominal, tde_order, reference : optional
         Controller options (``paper|diagonal|full``, ``0|1|2``, ``preview|causal``); None keeps
-        the gains file's value or the default (SPEC §3).
+        the gains file's value or the default (docs/controllers.md).
     step : float
         Sampling time T, s: the controller's design step and the only communication step the
         FMU accepts.
@@ -260,7 +261,7 @@ def export_controller(spec: Any, out: str | Path, *, nominal: str | None = None,
                                            EXPORT_FILE: json.dumps(config, indent=1).encode()})
 
 
-def export_table_source(source: "TableSource", out: str | Path, *, description: str = "") -> Path:
+def export_table_source(source: TableSource, out: str | Path, *, description: str = "") -> Path:
     """Export a :class:`cosim.core.sources.TableSource` (its samples, names, units) as an FMU.
 
     The FMU's outputs are the source's outputs; after ``doStep(t, h)`` they hold the sample at
@@ -281,16 +282,16 @@ def export_table_source(source: "TableSource", out: str | Path, *, description: 
                                       META_FILE: json.dumps(meta, indent=1).encode()})
 
 
-def export_scenario_sources(scenario: "Scenario | str | Path", out_dir: str | Path) -> dict[str, Path]:
+def export_scenario_sources(scenario: Scenario | str | Path, out_dir: str | Path) -> dict[str, Path]:
     """The closed loop's sources of a scenario as FMUs: ``{"ref": ..., "dist": ...}``.
 
     ``ref`` has the outputs ``u_d v_d r_d u_d_next v_d_next r_d_next`` built exactly as
     :class:`cosim.loop.closed_loop.ClosedLoop` builds its reference source; ``dist`` (only when the
     scenario has disturbances) the plant inputs of its channel.
     """
+    from cosim.core.sources import TableSource
     from cosim.loop.closed_loop import ClosedLoop
     from cosim.vessel.scenario import Scenario, load_scenario
-    from cosim.core.sources import TableSource
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     out_dir = Path(out_dir)
     paths = {"ref": export_table_source(ClosedLoop._reference_source(sc), out_dir / f"{sc.name}_ref.fmu",

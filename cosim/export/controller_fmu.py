@@ -47,7 +47,7 @@ class VesselController(SlaveFMU):
         export = json.loads((resources / EXPORT_FILE).read_text(encoding="utf-8"))
         self.law = law
         self.step_size = float(export["step"])
-        self.description = (f"{law.upper()} with TDE (vessel-cosim controllers package, SPEC §3), "
+        self.description = (f"{law.upper()} with TDE (vessel-cosim controllers package, docs/controllers.md), "
                             f"exported as {export.get('label', law)!r}")
         cls = CONTROLLERS[law]
         self.declare_ports(cls.inputs, cls.outputs, cls.feedthrough)

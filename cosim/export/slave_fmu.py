@@ -35,7 +35,8 @@ controller first, then the plant) reproduces the Python controller exactly; a Ja
 from __future__ import annotations
 
 import ctypes
-from typing import Any, Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability

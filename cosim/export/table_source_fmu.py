@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.export.slave_fmu import SlaveFMU
 from cosim.core.slave import Port
 from cosim.core.sources import TableSource
+from cosim.export.slave_fmu import SlaveFMU
 
 DATA_FILE = "table.npy"
 META_FILE = "table.json"

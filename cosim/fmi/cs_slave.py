@@ -13,9 +13,10 @@ from __future__ import annotations
 
 import ctypes
 import shutil
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any
 
 import fmpy
 from fmpy import read_model_description
@@ -50,7 +51,8 @@ def check_platform(path: Path, md: ModelDescription) -> None:
     if fmpy.platform not in platforms and fmpy.platform_tuple not in platforms:
         raise FMUError(f"{path}: no binary for this platform ({here}); the FMU has "
                        f"{', '.join(p for p in platforms if p != 'c-code') or 'no binaries'}"
-                       f"{' and C sources (compile them with fmpy.util.compile_platform_binary)' if 'c-code' in platforms else ''}")
+                       + (" and C sources (compile them with fmpy.util.compile_platform_binary)"
+                          if "c-code" in platforms else ""))
 
 
 def read_xml_root(path: Path):
@@ -138,16 +140,16 @@ def fmi2_callbacks(logger: Callable):
     return cb
 
 
-def _instantiate2(slave: "FMUSlave", fmu) -> None:
+def _instantiate2(slave: FMUSlave, fmu) -> None:
     slave._callbacks = fmi2_callbacks(slave._logger)
     fmu.instantiate(callbacks=slave._callbacks)
 
 
-def _instantiate3(slave: "FMUSlave", fmu) -> None:
+def _instantiate3(slave: FMUSlave, fmu) -> None:
     fmu.instantiate(logMessage=slave._logger3)
 
 
-def _instantiate1(slave: "FMUSlave", fmu) -> None:
+def _instantiate1(slave: FMUSlave, fmu) -> None:
     # FMI 1.0 passes the callback structure by value; the FMU copies it, the slave keeps the
     # ctypes function objects alive
     cb = fmpy.fmi1.fmi1CallbackFunctions()
@@ -193,7 +195,7 @@ class _Api:
     get_real: str
     do_step: str
     cdef: str
-    instantiate: Callable[["FMUSlave", Any], None]
+    instantiate: Callable[[FMUSlave, Any], None]
     initialize: Callable[[Any, float, Callable[[], None]], None]
     c_names: tuple[str, str, str] | None = None   # default: the fmpy keys
     prefixed: bool = False           # FMI 1.0: C names carry the model identifier

@@ -13,15 +13,15 @@ prints it.
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping
 
 import fmpy
 
 from cosim.core.errors import ConfigError, FMUError
-from cosim.fmi.cs_slave import read_description, read_xml_root
 from cosim.core.slave import Slave
+from cosim.fmi.cs_slave import read_description, read_xml_root
 
 KINDS = ("auto", "cs", "me")
 OUT_OF_PROCESS = ("auto", True, False)

@@ -28,18 +28,26 @@ from __future__ import annotations
 
 import ctypes
 import shutil
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
 
 import fmpy
 import numpy as np
 from fmpy.model_description import ModelDescription
 
 from cosim.core.errors import FMUError
-from cosim.fmi.cs_slave import (_CONVERT, _SETTERS, _STATUS, check_platform, fmi2_callbacks, fmu_state_call,
-                        read_description, real_ports)
-
+from cosim.fmi.cs_slave import (
+    _CONVERT,
+    _SETTERS,
+    _STATUS,
+    check_platform,
+    fmi2_callbacks,
+    fmu_state_call,
+    read_description,
+    real_ports,
+)
 
 __all__ = ["FMUModel", "ValueRefs"]
 
@@ -333,7 +341,7 @@ class FMUModel:
             shutil.rmtree(self._unzipdir, ignore_errors=True)
         self._unzipdir = None
 
-    def __enter__(self) -> "FMUModel":
+    def __enter__(self) -> FMUModel:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -21,15 +21,15 @@ event indicators.
 from __future__ import annotations
 
 import ctypes
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 
 from cosim.core.errors import ConfigError, FMUError
-from cosim.fmi.me_model import FMUModel
-from cosim.fmi.cs_slave import feedthrough_of, real_ports
 from cosim.core.slave import Slave
+from cosim.fmi.cs_slave import feedthrough_of, real_ports
+from cosim.fmi.me_model import FMUModel
 
 INTEGRATORS = ("rk4", "cvode")
 
@@ -48,7 +48,7 @@ class MEFMUSlave(Slave):
     integrator : {"rk4", "cvode"}
         See the module doc.
     substeps : int
-        RK4 sub-steps per master step (``rk4``); at T = 0.01 s, 4 keeps the SPEC vessel's error
+        RK4 sub-steps per master step (``rk4``); at T = 0.01 s, 4 keeps the paper's vessel's error
         below 1e-9 m/s (docs/model.md).
     rtol : float
         CVode relative tolerance (``cvode``); the absolute tolerance is rtol times the states'

@@ -20,7 +20,8 @@ from __future__ import annotations
 
 import ctypes
 import multiprocessing as mp
-from typing import Any, Callable, Mapping
+from collections.abc import Callable, Mapping
+from typing import Any
 
 from cosim.core import errors
 from cosim.core.errors import CosimError, FMUError, describe_exit

@@ -44,11 +44,11 @@ class Unit:
     def to_si(self, value: float) -> float:
         return self.factor * value + self.offset
 
-    def __mul__(self, other: "Unit") -> "Unit":
+    def __mul__(self, other: Unit) -> Unit:
         return Unit(f"{self.name}.{other.name}", tuple(a + b for a, b in zip(self.dims, other.dims)),
                     self.factor * other.factor)
 
-    def __pow__(self, n: int) -> "Unit":
+    def __pow__(self, n: int) -> Unit:
         return Unit(f"{self.name}{n}", tuple(a * n for a in self.dims), self.factor ** n)
 
     def describe(self) -> str:

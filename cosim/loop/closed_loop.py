@@ -13,23 +13,24 @@ keeps its FMU loaded and swaps controllers); a run that diverges is a :class:`Ru
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from cosim.vessel.allocation import ThrustAllocation
 from cosim.core.errors import ConfigError, DivergenceError, FMUError
 from cosim.core.master import Master
-from cosim.vessel.metrics import Metrics, compute_metrics
-from cosim.vessel.scenario import CHANNEL_INPUTS, REFERENCE_NAMES, Scenario, load_scenario
 from cosim.core.slave import Slave
 from cosim.core.sources import TableSource
+from cosim.vessel.allocation import ThrustAllocation
+from cosim.vessel.metrics import Metrics, compute_metrics
 from cosim.vessel.model import ThrusterLayout, VesselParameters
 from cosim.vessel.names import ETA, NU, TAU, THRUSTER_INPUTS
 from cosim.vessel.names import INITIAL as INITIAL_PARAMETERS
+from cosim.vessel.scenario import CHANNEL_INPUTS, REFERENCE_NAMES, Scenario, load_scenario
 
 #: Divergence bounds on the plant's body velocities (documented in docs/closed_loop.md): a run
 #: whose |u|, |v| or |r| exceeds them is stopped and reported as diverged. They are ~7-20x the
@@ -48,7 +49,7 @@ class RunResult:
         Index ``time`` (s); columns ``u_d v_d r_d u v r x y psi tau_X tau_Y tau_N e_u e_v e_r``
         (and the thruster commands and ``saturated`` for thruster-driven plants).
     metrics : Metrics or None
-        SPEC §5 metrics over the N samples k = 0..N-1; None when the run diverged.
+        docs/closed_loop.md metrics over the N samples k = 0..N-1; None when the run diverged.
     diverged, diverged_at, message
         Divergence flag, time (s) and the reason.
     """
@@ -68,7 +69,7 @@ class RunResult:
     labels: dict[str, Any] = field(default_factory=dict)
 
     def row(self) -> dict[str, Any]:
-        """The metrics.csv row: identification, SPEC §5 metrics, divergence flags."""
+        """The metrics.csv row: identification, docs/closed_loop.md metrics, divergence flags."""
         base = {"scenario": self.scenario, "plant": self.plant, "controller": self.controller,
                 "reference": self.reference, "nominal": self.nominal, "tde_order": self.tde_order,
                 **self.labels}
@@ -94,7 +95,7 @@ def make_plant(plant: str | Path, *, fmi_version: int = 2, parameters: Mapping[s
     """A plant slave: a fidelity name (our FMU, built on demand) or a path to an FMU.
 
     With ``mapping`` (a plant mapping TOML, see docs/plant_mapping.md) an external FMU is wrapped
-    so that it shows the SPEC interface (tau_* in, u v r x y psi out).
+    so that it shows the project's plant interface (tau_* in, u v r x y psi out).
     """
     if mapping is not None:
         from cosim.vessel.mapping import MappedPlant

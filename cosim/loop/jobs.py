@@ -7,9 +7,10 @@ picklable and hashable: the worker's context cache is keyed by it); a :class:`Lo
 from __future__ import annotations
 
 import os
+from collections.abc import Hashable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Hashable, Mapping
+from typing import Any
 
 from cosim.core.errors import ConfigError
 from cosim.parallel.job import Job
@@ -34,9 +35,9 @@ class LoopSpec:
     plant_parameters : tuple of (name, value)
         FMU start values applied to every run (besides the scenario's initial state).
     disturbance : bool
-        False drops the scenario's disturbances (GA tuning on Scenario 1, SPEC §6).
+        False drops the scenario's disturbances (GA tuning on Scenario 1, docs/tuning.md).
     nominal, tde_order, reference : optional
-        Controller options (SPEC §3); None = the gains file's or the default.
+        Controller options (docs/controllers.md); None = the gains file's or the default.
     fmi_version, method : FMI version of our plant FMUs; master method.
     design_parameters : VesselParameters, optional
         Source of the controllers' nominal model (default Table 2).
@@ -57,7 +58,7 @@ class LoopSpec:
     @classmethod
     def create(cls, scenario: str | Path, plant: str | Path = "nonlinear", *,
                plant_parameters: Mapping[str, float] | None = None, mapping: str | Path | None = None,
-               **kw) -> "LoopSpec":
+               **kw) -> LoopSpec:
         """Normalise paths and mappings (absolute paths, sorted parameter items)."""
         sc = str(scenario)
         if sc.endswith(".toml") or os.sep in sc:
@@ -69,7 +70,7 @@ class LoopSpec:
                    plant_parameters=tuple(sorted((str(k), float(v)) for k, v in (plant_parameters or {}).items())),
                    **kw)
 
-    def resolved(self) -> "LoopSpec":
+    def resolved(self) -> LoopSpec:
         """The same spec with a fidelity name replaced by its FMU path (built now if needed)."""
         if self.plant.endswith(".fmu"):
             return self

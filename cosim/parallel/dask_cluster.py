@@ -5,7 +5,8 @@ import collections
 import logging
 import os
 import signal
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 from cosim.core.errors import ConfigError, CosimError
 from cosim.parallel.executor import Executor

@@ -35,7 +35,8 @@ from __future__ import annotations
 import logging
 import math
 from abc import ABC, abstractmethod
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 from cosim.core.errors import ConfigError
 from cosim.parallel.job import Job, Progress, WorkerEvent

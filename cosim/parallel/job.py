@@ -14,8 +14,9 @@ import pickle
 import threading
 import traceback
 from abc import ABC, abstractmethod
+from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass
-from typing import Any, Callable, ClassVar, Hashable, Sequence
+from typing import Any, ClassVar
 
 from cosim.core.errors import CosimError
 
@@ -106,7 +107,7 @@ _LOCAL = threading.local()
 _CACHE_SIZE = 2
 
 
-def _contexts() -> "collections.OrderedDict[Hashable, tuple[Job, Any]]":
+def _contexts() -> collections.OrderedDict[Hashable, tuple[Job, Any]]:
     cache = getattr(_LOCAL, "contexts", None)
     if cache is None:
         cache = _LOCAL.contexts = collections.OrderedDict()

@@ -6,12 +6,22 @@ import multiprocessing
 import multiprocessing.connection
 import os
 import signal
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 from cosim.core.errors import ConfigError, describe_exit
 from cosim.parallel.executor import Executor
-from cosim.parallel.job import (ExecutorError, Job, Progress, TaskFailure, WorkerEvent, _context,
-                                _pack_error, _raise_packed, clear_cache)
+from cosim.parallel.job import (
+    ExecutorError,
+    Job,
+    Progress,
+    TaskFailure,
+    WorkerEvent,
+    _context,
+    _pack_error,
+    _raise_packed,
+    clear_cache,
+)
 
 __all__ = ["LocalExecutor"]
 

@@ -15,13 +15,14 @@ metric, and ``summary.md``, whose every claim is computed from the CSV by :func:
 from __future__ import annotations
 
 import math
-import tomllib
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 import pandas as pd
+import tomllib
 
 from cosim.core.errors import ConfigError
 from cosim.loop.closed_loop import controller_label, plant_label
@@ -94,7 +95,7 @@ class Perturbation:
         return values, int(rng.integers(0, 2**31 - 1)) if self.has_disturbance else None
 
     @classmethod
-    def load(cls, path: str | Path) -> "Perturbation":
+    def load(cls, path: str | Path) -> Perturbation:
         path = Path(path)
         if not path.exists():
             raise ConfigError(f"{path}: perturbation file not found")
@@ -279,7 +280,7 @@ def _row(job, plant: str, task, r) -> dict[str, Any]:
 
 
 def _frame(rows: list[dict]) -> pd.DataFrame:
-    from cosim.cli.commands._common import METRICS_CSV_COLUMNS
+    from cosim.studies.run_outputs import METRICS_CSV_COLUMNS
     df = pd.DataFrame(rows)
     first = [c for c in METRICS_CSV_COLUMNS if c in df] + [c for c in ("sample", "diverged", "diverged_at",
                                                                           "failed", "saturated") if c in df]
@@ -417,6 +418,7 @@ def compare(out: str | Path, settings: CompareSettings, executor=None, progress:
             figures: bool = True) -> tuple[pd.DataFrame, Path]:
     """Run the matrix and write compare.csv, figures and summary.md into ``out``."""
     import time
+
     from cosim.core.io import atomic_write_csv
     t0 = time.perf_counter()
     df = run_matrix(settings, executor, progress)

@@ -29,8 +29,8 @@ the scenario has one) -- and run four times:
 ``fmu-jacobi`` vs ``libcosim`` compares the two masters with the same step order,
 ``fmu-jacobi-ns`` vs ``libcosim`` the same with the same time arithmetic (then nothing is left to
 differ); ``fmu-gs`` vs ``fmu-jacobi`` quantifies what the step order alone changes, and
-``fmu-gs-delay`` vs ``fmu-jacobi`` shows that this change is exactly one sample of delay on tau. ``python -m cosim.studies.independent_master`` (or
-``benchmarks/check_independent_master.py``) prints the tables of ``docs/independent_master.md``.
+``fmu-gs-delay`` vs ``fmu-jacobi`` shows that this change is exactly one sample of delay on tau.
+``python benchmarks/check_independent_master.py`` prints the tables of ``docs/independent_master.md``.
 
 Recording convention (both masters mapped onto ours, :class:`cosim.core.master.SimulationResult`):
 row k holds the states at t_k and the feedthrough outputs computed at t_k. libcosim's observer
@@ -49,9 +49,10 @@ import ctypes
 import math
 import tempfile
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -238,9 +239,9 @@ def run_our_master(fmus: LoopFMUs, method: str = "gauss-seidel", *, python_compo
     :class:`UnitDelay`. The plant's divergence bounds are those of the closed loop
     (:data:`cosim.loop.closed_loop.NU_BOUNDS`).
     """
-    from cosim.loop.closed_loop import NU_BOUNDS, ClosedLoop
-    from cosim.fmi.cs_slave import FMUSlave
     from cosim.core.master import Master
+    from cosim.fmi.cs_slave import FMUSlave
+    from cosim.loop.closed_loop import NU_BOUNDS, ClosedLoop
     stop = fmus.duration if stop_time is None else stop_time
     short = {"gauss-seidel": "gs", "jacobi": "jacobi"}.get(method, method)
     label = label or (f"python-{short}" if python_components else f"fmu-{short}")
@@ -279,12 +280,12 @@ def run_our_master(fmus: LoopFMUs, method: str = "gauss-seidel", *, python_compo
 
 def _libcosim():
     try:
+        from libcosimpy._internal import get_last_error_message, libcosimc
         from libcosimpy.CosimEnums import CosimVariableType
         from libcosimpy.CosimExecution import CosimExecution
         from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
         from libcosimpy.CosimObserver import CosimObserver
         from libcosimpy.CosimSlave import CosimLocalSlave
-        from libcosimpy._internal import get_last_error_message, libcosimc
     except ImportError as e:
         raise CosimError(f"the independent-master check needs libcosimpy (pip install libcosimpy): {e}") from None
     return (CosimExecution, CosimLocalSlave, CosimObserver, CosimVariableType, CosimLogLevel,
@@ -507,29 +508,3 @@ def independent_master_check(scenario: Any = "paper_s1", plant: str | Path = "no
     config = dict(scenario=sc.name, plant=str(plant), controller=str(controller), step=sc.step,
                   duration=sc.duration, **options)
     return IndependentMasterCheck(config, runs, agreements)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m cosim.studies.independent_master [--tde N] [--duration S] ...``: print the check as Markdown."""
-    import argparse
-    p = argparse.ArgumentParser(prog="python -m cosim.studies.independent_master", description=__doc__.splitlines()[0])
-    p.add_argument("--scenario", default="paper_s1")
-    p.add_argument("--plant", default="nonlinear")
-    p.add_argument("--controller", default="dsta")
-    p.add_argument("--nominal", default="full", choices=("paper", "diagonal", "full"))
-    p.add_argument("--reference", default="causal", choices=("preview", "causal"))
-    p.add_argument("--tde", type=int, default=2, choices=(0, 1, 2), help="TDE order (default 2)")
-    p.add_argument("--duration", type=float, default=None, help="run only the first S seconds")
-    args = p.parse_args(argv)
-    try:
-        check = independent_master_check(args.scenario, args.plant, args.controller, nominal=args.nominal,
-                                         reference=args.reference, tde_order=args.tde, duration=args.duration)
-    except CosimError as e:
-        print(f"python -m cosim.studies.independent_master: error: {e}")
-        return 2
-    print(check.markdown())
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(main())

@@ -4,8 +4,9 @@ Each function returns a matplotlib Figure; :func:`save` writes it atomically.
 """
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Mapping, Sequence
+from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -39,7 +40,7 @@ def style(name: str, i: int = 0) -> dict:
     return STYLE.get(name, dict(color=_FALLBACK[i % len(_FALLBACK)], ls="-", lw=1.1))
 
 
-def tracking_figure(series: Mapping[str, "pd.DataFrame"], title: str) -> plt.Figure:  # noqa: F821
+def tracking_figure(series: Mapping[str, pd.DataFrame], title: str) -> plt.Figure:  # noqa: F821
     """Figs. 6-8 / 12-14: reference and response per DOF, one line per controller."""
     fig, axes = plt.subplots(3, 1, figsize=(7.0, 7.2), sharex=True)
     for ax, (dof, ref, label) in zip(axes, DOFS):
@@ -55,7 +56,7 @@ def tracking_figure(series: Mapping[str, "pd.DataFrame"], title: str) -> plt.Fig
     return fig
 
 
-def control_figure(series: Mapping[str, "pd.DataFrame"], title: str) -> plt.Figure:  # noqa: F821
+def control_figure(series: Mapping[str, pd.DataFrame], title: str) -> plt.Figure:  # noqa: F821
     """Figs. 11 / 17: control signals per DOF, one line per controller."""
     fig, axes = plt.subplots(3, 1, figsize=(7.0, 7.2), sharex=True)
     for ax, (col, label) in zip(axes, TAUS):

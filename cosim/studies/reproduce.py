@@ -15,19 +15,18 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
-from cosim.studies import paper
 from cosim.loop.closed_loop import RunResult, run_controllers
-from cosim.vessel.scenario import REFERENCE_NAMES, Scenario, load_scenario
+from cosim.studies import paper
 from cosim.vessel.model import VesselParameters
 from cosim.vessel.names import NU
-
+from cosim.vessel.scenario import REFERENCE_NAMES, Scenario, load_scenario
 
 
 @dataclass(frozen=True)
@@ -147,6 +146,7 @@ def loop_radii(T: float = 0.01, params: VesselParameters | None = None) -> list[
     """Closed-loop spectral radius of each Table 3 gain set on F0 and F1 (= F2 at rest), per
     nominal-model option and TDE order, from python-control (cosim.studies.analysis)."""
     import control as ct
+
     from controllers.gains import PRESETS
     from cosim.studies.analysis.closed_loop import spectral_radius
     from cosim.studies.analysis.linearize import signal_names
@@ -215,7 +215,7 @@ def verdict_rows(rep: Reproduction) -> list[dict]:
             rank_ok_en &= bool(np.all(np.isfinite(ours_e))) and list(np.argsort(ours_e)) == list(np.argsort(ref_e))
         rms = np.array(rms_d)
         en = np.array(en_d)
-        within = int(np.sum(rms <= TOLERANCE)) if np.all(np.isfinite(rms)) else int(np.sum(np.nan_to_num(rms, nan=np.inf) <= TOLERANCE))
+        within = int(np.sum(np.nan_to_num(rms, nan=np.inf) <= TOLERANCE))
         rows.append(dict(setting=st, stable=stable, runs=n,
                          rmse_median=float(np.median(rms)) if np.all(np.isfinite(rms)) else math.nan,
                          rmse_max=float(np.max(rms)) if np.all(np.isfinite(rms)) else math.nan,
@@ -401,7 +401,7 @@ def write_report(rep: Reproduction, out: Path, figures: Sequence[Path] = ()) -> 
 def reproduce(out: str | Path = "results/reproduce", settings: Sequence[Setting] = DEFAULT_SETTINGS,
               figures: bool = True, progress: bool = True) -> tuple[Reproduction, Path]:
     """Run the reproduction and write report.md, metrics.csv, series/ and figures into ``out``."""
-    from cosim.cli.commands._common import write_run_outputs
+    from cosim.studies.run_outputs import write_run_outputs
     out = Path(out)
     rep = run_reproduction(settings, progress=progress)
     write_run_outputs(rep.results, out, figures=False, quiet=True)
@@ -426,7 +426,8 @@ def _paper_figures(rep: Reproduction, out: Path) -> list[Path]:
                 continue
             specs.append(("tracking_figure", (series, f"Figs. {fig_no[0]}: tracking, {title}"), out / f"{tag}_tracking.png"))
             if all(r.metrics is not None for r in runs.values()):
-                specs.append(("control_figure", (series, f"Fig. {fig_no[1]}: control signals, {title}"), out / f"{tag}_control.png"))
+                specs.append(("control_figure", (series, f"Fig. {fig_no[1]}: control signals, {title}"),
+                              out / f"{tag}_control.png"))
                 rm = {c: (r.metrics.u_rmse, r.metrics.v_rmse, r.metrics.r_rmse) for c, r in runs.items()}
                 en = {c: r.metrics.energy_fro for c, r in runs.items()}
                 specs.append(("bars_figure", (rm, en, paper.RMSE.get(sc), paper.ENERGY.get(sc),

@@ -19,8 +19,8 @@ FMUs use it (:mod:`cosim.vessel.mapping`).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -66,7 +66,7 @@ class ThrustAllocation(Slave):
         self._n_max = tuple(float(x) for x in (n_max if n_max is not None else [math.inf] * r))
 
     @classmethod
-    def for_layout(cls, layout: ThrusterLayout | None = None, name: str = "alloc") -> "ThrustAllocation":
+    def for_layout(cls, layout: ThrusterLayout | None = None, name: str = "alloc") -> ThrustAllocation:
         """The F3 ``actuated`` plant's allocation (port, starboard, bow) in rpm."""
         layout = layout or ThrusterLayout()
         return cls(layout.B_thr, layout.T_max, ("n_port", "n_stbd", "n_bow"), k=layout.k,

@@ -1,4 +1,4 @@
-"""Performance metrics of a closed-loop run (SPEC §5, paper eqs. 42, 46, 47).
+"""Performance metrics of a closed-loop run (docs/closed_loop.md, paper eqs. 42, 46, 47).
 
 All metrics are sums or norms over the N recorded samples k = 0..N-1 (the paper's 4000 samples
 of 0 <= t < 40 s); pass the record's rows 0..N-1, not the final row N that only holds the
@@ -8,18 +8,18 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
 __all__ = ["Metrics", "compute_metrics", "METRIC_COLUMNS", "DEFAULT_Q", "DEFAULT_R"]
 
 DEFAULT_Q = (1.5, 1.5, 1.5)
-"""Diagonal of the error weight Q of eq. (42) (SPEC §5: Q = 1.5 I)."""
+"""Diagonal of the error weight Q of eq. (42) (docs/closed_loop.md: Q = 1.5 I)."""
 
 DEFAULT_R = (0.01, 0.01, 0.01)
-"""Diagonal of the control weight R of eq. (42) (SPEC §5: R = 0.01 I)."""
+"""Diagonal of the control weight R of eq. (42) (docs/closed_loop.md: R = 0.01 I)."""
 
 METRIC_COLUMNS = ("u_rmse", "v_rmse", "r_rmse", "energy_fro", "cost_J", "chattering", "peak_tau")
 """The metrics written as CSV columns, in column order."""
@@ -87,7 +87,7 @@ def compute_metrics(e: np.ndarray, tau: np.ndarray, step: float,
                     Q: Sequence[float] | np.ndarray = DEFAULT_Q,
                     R: Sequence[float] | np.ndarray = DEFAULT_R,
                     saturated: np.ndarray | None = None) -> Metrics:
-    """Compute the run metrics of SPEC §5.
+    """Compute the run metrics of docs/closed_loop.md.
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""The 3-DOF surface-vessel model of SPEC §2 in Python (Fossen's notation, ASCII-spelled).
+"""The 3-DOF surface-vessel model of docs/model.md in Python (Fossen's notation, ASCII-spelled).
 
 This is the *reference* implementation of the plant equations: the C sources in ``fmus/src``
 implement the same equations for the FMUs, and the tests integrate this module with
@@ -15,19 +15,19 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
 from cosim.vessel.names import FIDELITIES, NOMINAL_OPTIONS
 
-"""The plant fidelity ladder F0..F3 (SPEC §2), by name."""
+"""The plant fidelity ladder F0..F3 (docs/model.md), by name."""
 
 
 @dataclass(frozen=True)
 class VesselParameters:
-    """Table 2 of the paper with its garbled labels resolved (SPEC §2).
+    """Table 2 of the paper with its garbled labels resolved (docs/model.md).
 
     Hydrodynamic derivatives follow SNAME/Fossen sign conventions (added mass and damping
     derivatives are negative; ``N_vv`` > 0 is kept as published).
@@ -99,9 +99,9 @@ class VesselParameters:
         b = self.X_udot * u
         return np.array([[0.0, 0.0, a], [0.0, 0.0, -b], [-a, b, 0.0]])
 
-    # -- the controllers' nominal (design) models, SPEC §3 ----------------------------
+    # -- the controllers' nominal (design) models, docs/controllers.md ----------------------------
     def nominal_model(self, option: str = "paper") -> tuple[np.ndarray, np.ndarray]:
-        """Return (M_hat, D_hat) for a nominal-model option of SPEC §3.
+        """Return (M_hat, D_hat) for a nominal-model option of docs/controllers.md.
 
         ``paper``: (diag(m, m, I_z), diag(-X_u, -Y_v, -N_r)) as Assumption 1;
         ``diagonal``: (diag of M_RB + M_A, same D_hat); ``full``: (M_RB + M_A, full D_L).
@@ -116,12 +116,12 @@ class VesselParameters:
         from cosim.core.errors import ConfigError
         raise ConfigError(f"unknown nominal model {option!r}; choose one of {', '.join(NOMINAL_OPTIONS)}")
 
-    def replace(self, **changes: float) -> "VesselParameters":
+    def replace(self, **changes: float) -> VesselParameters:
         """A copy with some parameters changed (e.g. for Monte Carlo perturbations)."""
         return dataclasses.replace(self, **changes)
 
     def as_dict(self) -> dict[str, float]:
-        """Parameter values by their FMU names (SPEC §2 FMU interface)."""
+        """Parameter values by their FMU names (docs/model.md FMU interface)."""
         return dataclasses.asdict(self)
 
 
@@ -231,7 +231,7 @@ class VesselODE:
 
         ``tau(t)`` returns [X, Y, N] (F0-F2) or rpm commands [n_port, n_stbd, n_bow] (F3).
         ``a_ext(t)`` is a generalised acceleration applied as M a_ext with the plant's own M
-        (SPEC §4); for F0 that M is diag(m, m, I_z).
+        (docs/scenarios.md); for F0 that M is diag(m, m, I_z).
         """
         nu = x[0:3]
         psi = x[5]

@@ -1,4 +1,4 @@
-"""Scenarios: references and disturbances of a closed-loop run, loaded from TOML (SPEC §4).
+"""Scenarios: references and disturbances of a closed-loop run, loaded from TOML (docs/scenarios.md).
 
 A scenario file (``scenarios/*.toml``, format in ``docs/scenarios.md``) gives the duration and
 step, the initial state, the body-fixed velocity references ``u_d v_d r_d`` and optionally the
@@ -16,12 +16,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
+import tomllib
 
 from cosim.core.errors import ConfigError
 from cosim.core.expr import compile_expression
@@ -42,7 +43,7 @@ STATE_NAMES = NU + ETA
 """Initial-state fields: m/s, m/s, rad/s, m, m, rad."""
 
 CHANNELS = ("acceleration", "force")
-"""How a disturbance enters the plant (SPEC §4)."""
+"""How a disturbance enters the plant (docs/scenarios.md)."""
 
 CHANNEL_INPUTS: dict[str, tuple[str, str, str]] = {
     # a_ext is applied by the plant as M a_ext with its own M (m/s^2, m/s^2, rad/s^2).
@@ -119,7 +120,7 @@ class Signal:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A closed-loop scenario: time grid, initial state, references, disturbances (SPEC §4).
+    """A closed-loop scenario: time grid, initial state, references, disturbances (docs/scenarios.md).
 
     Attributes
     ----------
@@ -198,15 +199,15 @@ class Scenario:
             out[name] = sig(t) if sig is not None else np.zeros_like(t)
         return out
 
-    def with_channel(self, channel: str) -> "Scenario":
+    def with_channel(self, channel: str) -> Scenario:
         """A copy whose disturbances enter through ``channel`` (``acceleration`` or ``force``)."""
         if channel not in CHANNELS:
             raise ConfigError(f"{self.source}: disturbance.channel: unknown channel {channel!r}; "
                               f"allowed: {', '.join(CHANNELS)}")
         return dataclasses.replace(self, disturbance_channel=channel)
 
-    def without_disturbance(self) -> "Scenario":
-        """A copy without any disturbance (e.g. GA tuning on Scenario 1, SPEC §6)."""
+    def without_disturbance(self) -> Scenario:
+        """A copy without any disturbance (e.g. GA tuning on Scenario 1, docs/tuning.md)."""
         return dataclasses.replace(self, disturbance={})
 
 

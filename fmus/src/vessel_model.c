@@ -1,4 +1,4 @@
-/* The vessel ODE of SPEC section 2 and its fixed-step RK4 integrator (see vessel_model.h).
+/* The vessel ODE of docs/model.md and its fixed-step RK4 integrator (see vessel_model.h).
  * Every line mirrors cosim/vessel/model.py so that the FMUs and the reference model cannot drift. */
 #include <math.h>
 #include <string.h>
@@ -74,7 +74,7 @@ static void solve_M(const VesselParams *p, const double b[3], double nud[3])
 #endif
 }
 
-/* M a for the plant's own M (a_ext is applied as M a_ext, SPEC section 4). */
+/* M a for the plant's own M (a_ext is applied as M a_ext, docs/scenarios.md). */
 static void mul_M(const VesselParams *p, const double a[3], double f[3])
 {
 #if VESSEL_FIDELITY == VESSEL_NOMINAL

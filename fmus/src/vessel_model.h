@@ -1,4 +1,4 @@
-/* The 3-DOF surface-vessel plant of SPEC section 2, shared by the FMI 2.0 and FMI 3.0 glue.
+/* The 3-DOF surface-vessel plant of docs/model.md, shared by the FMI 2.0 and FMI 3.0 glue.
  *
  * Fossen's notation, ASCII-spelled; the same equations as cosim/vessel/model.py (the reference model
  * the tests integrate independently). The fidelity (F0 nominal .. F3 actuated) is chosen at

@@ -1,4 +1,4 @@
-"""The SPEC F2 vessel as another tool would export it (built with PythonFMU by the tests).
+"""The F2 vessel as another tool would export it (built with PythonFMU by the tests).
 
 Everything a mapping has to undo is different from our own plant FMUs:
 
@@ -9,11 +9,12 @@ Everything a mapping has to undo is different from our own plant FMUs:
 * inputs: two stern azimuth thrusters (thrust in kN, angle in degrees, FLU) and a bow tunnel
   thruster (N, positive to port) instead of the generalised force tau.
 
-The equations are SPEC section 2's fidelity ``nonlinear`` (paper eq. 3) with the parameters of
+The equations are docs/model.md's fidelity ``nonlinear`` (paper eq. 3) with the parameters of
 the project's reference model (cosim.vessel.model.VesselParameters), written out in scalars here
 because numpy's small-matrix calls cost ~60 us per right-hand side in an embedded interpreter
 (tests/test_external_fmus.py checks :func:`nu_dot` against cosim.vessel.model.VesselODE). They are
-integrated with classical RK4 over ``substeps`` sub-steps of every doStep, inputs held. ``fault`` makes the FMU misbehave from ``fault_time`` on, for the
+integrated with classical RK4 over ``substeps`` sub-steps of every doStep, inputs held. ``fault`` makes
+the FMU misbehave from ``fault_time`` on, for the
 error-path tests: 1 doStep returns false (fmi2Error), 2 the process exits (os._exit), 3 doStep
 raises an exception.
 """
@@ -62,7 +63,7 @@ def rhs(x, X, Y, N):
 
 class SeaVessel(Fmi2Slave):
     author = "vessel-cosim tests"
-    description = "SPEC F2 vessel, FLU/NWU frames, knots/degrees, azimuth thrusters (PythonFMU)"
+    description = "F2 vessel, FLU/NWU frames, knots/degrees, azimuth thrusters (PythonFMU)"
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -112,10 +113,10 @@ class SeaVessel(Fmi2Slave):
         self.register_variable(Integer("fault", causality=Fmi2Causality.parameter,
                                        variability=Fmi2Variability.fixed,
                                        description="0 none, 1 doStep fails, 2 process exits, 3 exception"))
-        self.x = (0.0,) * 6   # [u, v, r, x, y, psi] in FRD/NED, SI: the SPEC state
+        self.x = (0.0,) * 6   # [u, v, r, x, y, psi] in FRD/NED, SI: the plant state
 
     def exit_initialization_mode(self):
-        # parameters in this FMU's frames and units -> the SPEC state (FRD/NED, SI)
+        # parameters in this FMU's frames and units -> the plant state (FRD/NED, SI)
         self.x = (self.init_surge_knots * KNOT, -self.init_sway_speed, -self.init_yaw_rate_deg * DEG,
                   self.init_north, -self.init_west, -self.init_heading_deg * DEG)
         self._publish()

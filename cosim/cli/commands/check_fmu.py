@@ -16,8 +16,8 @@ from pathlib import Path
 
 from cosim.core.errors import CosimError
 
-SPEC_INPUTS = ("tau_X", "tau_Y", "tau_N")
-SPEC_OUTPUTS = ("u", "v", "r")
+PLANT_INPUTS = ("tau_X", "tau_Y", "tau_N")
+PLANT_OUTPUTS = ("u", "v", "r")
 
 
 def add_arguments(p) -> None:
@@ -93,8 +93,8 @@ def open_loop(path: Path, mapping, duration: float, step: float, in_process: boo
         raise CosimError(f"--duration {duration} and --step {step}: need a positive step and at least one step")
     t0 = time.perf_counter()
     if mapping is not None:
-        from cosim.vessel.mapping import MappedPlant, resolve_mapping
         from cosim.fmi.cs_slave import read_description
+        from cosim.vessel.mapping import MappedPlant, resolve_mapping
         m = mapping if in_process else dataclasses.replace(mapping, out_of_process=True)
         res = resolve_mapping(m, read_description(path))
         inner = open_fmu_slave(path, name="plant", kind=m.kind, out_of_process=m.out_of_process,
@@ -145,16 +145,16 @@ def check(path: Path, mapping_path: Path | None = None, duration: float = 1.0, s
     else:
         ins = {v.name for v in info.by_causality("input")}
         outs = {v.name for v in info.by_causality("output")}
-        lack_in = [n for n in SPEC_INPUTS if n not in ins]
-        lack_out = [n for n in SPEC_OUTPUTS if n not in outs]
+        lack_in = [n for n in PLANT_INPUTS if n not in ins]
+        lack_out = [n for n in PLANT_OUTPUTS if n not in outs]
         if lack_in or lack_out:
             lacking = ", ".join(([f"inputs {' '.join(lack_in)}"] if lack_in else [])
                                 + ([f"outputs {' '.join(lack_out)}"] if lack_out else []))
             problems.append(f"{path}: not usable as a plant without a mapping: it lacks {lacking}; "
                             "write one (docs/plant_mapping.md) and pass --mapping")
-            out.append(f"SPEC plant interface: no (lacks {lacking})")
+            out.append(f"plant interface: no (lacks {lacking})")
         else:
-            out.append("SPEC plant interface: yes (tau_X tau_Y tau_N in, u v r out): usable without a mapping")
+            out.append("plant interface: yes (tau_X tau_Y tau_N in, u v r out): usable without a mapping")
     try:
         kind = choose_kind(info, mapping.kind if mapping is not None else "auto")
         oop = mapping.out_of_process if mapping is not None else "auto"

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from cosim.cli.commands._common import add_controller_options
+from cosim.cli.options import add_controller_options
 
 
 def add_arguments(p) -> None:
@@ -25,9 +25,9 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from cosim.studies.compare import CompareSettings, Perturbation, best_per_fidelity, compare
     from cosim.core.errors import ConfigError
     from cosim.parallel import make_executor
+    from cosim.studies.compare import CompareSettings, Perturbation, best_per_fidelity, compare
     if args.samples < 0:
         raise ConfigError("--samples: expected a non-negative number")
     pert = Perturbation.load(args.perturb) if args.perturb else None

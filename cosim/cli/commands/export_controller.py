@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from cosim.cli.commands._common import add_controller_options
+from cosim.cli.options import add_controller_options
 
 
 def add_arguments(p) -> None:

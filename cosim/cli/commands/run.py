@@ -3,7 +3,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from cosim.cli.commands._common import add_controller_options, add_plant_options, write_run_outputs
+from cosim.cli.options import add_controller_options, add_plant_options
+from cosim.studies.run_outputs import write_run_outputs
 
 
 def add_arguments(p) -> None:
@@ -19,8 +20,8 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from cosim.loop.closed_loop import run_controllers
     from cosim.core.errors import ConfigError
+    from cosim.loop.closed_loop import run_controllers
     specs = [c for c in args.controllers.split(",") if c] + list(args.gains)
     if not specs:
         raise ConfigError("--controllers: give at least one controller")

@@ -3,7 +3,7 @@
     vessel-cosim tune paper_s1 --controller dsta --plant nonlinear --nominal full --seed 1 --out out/tune
 
 Defaults are the paper's Table 1 (population 250, 15 generations, stall 7) on the scenario without
-its disturbance (SPEC §6). Runs go to local worker processes (``--workers N``, default: all
+its disturbance (docs/tuning.md). Runs go to local worker processes (``--workers N``, default: all
 cores) or a Dask cluster (``--dask local`` or ``--dask tcp://HOST:PORT``). A checkpoint is written
 after every generation; ``--resume`` continues an interrupted run (Ctrl-C) to the same result as an
 uninterrupted one. Outputs: see :mod:`cosim.studies.tuning.run`.
@@ -13,7 +13,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from cosim.cli.commands._common import add_controller_options, add_plant_options
+from cosim.cli.options import add_controller_options, add_plant_options
 
 
 def add_arguments(p) -> None:

@@ -1,4 +1,4 @@
-"""Linearised analyses beside the closed-loop runs (SPEC §7), with python-control and cvxpy.
+"""Linearised analyses beside the closed-loop runs (docs/analysis.md), with python-control and cvxpy.
 
 * :mod:`~cosim.studies.analysis.linearize` -- plant FMU linearisation about an operating point, from
   model-exchange derivatives (continuous) and from the co-simulation one-step map (discrete),
@@ -14,8 +14,17 @@ The CLI ``vessel-cosim analyze`` (:mod:`cosim.cli.commands.analyze`) runs all th
 from __future__ import annotations
 
 from cosim.studies.analysis.closed_loop import LoopAnalysis, analyze_loop, closed_loop_system, controller_lti, reference_block
-from cosim.studies.analysis.linearize import (NU, TAU, TAU_EXT, PlantLinearization, cs_linearize, design_mismatch,
-                        equilibrium_force_me, linearize_plant, me_linearize)
+from cosim.studies.analysis.linearize import (
+                        NU,
+                        TAU,
+                        TAU_EXT,
+                        PlantLinearization,
+                        cs_linearize,
+                        design_mismatch,
+                        equilibrium_force_me,
+                        linearize_plant,
+                        me_linearize,
+)
 from cosim.studies.analysis.lmi import GainSetLMI, LMIResult, lipschitz_from_series, solve_lmi, theorem1, theorem1_gains
 
 __all__ = [

@@ -1,4 +1,4 @@
-r"""Closed-loop linear analysis of the TDE + DSTA and TDE + DSMR loops (SPEC §7).
+r"""Closed-loop linear analysis of the TDE + DSTA and TDE + DSMR loops (docs/analysis.md).
 
 The controller's linear part as a discrete LTI system
 ------------------------------------------------------
@@ -69,8 +69,8 @@ from typing import Any
 import control as ct
 import numpy as np
 
-from cosim.vessel.model import VesselParameters
 from cosim.studies.analysis.linearize import _complex_list, signal_names
+from cosim.vessel.model import VesselParameters
 
 __all__ = ["controller_lti", "reference_block", "closed_loop_system", "LoopAnalysis", "analyze_loop",
            "frequency_grid", "sensitivity_response"]
@@ -237,7 +237,7 @@ def analyze_loop(plant: ct.StateSpace, gains, *, nominal: str = "paper", tde_ord
     plant : control.StateSpace
         Discrete plant, ``dt`` = the controller's T, inputs ``u_p[i]``, outputs ``v[i]``.
     gains : DSTAGains | DSMRGains
-    nominal, tde_order, reference : controller options (SPEC §3).
+    nominal, tde_order, reference : controller options (docs/controllers.md).
     params : VesselParameters, optional
         Source of the design model; default Table 2.
     frequency : bool

@@ -4,8 +4,8 @@ Each function returns a Figure; :func:`save` writes it atomically (never a half-
 """
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Mapping, Sequence
 
 import matplotlib
 
@@ -129,7 +129,7 @@ def stability_map_figure(rho: Mapping[tuple, float], controller: str, plants: Se
     return fig
 
 
-def pzmap_figure(analyses: Mapping[tuple[str, int], "LoopAnalysis"], title: str) -> plt.Figure:  # noqa: F821
+def pzmap_figure(analyses: Mapping[tuple[str, int], LoopAnalysis], title: str) -> plt.Figure:  # noqa: F821
     """Closed-loop poles (and transmission zeros of e/d) in the z-plane, one panel per nominal option.
 
     ``analyses[(nominal, tde_order)]``.
@@ -177,7 +177,7 @@ def _ed_subsystem(loop):
     return loop[idx_out, idx_in]
 
 
-def bode_figure(analyses: Mapping[tuple[str, int], "LoopAnalysis"], title: str) -> plt.Figure:  # noqa: F821
+def bode_figure(analyses: Mapping[tuple[str, int], LoopAnalysis], title: str) -> plt.Figure:  # noqa: F821
     """Sensitivity of the velocity error to a force disturbance at the plant input.
 
     Columns surge, sway, yaw: magnitude (dB) and phase (deg) of e_i/d_i; fourth column the

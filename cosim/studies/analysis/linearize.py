@@ -1,7 +1,7 @@
-"""Linearisation of a plant FMU about an operating point (SPEC §7), as python-control systems.
+"""Linearisation of a plant FMU about an operating point (docs/analysis.md), as python-control systems.
 
 Two independent routes, both by central finite differences on the FMU itself (no model
-equations are assumed, so any plant FMU with the SPEC interface can be linearised):
+equations are assumed, so any plant FMU with the project's plant interface can be linearised):
 
 * **model exchange** -- the Jacobian of the FMU's own derivatives,
 
@@ -52,9 +52,10 @@ of the central difference is zero for the quadratic terms and the round-off is ~
 from __future__ import annotations
 
 import ctypes
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import control as ct
 import numpy as np
@@ -408,7 +409,7 @@ def linearize_plant(plant: str | Path, nu0: Sequence[float], *, T: float = 0.01,
     fmi_version : 2 or 3
         Which build of a fidelity.
     mapping : path, optional
-        A plant mapping (external FMU onto the SPEC interface): then only the CS route is used,
+        A plant mapping (external FMU onto the project's plant interface): then only the CS route is used,
         through the mapped slave.
     parameters : mapping, optional
         FMU parameters (start values) applied to both instances.
@@ -422,8 +423,8 @@ def linearize_plant(plant: str | Path, nu0: Sequence[float], *, T: float = 0.01,
     FMUError, ConfigError
         Unknown plant, missing interface, no equilibrium force.
     """
-    from cosim.loop.closed_loop import make_plant, plant_label
     from cosim.fmi.me_model import FMUModel
+    from cosim.loop.closed_loop import make_plant, plant_label
     from cosim.vessel.plants import plant_fmu
 
     nu0 = np.asarray(nu0, dtype=float)
@@ -518,7 +519,7 @@ def design_mismatch(lin: PlantLinearization, params: VesselParameters | None = N
     """How far the plant's discrete linearisation is from the controllers' design model (eq. 7).
 
     For the CS map (Phi, Gamma) and the ZOH of the ME linearisation, against each nominal option
-    (SPEC §3) A_d = I - T M_hat^-1 D_hat, B_d = T M_hat^-1:
+    (docs/controllers.md) A_d = I - T M_hat^-1 D_hat, B_d = T M_hat^-1:
 
     * ``dA`` = ||Phi - A_d||_2 / T (1/s: the continuous-rate error the TDE must absorb per second);
     * ``dB_rel`` = ||Gamma - B_d||_2 / ||Gamma||_2;

@@ -1,4 +1,4 @@
-"""Gain tuning with the plant FMU in the loop (paper §4, Table 1; SPEC §6).
+"""Gain tuning with the plant FMU in the loop (paper §4, Table 1; docs/tuning.md).
 
 >>> from cosim.loop.jobs import LoopSpec; from cosim.parallel import LocalExecutor
 >>> from cosim.studies.tuning import GASettings, tune

@@ -21,13 +21,13 @@ from __future__ import annotations
 import math
 import time
 from abc import ABC, abstractmethod
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any
 
 import numpy as np
 
 from cosim.core.errors import ConfigError
-
 from cosim.studies.tuning.checkpoint import check_compatible, load_checkpoint, save_checkpoint
 from cosim.studies.tuning.cost import Objective
 from cosim.studies.tuning.result import GenerationRecord, OptimizationResult, generation_record

@@ -17,14 +17,13 @@ simulated again. ``requested`` counts candidates evaluated, ``runs`` closed-loop
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
 from cosim.loop.jobs import ClosedLoopJob, LoopSpec, LoopTask
 from cosim.parallel import Executor, TaskFailure
-
 from cosim.studies.tuning.space import GeneSpace
 
 __all__ = ["Objective", "Failure"]

@@ -1,4 +1,4 @@
-"""The paper's genetic algorithm (§4, Table 1; SPEC §6), with pygad's operators.
+"""The paper's genetic algorithm (§4, Table 1; docs/tuning.md), with pygad's operators.
 
 Table 1 and how it is realised here:
 
@@ -46,13 +46,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 
 from cosim.core.errors import ConfigError
-
 from cosim.studies.tuning.base import Optimizer
 
 __all__ = ["GASettings", "GeneticAlgorithm", "SCALINGS", "scaled_expectation"]

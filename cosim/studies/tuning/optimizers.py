@@ -13,13 +13,13 @@ Diverged candidates cost +inf in the history; DE takes +inf as is, CMA-ES is giv
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 
 from cosim.core.errors import ConfigError
-
 from cosim.studies.tuning.base import Optimizer
 
 __all__ = ["DESettings", "DifferentialEvolution", "CMASettings", "CMAES", "PENALTY", "OPTIMIZERS"]
@@ -78,8 +78,9 @@ class DifferentialEvolution(Optimizer):
         raise NotImplementedError
 
     def run(self, resume: bool = False):
-        from scipy.optimize import differential_evolution
         import time
+
+        from scipy.optimize import differential_evolution
         s = self.settings
         n = self.space.size
         if resume:

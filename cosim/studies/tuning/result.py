@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -140,8 +141,9 @@ def write_history(history: Sequence[GenerationRecord], path: str | Path) -> Path
 
 def convergence_figure(history: Sequence[GenerationRecord], title: str):
     """Fig. 5 of the paper: best and mean cost per generation (top), mean distance (bottom)."""
-    from cosim.studies import plots  # noqa: F401 - sets the Agg backend and the project's rcParams
     import matplotlib.pyplot as plt
+
+    from cosim.studies import plots  # noqa: F401 - sets the Agg backend and the project's rcParams
     df = history_frame(history)
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(6.5, 5.5), sharex=True)
     g = df["generation"]

@@ -21,15 +21,15 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import pandas as pd
 
 from cosim.core.errors import ConfigError
 from cosim.loop.jobs import LoopSpec
 from cosim.parallel import Executor
-
 from cosim.studies.tuning.cost import Objective
 from cosim.studies.tuning.ga import GASettings, GeneticAlgorithm
 from cosim.studies.tuning.optimizers import CMAES, CMASettings, DESettings, DifferentialEvolution
@@ -111,8 +111,8 @@ def tune(spec: LoopSpec, law: str, settings=None, *, executor: Executor, optimiz
 def write_outputs(result: OptimizationResult, out: str | Path, spec: LoopSpec, objective: Objective) -> dict[str, Any]:
     """gains.toml, history.csv, convergence.png, summary.json (and failures.csv); returns the summary."""
     from controllers.gains import save_gains
-    from cosim.studies import plots
     from cosim.core.io import atomic_path, atomic_write_csv, atomic_write_text
+    from cosim.studies import plots
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     best = objective.best_run(result.best_unit)

@@ -1,4 +1,4 @@
-"""Search spaces of the gain tuning: gene names and bounds (SPEC §6, docs/tuning.md).
+"""Search spaces of the gain tuning: gene names and bounds (docs/tuning.md).
 
 The optimisers work in the unit cube [0, 1]^n; a :class:`GeneSpace` maps a unit vector to the
 physical gains linearly, gene by gene, ``x = low + u (high - low)``. Linear, because MATLAB's
@@ -79,7 +79,7 @@ def _space(law: str, bounds: dict[str, tuple[float, float]]) -> GeneSpace:
 DSTA_BOUNDS: dict[str, tuple[float, float]] = {
     # K_p > 0 so that (K_p B)^-1 exists (eq. 12); Table 3's GA-DSTA K_p spans 0.002..0.35.
     "K_p": (1e-3, 1.0),
-    # 0 < K_1, K_2 < 1 (SPEC §6): per-sample contraction of s and decay of zeta (eq. 11).
+    # 0 < K_1, K_2 < 1 (docs/tuning.md): per-sample contraction of s and decay of zeta (eq. 11).
     "K_1": (1e-4, 0.9999),
     "K_2": (1e-4, 0.9999),
     # Omega_1, Omega_2 (1/s) enter eq. 11 as T Omega; 1/s allows up to 0.01 per sample of the

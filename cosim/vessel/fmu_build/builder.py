@@ -10,17 +10,22 @@ import threading
 import time
 import uuid
 import zipfile
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
-from typing import Sequence
 
 from cosim.core.errors import FMUError
-from cosim.vessel.fmu_build.descriptions import (_token, generate_build_description, generate_header,
-                                                 generate_model_description, model_identifier)
-from cosim.vessel.fmu_build.sources import (C_HEADERS, C_SOURCES, GENERATED_HEADER, GLUE, GLUE_FMI1,
-                                            SOURCE_DIR, source_files)
+from cosim.vessel.fmu_build.descriptions import (
+    _token,
+    generate_build_description,
+    generate_header,
+    generate_model_description,
+    model_identifier,
+)
+from cosim.vessel.fmu_build.sources import C_HEADERS, C_SOURCES, GENERATED_HEADER, GLUE, GLUE_FMI1, SOURCE_DIR, source_files
 from cosim.vessel.fmu_build.variables import KINDS, variables_for
 from cosim.vessel.names import FIDELITIES
+
 
 # -- building --------------------------------------------------------------------------------
 def _writable(d: Path) -> bool:

@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import hashlib
 import uuid
-from typing import Iterable, Sequence
+from collections.abc import Iterable, Sequence
 from xml.etree import ElementTree as ET
 
 from cosim.fmi.units import base_unit
 from cosim.vessel.fmu_build.sources import C_SOURCES, GLUE, source_files
 from cosim.vessel.fmu_build.variables import FIDELITY_CODE, KINDS, Variable, _dependencies, variables_for
+
 
 # -- generated files -------------------------------------------------------------------------
 def model_identifier(name: str, fmi_version: int, kinds: Sequence[str] = KINDS) -> str:
@@ -88,7 +89,7 @@ def _unit_definitions(parent: ET.Element, vs: Sequence[Variable], extra: Iterabl
 def _common_attributes(name: str) -> dict[str, str]:
     return {
         "modelName": f"vessel_{name}",
-        "description": f"3-DOF surface vessel, fidelity {name} (vessel-cosim, SPEC section 2)",
+        "description": f"3-DOF surface vessel, fidelity {name} (vessel-cosim, docs/model.md)",
         "generationTool": "vessel-cosim cosim/vessel/fmu_build.py",
         "variableNamingConvention": "flat",
     }

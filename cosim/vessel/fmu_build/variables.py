@@ -60,7 +60,7 @@ class Variable:
 _P = VesselParameters()
 _T = ThrusterLayout()
 
-_PARAM_INFO = {  # Table 2 (SPEC section 2): description, unit
+_PARAM_INFO = {  # Table 2 (docs/model.md): description, unit
     "m": ("mass", "kg"),
     "x_g": ("longitudinal position of the centre of gravity", "m"),
     "I_z": ("yaw moment of inertia", "kg.m2"),
@@ -117,7 +117,7 @@ def _build_table() -> list[Variable]:
         v.append(Variable(name, 10 + i, "output", "continuous", "N", None,
                           f"actual thrust of the {name[2:].replace('stbd', 'starboard')} thruster "
                           "(k n|n| limited)", "aux", f"T[{i}]", F3))
-    for i, (name, _, desc, dunit) in enumerate(_STATES):
+    for i, (name, _, _desc, dunit) in enumerate(_STATES):
         v.append(Variable(f"der({name})", 13 + i, "local", "continuous", dunit, None,
                           f"time derivative of {name}", "aux", f"dx[{i}]",
                           FIDELITIES if i < 6 else F3, derivative_of=name))

@@ -12,7 +12,7 @@ Three steps, each usable on its own:
 * :func:`resolve_mapping` checks it against an FMU's modelDescription (variables exist with the
   right causality, declared units agree, every required signal is mapped) -> :class:`Resolution`,
   which lists every problem and note (``vessel-cosim check-fmu`` prints them);
-* :class:`MappedPlant` presents the SPEC interface around an inner FMU slave: inputs ``tau_X
+* :class:`MappedPlant` presents the project's plant interface around an inner FMU slave: inputs ``tau_X
   tau_Y tau_N`` (and ``tau_ext_* a_ext_*`` when mapped), outputs ``u v r`` (and ``x y psi`` when
   mapped; ``saturated`` with thrusters).
 
@@ -24,8 +24,17 @@ from __future__ import annotations
 
 from cosim.vessel.mapping.plant import MappedPlant, mapped_plant
 from cosim.vessel.mapping.resolve import Resolution, ResolvedSignal, resolve_mapping
-from cosim.vessel.mapping.schema import (BODY_FRAMES, EARTH_FRAMES, QUANTITY_UNIT, VELOCITY_METHODS,
-                                         PlantMapping, SignalSpec, ThrusterSpec, load_mapping, parse_mapping)
+from cosim.vessel.mapping.schema import (
+                                         BODY_FRAMES,
+                                         EARTH_FRAMES,
+                                         QUANTITY_UNIT,
+                                         VELOCITY_METHODS,
+                                         PlantMapping,
+                                         SignalSpec,
+                                         ThrusterSpec,
+                                         load_mapping,
+                                         parse_mapping,
+)
 
 __all__ = ["BODY_FRAMES", "EARTH_FRAMES", "MappedPlant", "PlantMapping", "QUANTITY_UNIT", "Resolution",
            "ResolvedSignal", "SignalSpec", "ThrusterSpec", "VELOCITY_METHODS", "load_mapping", "mapped_plant",

@@ -9,19 +9,19 @@ __all__ = ["MappedPlant", "mapped_plant"]
 
 import ctypes
 import math
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Mapping
 
 from cosim.core.errors import ConfigError
 from cosim.core.slave import Port, Slave
 from cosim.vessel.mapping.resolve import Resolution, _allocator, resolve_mapping
-from cosim.vessel.mapping.schema import (_BODY_OUT, _EARTH_OUT, INITIAL, QUANTITY_UNIT, PlantMapping,
-                                         _body_sign, load_mapping)
+from cosim.vessel.mapping.schema import _BODY_OUT, _EARTH_OUT, INITIAL, QUANTITY_UNIT, PlantMapping, _body_sign, load_mapping
 from cosim.vessel.names import A_EXT, ETA, NU, TAU, TAU_EXT
+
 
 # -- the slave --------------------------------------------------------------------------------------
 class MappedPlant(Slave):
-    """An external FMU slave presented with the SPEC plant interface (see the module doc).
+    """An external FMU slave presented with the plant interface (see the module doc).
 
     Per step: the mapped inputs are converted (unit gain and bias, frame sign) into the inner
     slave's input buffer, tau is allocated to the thrusters if there are any, the inner slave
@@ -106,7 +106,7 @@ class MappedPlant(Slave):
         self._i_sat = len(self.outputs) - 1 if m.thrusters else -1
         self.feedthrough = {}
 
-        # initial states: fmu = (sign * (spec - offset) - bias) / gain, keyed by the SPEC name
+        # initial states: fmu = (sign * (spec - offset) - bias) / gain, keyed by the plant name
         self._init_plan: dict[str, tuple[str, float, float]] = {}
         for spec_key, (fmu_key, sign, off) in frame.items():
             r = res.get("initial", f"{fmu_key}0")
@@ -130,14 +130,14 @@ class MappedPlant(Slave):
     # -- construction from files ----------------------------------------------------------------
     @classmethod
     def from_files(cls, plant: str | Path, mapping: str | Path | PlantMapping, name: str = "plant",
-                   parameters: Mapping[str, float] | None = None) -> "MappedPlant":
+                   parameters: Mapping[str, float] | None = None) -> MappedPlant:
         """Open the FMU ``plant`` (path, or one of our fidelities) and wrap it with ``mapping``.
 
-        ``parameters`` are set with :meth:`set_parameters` (SPEC initial-state names such as
+        ``parameters`` are set with :meth:`set_parameters` (plant initial-state names such as
         ``u0`` through the mapping, anything else as FMU variables).
         """
-        from cosim.fmi.importer import open_fmu_slave
         from cosim.fmi.cs_slave import read_description
+        from cosim.fmi.importer import open_fmu_slave
         from cosim.vessel.plants import plant_fmu
         m = mapping if isinstance(mapping, PlantMapping) else load_mapping(mapping)
         path = plant_fmu(plant)
@@ -160,12 +160,12 @@ class MappedPlant(Slave):
         return dict(getattr(self.inner, "parameters", {}) or {})
 
     def variable_names(self) -> list[str]:
-        """The SPEC initial-state names the mapping handles, then the FMU's own variables."""
+        """The plant initial-state names the mapping handles, then the FMU's own variables."""
         inner = self.inner.variable_names() if hasattr(self.inner, "variable_names") else []
         return list(self._init_plan) + [n for n in inner if n not in self._init_plan]
 
     def set_parameters(self, values: Mapping[str, float]) -> None:
-        """Start values: SPEC initial states (``u0 ... psi0``: SI, FRD/NED) through ``[initial]``,
+        """Start values: plant initial states (``u0 ... psi0``: SI, FRD/NED) through ``[initial]``,
         any other name as an FMU variable (FMU units)."""
         raw: dict[str, float] = {}
         for k, v in values.items():

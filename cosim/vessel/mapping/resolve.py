@@ -13,9 +13,9 @@ from dataclasses import dataclass, field
 from cosim.core.errors import ConfigError
 from cosim.fmi.units import conversion, declared_unit, equivalent, parse_unit, same_quantity
 from cosim.vessel.allocation import Thruster, ThrusterAllocator
-from cosim.vessel.mapping.schema import (_QUANTITY_NAME, INITIAL, QUANTITY_UNIT, PlantMapping, SignalSpec,
-                                         _body_sign)
+from cosim.vessel.mapping.schema import _QUANTITY_NAME, INITIAL, QUANTITY_UNIT, PlantMapping, SignalSpec, _body_sign
 from cosim.vessel.names import ETA, NU, TAU
+
 
 # -- against an FMU ---------------------------------------------------------------------------------
 @dataclass
@@ -57,7 +57,7 @@ class Resolution:
     def ok(self) -> bool:
         return not self.problems
 
-    def check(self) -> "Resolution":
+    def check(self) -> Resolution:
         """Raise ConfigError with the first problem (and how many more there are)."""
         if self.problems:
             more = len(self.problems) - 1

@@ -7,10 +7,12 @@ from __future__ import annotations
 
 import difflib
 import math
-import tomllib
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
+
+import tomllib
 
 from cosim.core.errors import ConfigError
 from cosim.fmi.units import parse_unit
@@ -20,7 +22,7 @@ from cosim.vessel.names import INITIAL as _INITIAL_OF
 #: start-value parameters of the states, in state order
 INITIAL = tuple(_INITIAL_OF.values())
 
-#: the unit every quantity is converted to (SPEC section 2), by SPEC name
+#: the unit every quantity is converted to (docs/model.md), by plant name
 QUANTITY_UNIT = {
     "u": "m/s", "v": "m/s", "r": "rad/s", "x": "m", "y": "m", "psi": "rad",
     "tau_X": "N", "tau_Y": "N", "tau_N": "N.m",
@@ -37,7 +39,7 @@ BODY_FRAMES = ("FRD", "FLU")
 EARTH_FRAMES = ("NED", "NWU", "ENU")
 VELOCITY_METHODS = ("backward", "filtered")
 
-# SPEC output <- (FMU key, sign, offset): spec = sign * fmu + offset (in SI, after the units)
+# plant output <- (FMU key, sign, offset): spec = sign * fmu + offset (in SI, after the units)
 _BODY_OUT = {"FRD": {"u": ("u", 1.0, 0.0), "v": ("v", 1.0, 0.0), "r": ("r", 1.0, 0.0)},
              "FLU": {"u": ("u", 1.0, 0.0), "v": ("v", -1.0, 0.0), "r": ("r", -1.0, 0.0)}}
 _EARTH_OUT = {"NED": {"x": ("x", 1.0, 0.0), "y": ("y", 1.0, 0.0), "psi": ("psi", 1.0, 0.0)},

@@ -1,32 +1,19 @@
-"""Options and outputs shared by the commands."""
+"""The result files of a set of closed-loop runs: ``metrics.csv``, one CSV series per run, figures."""
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import pandas as pd
 
-PLANT_HELP = "plant fidelity (nominal, linear, nonlinear, actuated) or PATH.fmu"
+__all__ = ["METRICS_CSV_COLUMNS", "metrics_frame", "series_name", "write_figures", "write_run_outputs"]
+
 METRICS_CSV_COLUMNS = ("scenario", "plant", "controller", "reference", "nominal", "u_rmse", "v_rmse",
                        "r_rmse", "energy_fro", "cost_J", "chattering", "peak_tau")
 
 
-def add_plant_options(p, default: str = "nonlinear") -> None:
-    p.add_argument("--plant", default=default, help=f"{PLANT_HELP} (default: {default})")
-    p.add_argument("--mapping", type=Path, default=None, help="plant mapping TOML for an external FMU")
-    p.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version of our plant FMUs (default 2)")
-
-
-def add_controller_options(p) -> None:
-    p.add_argument("--reference", choices=("preview", "causal"), default=None,
-                   help="v_d+ in the control law: v_d(k+1) (preview, eq. 17) or v_d(k) (causal); default preview")
-    p.add_argument("--nominal", choices=("paper", "diagonal", "full"), default=None,
-                   help="nominal model (M_hat, D_hat) of the controllers (default paper)")
-    p.add_argument("--tde", type=int, choices=(0, 1, 2), default=None, help="TDE order (default 2)")
-
-
 def metrics_frame(results) -> pd.DataFrame:
-    """One row per run: the SPEC columns first, then the extra metrics and divergence flags."""
+    """One row per run: the standard columns first, then the extra metrics and divergence flags."""
     df = pd.DataFrame([r.row() for r in results])
     first = [c for c in METRICS_CSV_COLUMNS if c in df]
     return df[first + [c for c in df.columns if c not in first]]

@@ -1,0 +1,274 @@
+"""The ``analyze`` study: plant linearisations, closed-loop analyses and Theorem 1, in one run.
+
+For every plant and operating point: the plant FMU's linearisation (ME and CS) and its mismatch
+to the design models; for every controller and option (nominal model, TDE order, reference): the
+linear closed loop's poles, spectral radius, margins and sensitivities; for every DSTA gain set:
+Theorem 1's LMI and ball radius, with the Lipschitz constant of Assumption 3 estimated from a
+Scenario 1 run. :func:`run_analysis` writes ``analysis.json``, PNG figures and ``summary.md``
+(:mod:`cosim.studies.analysis.report`). See ``docs/analysis.md``.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controllers import CONTROLLER_NAMES
+from cosim.core.errors import ConfigError
+from cosim.core.io import atomic_write_text
+from cosim.loop.closed_loop import plant_label
+from cosim.studies.analysis.closed_loop import analyze_loop
+from cosim.studies.analysis.linearize import format_mismatch, linearize_plant
+from cosim.studies.analysis.report import summary_markdown
+from cosim.vessel.model import VesselParameters
+from cosim.vessel.names import FIDELITIES, NOMINAL_OPTIONS
+
+__all__ = ["DEFAULT_POINTS", "AnalysisSettings", "run_analysis"]
+
+#: (u0 m/s, v0 m/s, r0 rad/s) and where in the paper's scenarios the point comes from
+DEFAULT_POINTS: tuple[tuple[tuple[float, float, float], str], ...] = (
+    ((0.0, 0.0, 0.0), "rest: the initial state of both scenarios"),
+    ((1.0, 0.0, 0.0), "slow ahead"),
+    ((5.0, 0.0, 0.0), "cruise"),
+    ((10.0, 0.0, round(math.pi / 4, 4)), "Scenario 1, end of phase 1: u_d = 0.1 t^2 = 10 m/s, r_d = pi/4"),
+    ((-9.0, 1.4, 0.4), "Scenario 1, phase 2: u_d ~ -10 sin(0.1 t) + 5 cos(0.1 pi t) ~ -9, v_d = 2 sin(0.05 pi t), r_d = 0.4"),
+    ((6.0, -1.5, 0.0), "Scenario 1, phase 3: u_d = 0.01 t^2 - 2 sin(0.05 pi t) ~ 4..11, v_d = -1.5"),
+    ((1.5, 0.8, round(math.pi / 3, 4)), "Scenario 1, phase 4: |u_d| <= 2.4, |v_d| <= 0.8, r_d = pi/3"),
+)
+
+
+
+
+@dataclass
+class AnalysisSettings:
+    """What :func:`run_analysis` analyses (the ``vessel-cosim analyze`` options).
+
+    Attributes
+    ----------
+    plants : fidelity names or FMU paths
+    controllers : presets or gains TOML paths
+    points : operating points (u0 m/s, v0 m/s, r0 rad/s), with ``point_notes`` saying where each comes from
+    nominal, tde, reference : the controller options to analyse (every combination)
+    step : sampling time T, s
+    lipschitz : L_gamma of Assumption 3 per DOF (m/s^2); None estimates it from a ``scenario`` run
+    """
+
+    plants: Sequence[str] = FIDELITIES
+    controllers: Sequence[str] = CONTROLLER_NAMES
+    points: Sequence[tuple[float, float, float]] = tuple(p for p, _ in DEFAULT_POINTS)
+    point_notes: Sequence[str] = tuple(n for _, n in DEFAULT_POINTS)
+    mapping: str | None = None
+    nominal: Sequence[str] = NOMINAL_OPTIONS
+    tde: Sequence[int] = (1, 2)
+    reference: Sequence[str] = ("preview", "causal")
+    step: float = 0.01
+    fmi_version: int = 2
+    lipschitz: tuple[float, float, float] | None = None
+    scenario: str = "paper_s1"
+    figures: bool = True
+    command: str = field(default="vessel-cosim analyze")
+
+
+@dataclass
+class _Controller:
+    label: str
+    gains: Any
+
+
+def _resolve_controllers(specs: Sequence[str]) -> list[_Controller]:
+    from controllers import make_controller
+    out = []
+    for spec in specs:
+        ctrl = make_controller(spec)              # ConfigError for an unknown one
+        label = spec if spec in CONTROLLER_NAMES else Path(spec).stem
+        out.append(_Controller(label, ctrl.gains))
+    return out
+
+
+def _check_plants(plants: Sequence[str], fmi_version: int) -> None:
+    from cosim.vessel.plants import plant_fmu
+    for p in plants:
+        if p not in FIDELITIES:
+            plant_fmu(p, fmi_version=fmi_version)     # FMUError: unknown plant / missing file
+
+
+def run_analysis(settings: AnalysisSettings, out: str | Path,
+                 progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Run the analyses of ``settings`` and write ``out/analysis.json``, figures, ``out/summary.md``.
+
+    Returns the JSON document (plants' linearisations, closed-loop cases, Theorem 1)."""
+    args = settings
+    t_start = time.time()
+    points = [tuple(p) for p in args.points]
+    point_notes = list(args.point_notes)
+    if not (isinstance(args.step, float) and math.isfinite(args.step) and args.step > 0):
+        raise ConfigError(f"step {args.step!r}: must be a positive number of seconds")
+    plants = list(args.plants)
+    _check_plants(plants, args.fmi_version)
+    controllers = _resolve_controllers(args.controllers)
+    lipschitz = args.lipschitz
+    out = Path(out)
+    T = float(args.step)
+    params = VesselParameters()
+    labels = [plant_label(p) for p in plants]
+
+    # 1. plant linearisations
+    lins: dict[tuple[str, int], Any] = {}
+    for plant, lab in zip(plants, labels):
+        for i, nu0 in enumerate(points):
+            lin = linearize_plant(plant, nu0, T=T, fmi_version=args.fmi_version, mapping=args.mapping)
+            lins[(lab, i)] = lin
+            if progress is not None:
+                progress(format_mismatch(lin, params))
+
+    # 2. closed-loop analyses
+    cases: list[dict[str, Any]] = []
+    analyses: dict[tuple, Any] = {}
+    for lab in labels:
+        for i, nu0 in enumerate(points):
+            P = lins[(lab, i)].analysis_system()
+            for c in controllers:
+                for nom in args.nominal:
+                    for order in args.tde:
+                        freq_done = None
+                        for ref in args.reference:
+                            a = analyze_loop(P, c.gains, nominal=nom, tde_order=order, reference=ref,
+                                             params=params, frequency=freq_done is None,
+                                             labels={"plant": lab, "controller": c.label,
+                                                     "point": i, "nu0": list(nu0)})
+                            if freq_done is not None:
+                                # d enters inside the loop: e/d and u_p/d do not depend on the
+                                # reference block, so the peaks are those of the first option
+                                a.S_peak, a.Ed_peak = freq_done.S_peak, freq_done.Ed_peak
+                            else:
+                                freq_done = a
+                            analyses[(lab, i, c.label, nom, order, ref)] = a
+                            cases.append(a.as_dict())
+
+    # 3. Theorem 1 (DSTA gain sets)
+    lmi_section = _theorem1(controllers, labels, plants, args, T, lipschitz, params)
+    lmi_index = {(e["plant"], e["controller"], e["nominal"], e["tde_order"]): e for e in lmi_section["cases"]}
+    for case in cases:
+        e = lmi_index.get((case["plant"], case["controller"], case["nominal"], case["tde_order"]))
+        case["lmi_feasible"] = None if e is None else e["feasible"]
+        case["r_b"] = None if e is None else [d["r_b"] for d in e["per_dof"]]
+
+    doc = {
+        "tool": "vessel-cosim analyze",
+        "command": args.command,
+        "T": T,
+        "fmi_version": args.fmi_version,
+        "operating_points": [{"index": i, "nu0": list(p), "note": n} for i, (p, n) in enumerate(zip(points, point_notes))],
+        "plants": {lab: {"points": [lins[(lab, i)].as_dict(params) for i in range(len(points))]} for lab in labels},
+        "controllers": {c.label: {"law": c.gains.law, "gains": c.gains.as_dict()} for c in controllers},
+        "options": {"nominal": list(args.nominal), "tde_order": list(args.tde), "reference": list(args.reference)},
+        "closed_loop": cases,
+        "lmi": lmi_section,
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(json.dumps(_json_clean(doc), indent=1), out / "analysis.json")
+
+    figures: list[str] = []
+    if args.figures:
+        figures = _figures(out, lins, analyses, labels, points, controllers, args, params)
+    summary = summary_markdown(doc, labels, points, point_notes, [c.label for c in controllers], args, figures)
+    atomic_write_text(summary, out / "summary.md")
+    doc["figures"] = figures
+    doc["seconds"] = time.time() - t_start
+    return doc
+
+
+def _json_clean(x):
+    """Replace non-finite floats by None (JSON has no inf/nan) recursively."""
+    if isinstance(x, dict):
+        return {k: _json_clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_clean(v) for v in x]
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+def _theorem1(controllers, labels, plants, args, T, lipschitz, params) -> dict[str, Any]:
+    """Theorem 1 per DSTA gain set and TDE order; L_gamma per (plant, nominal, TDE) from a run."""
+    from cosim.loop.closed_loop import build_loop
+    from cosim.studies.analysis.lmi import lipschitz_from_series, theorem1_gains
+
+    out: dict[str, Any] = {"cases": [], "skipped": []}
+    ref = args.reference[0]
+    for c in controllers:
+        if c.gains.law != "dsta":
+            out["skipped"].append({"controller": c.label, "reason": "Theorem 1 is stated for the DSTA; "
+                                   "the DSMR's reaching-law contraction is |1 - q T| per DOF",
+                                   "contraction": [abs(1 - q * T) for q in c.gains.q]})
+            continue
+        for plant, lab in zip(plants, labels):
+            for nom in args.nominal:
+                for order in args.tde:
+                    if order == 0:
+                        continue
+                    note = "given with --lipschitz"
+                    diverged = None
+                    if lipschitz is not None:
+                        Lg = list(lipschitz)
+                    else:
+                        loop = build_loop(args.scenario, plant, c.gains, reference=ref, nominal=nom,
+                                          tde_order=order, fmi_version=args.fmi_version, mapping=args.mapping)
+                        try:
+                            res = loop.run()
+                            model = loop.controller.model
+                        finally:
+                            loop.close()
+                        diverged = res.diverged
+                        if res.diverged:
+                            Lg = [math.inf] * 3
+                            note = (f"{args.scenario} run diverged at t = {res.diverged_at:.2f} s: "
+                                    "Assumption 3 fails, r_b unbounded")
+                        else:
+                            s = res.series
+                            n = len(s) - 1
+                            Lg = lipschitz_from_series(s[["u", "v", "r"]].to_numpy()[:n],
+                                                       s[["tau_X", "tau_Y", "tau_N"]].to_numpy()[:n], model).tolist()
+                            note = f"max |Gamma(k) - Gamma(k-1)| / T along a {args.scenario} run ({ref} reference)"
+                    g = theorem1_gains(c.gains, T=T, L_gamma=Lg, tde_order=order)
+                    e = {"plant": lab, "controller": c.label, "nominal": nom, "tde_order": order,
+                         "L_gamma_source": note, "run_diverged": diverged, **g.as_dict()}
+                    out["cases"].append(e)
+    return out
+
+
+def _figures(out: Path, lins, analyses, labels, points, controllers, args, params) -> list[str]:
+    from cosim.studies.analysis import figures as F
+
+    files: list[str] = []
+    for lab in labels:
+        fig = F.linearization_figure([lins[(lab, i)] for i in range(len(points))], params)
+        files.append(F.save(fig, out / f"linearization_{lab}.png").name)
+    ref0 = args.reference[0]
+    for c in controllers:
+        rho = {(lab, i, nom, order): analyses[(lab, i, c.label, nom, order, ref0)].spectral_radius
+               for lab in labels for i in range(len(points)) for nom in args.nominal for order in args.tde}
+        fig = F.stability_map_figure(rho, c.label, labels, points, args.nominal, args.tde)
+        files.append(F.save(fig, out / f"stability_{c.label}.png").name)
+    # pole-zero and Bode figures at one representative point: u0 = 5 m/s if analysed, else the first
+    ip = next((i for i, p in enumerate(points) if tuple(p) == (5.0, 0.0, 0.0)), 0)
+    for lab in labels:
+        for c in controllers:
+            sel = {(nom, order): analyses[(lab, ip, c.label, nom, order, ref0)]
+                   for nom in args.nominal for order in args.tde}
+            where = f"{lab}, {c.label}, nu0 = {F.point_label(points[ip])}"
+            files.append(F.save(F.pzmap_figure(sel, f"Closed-loop poles: {where}"),
+                                out / f"pzmap_{lab}_{c.label}.png").name)
+            files.append(F.save(F.bode_figure(sel, f"Disturbance sensitivity (stable loops): {where}"),
+                                out / f"bode_{lab}_{c.label}.png").name)
+    return files
