@@ -8,7 +8,7 @@
    through our master: median time per master step (target <= 20 us).
 
 Each figure is the median of ``--repeat`` runs after one warm-up. Run:
-``python benchmarks/bench_master.py [--repeat 7] [--fmi 2|3]``.
+``python benchmarks/bench_master.py [--repeat 7] [--fmi-version 2|3]``.
 """
 from __future__ import annotations
 
@@ -69,11 +69,11 @@ def median_time(fn, repeat):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=7)
-    ap.add_argument("--fmi", type=int, default=2, choices=(2, 3))
+    ap.add_argument("--fmi-version", type=int, default=2, choices=(2, 3))
     args = ap.parse_args()
     import fmpy
 
-    path = plant_fmu("nonlinear", fmi_version=args.fmi)
+    path = plant_fmu("nonlinear", fmi_version=args.fmi_version)
     inp = prescribed_input()
 
     # -- ours, open loop
@@ -122,7 +122,7 @@ def main():
     closed = median_time(lambda: c.run(N * T), args.repeat)
 
     us = 1e6 / N
-    print(f"FMU: {path.name} (FMI {args.fmi}), {N} steps of T = {T} s, median of {args.repeat} runs")
+    print(f"FMU: {path.name} (FMI {args.fmi_version}), {N} steps of T = {T} s, median of {args.repeat} runs")
     print(f"open loop, our master      : {ours[0] * us:7.2f} us/step  (min {ours[1] * us:.2f}, max {ours[2] * us:.2f})")
     print(f"open loop, fmpy.simulate_fmu: {peer[0] * us:7.2f} us/step  (min {peer[1] * us:.2f}, max {peer[2] * us:.2f})")
     print(f"ratio ours / fmpy          : {ours[0] / peer[0]:7.3f}   (target <= 0.5)")

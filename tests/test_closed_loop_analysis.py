@@ -188,8 +188,8 @@ def test_analyze_cli_writes_json_summary_and_figures(tmp_path):
 
     from cosim.cli.main import main
     out = tmp_path / "an"
-    rc = main(["analyze", "--plant", "linear", "--controller", "dsta", "--at", "1,0,0",
-               "--nominal", "paper", "full", "--tde", "1", "--reference", "causal",
+    rc = main(["analyze", "--plants", "linear", "--controllers", "dsta", "--at", "1,0,0",
+               "--nominal", "paper,full", "--tde", "1", "--reference", "causal",
                "--lipschitz", "1,1,1", "--out", str(out)])
     assert rc == 0
     doc = json.loads((out / "analysis.json").read_text())
@@ -213,10 +213,10 @@ def test_analyze_cli_writes_json_summary_and_figures(tmp_path):
 
 
 @pytest.mark.parametrize("argv,needle", [
-    (["--plant", "linear", "--at", "1,2"], "--at '1,2'"),
-    (["--plant", "linear", "--at", "a,b,c"], "--at 'a,b,c'"),
-    (["--plant", "no_such_plant"], "unknown plant 'no_such_plant'"),
-    (["--plant", "linear", "--controller", "nope"], "unknown controller 'nope'"),
+    (["--plants", "linear", "--at", "1,2"], "--at '1,2'"),
+    (["--plants", "linear", "--at", "a,b,c"], "--at 'a,b,c'"),
+    (["--plants", "no_such_plant"], "unknown plant 'no_such_plant'"),
+    (["--plants", "linear", "--controllers", "nope"], "unknown controller 'nope'"),
 ])
 def test_analyze_cli_rejects_bad_input_with_one_line_and_exit_2(tmp_path, capsys, argv, needle):
     from cosim.cli.main import main

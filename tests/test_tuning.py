@@ -250,3 +250,19 @@ def test_other_optimisers_resume_bit_identically(spec, inline, tmp_path, name, s
     assert np.array_equal(res.best_genes, full.best_genes)
     assert [h.as_dict() | {"wall_time": 0} for h in res.history] == \
         [h.as_dict() | {"wall_time": 0} for h in full.history]
+
+
+def test_tune_refuses_to_overwrite_an_earlier_tuning_and_says_why_it_stopped(scenario, tmp_path, capsys):
+    argv = ["tune", str(scenario), "--controller", "dsta", "--plant", "nominal", "--population", "4",
+            "--generations", "1", "--seed", "3", "--workers", "1", "--quiet", "--out", str(tmp_path)]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "after 1 generation, stopped by the generation limit (--generations 1)" in out
+    assert "(generations)" not in out
+    first = (tmp_path / "gains.toml").read_bytes()
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "already holds a tuning" in err[0] and "--resume" in err[0] and "--force" in err[0]
+    assert (tmp_path / "gains.toml").read_bytes() == first          # untouched
+    assert main(argv + ["--force", "--seed", "4"]) == 0
+    assert (tmp_path / "gains.toml").read_bytes() != first

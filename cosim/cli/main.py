@@ -26,13 +26,14 @@ COMMANDS = {
 
 def _parser(only: str | None = None) -> argparse.ArgumentParser:
     from cosim import __version__
-    p = argparse.ArgumentParser(
+    from cosim.cli.options import ArgumentParser, HelpFormatter, add_common_options
+    p = ArgumentParser(
         prog="vessel-cosim",
         description="FMI co-simulation of marine surface vessels and their discrete sliding-mode controllers.")
     p.add_argument("--version", action="version", version=f"vessel-cosim {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     for name, (module, help_) in COMMANDS.items():
-        sp = sub.add_parser(name, help=help_, description=help_)
+        sp = sub.add_parser(name, help=help_, description=help_, formatter_class=HelpFormatter)
         if only is None or only == name:
             try:
                 mod = importlib.import_module(f"cosim.cli.commands.{module}")
@@ -41,6 +42,7 @@ def _parser(only: str | None = None) -> argparse.ArgumentParser:
                     raise
                 continue
             mod.add_arguments(sp)
+            add_common_options(sp)
             sp.set_defaults(_run=mod.run)
     return p
 
@@ -50,11 +52,13 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     only = next((a for a in argv if a in COMMANDS), None)
     parser = _parser(only)
-    args = parser.parse_args(argv)
-    if not getattr(args, "_run", None):
-        parser.print_help()
-        return 0 if args.command is None else 2
     try:
+        args = parser.parse_args(argv)    # a mistake raises ConfigError (one line, below)
+        if not getattr(args, "_run", None):
+            parser.print_help()
+            return 0 if args.command is None else 2
+        from cosim.cli.options import apply_common_options
+        apply_common_options(args)
         return int(args._run(args) or 0)
     except CosimError as e:
         print(f"vessel-cosim: error: {e}", file=sys.stderr)

@@ -1,19 +1,262 @@
-"""Command-line options shared by the commands: one spelling, one help text, one default each."""
+"""Command-line options shared by the commands: one spelling, one help text, one default each.
+
+The grammar every command follows (``tests/test_cli_options.py`` walks every subcommand's parser
+and checks it, so a command added later is held to it too):
+
+* A list is one argument with commas, never several words: ``--controllers ga-dsta,dsmr``,
+  ``--plants nominal,actuated``, ``--tde 1,2``, ``--fmi-version 2,3``.
+* The same thing has the same name in every command: ``--plant`` (one plant) / ``--plants``
+  (several), ``--controller`` / ``--controllers``, ``--scenario`` / ``--scenarios``,
+  ``--fmi-version``, ``--mapping``, ``--workers`` / ``--dask``, ``--out``, ``--no-figures``,
+  ``--quiet``, ``--log-level``. Helpers below define each once; a command calls them.
+* Every option has a help text, and the help text states the default (``default: ...``) unless
+  the option is required or a plain on/off flag.
+
+Values are checked here only for their shape (a comma list of known choices, a positive number);
+what needs a file or an FMU to check (a plant name, a gains file) is checked by the command, which
+raises a :class:`cosim.core.errors.ConfigError` naming the option.
+"""
 from __future__ import annotations
 
+import argparse
+import logging
+import math
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
-PLANT_HELP = "plant fidelity (nominal, linear, nonlinear, actuated) or PATH.fmu"
+from cosim.vessel.names import FIDELITIES, NOMINAL_OPTIONS
 
-def add_plant_options(p, default: str = "nonlinear") -> None:
-    p.add_argument("--plant", default=default, help=f"{PLANT_HELP} (default: {default})")
-    p.add_argument("--mapping", type=Path, default=None, help="plant mapping TOML for an external FMU")
-    p.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version of our plant FMUs (default 2)")
+__all__ = [
+    "ArgumentParser", "CONTROLLER_CHOICES", "FMI_VERSIONS", "HelpFormatter", "LOG_LEVELS", "PLANT_HELP", "REFERENCE_CHOICES",
+    "TDE_CHOICES", "add_common_options", "add_controller_options", "add_controllers_option",
+    "add_executor_options", "add_figures_option", "add_fmi_version_option", "add_mapping_option", "add_out_option",
+    "add_plant_options", "add_progress_option", "add_scenarios_option", "apply_common_options", "comma_list",
+    "positive_float", "positive_int", "split_list",
+]
+
+#: the paper's three controller presets (Table 3); gains TOML files are accepted beside them
+CONTROLLER_CHOICES: tuple[str, ...] = ("ga-dsta", "dsta", "dsmr")
+#: the controller options (docs/controllers.md); defined once in the controllers package, repeated
+#: here as plain tuples so that ``--help`` does not import numpy (tests check they agree)
+REFERENCE_CHOICES: tuple[str, ...] = ("preview", "causal")
+TDE_CHOICES: tuple[int, ...] = (0, 1, 2)
+FMI_VERSIONS: tuple[int, ...] = (2, 3)
+LOG_LEVELS: tuple[str, ...] = ("debug", "info", "warning", "error")
+
+PLANT_HELP = f"plant fidelity ({', '.join(FIDELITIES)}) or PATH.fmu"
 
 
-def add_controller_options(p) -> None:
-    p.add_argument("--reference", choices=("preview", "causal"), default=None,
-                   help="v_d+ in the control law: v_d(k+1) (preview, eq. 17) or v_d(k) (causal); default preview")
-    p.add_argument("--nominal", choices=("paper", "diagonal", "full"), default=None,
-                   help="nominal model (M_hat, D_hat) of the controllers (default paper)")
-    p.add_argument("--tde", type=int, choices=(0, 1, 2), default=None, help="TDE order (default 2)")
+# -- value types -----------------------------------------------------------------------------------
+def split_list(text: str) -> list[str]:
+    """``"a, b,,c"`` -> ``["a", "b", "c"]`` (blanks dropped)."""
+    return [s.strip() for s in str(text).split(",") if s.strip()]
+
+
+def comma_list(item: Callable[[str], Any] = str, choices: Sequence[Any] | None = None,
+               allow_empty: bool = False) -> Callable[[str], list]:
+    """An argparse ``type`` for a comma list: ``"1,2"`` -> ``[1, 2]``, each item converted by
+    ``item`` and, with ``choices``, checked against them."""
+    def parse(text: str) -> list:
+        parts = split_list(text)
+        if not parts and not allow_empty:
+            raise argparse.ArgumentTypeError(f"expected a comma-separated list, got {text!r}")
+        out = []
+        for s in parts:
+            try:
+                v = item(s)
+            except (TypeError, ValueError):
+                kind = getattr(item, "__name__", "value")
+                raise argparse.ArgumentTypeError(f"{s!r} in {text!r} is not a valid {kind}") from None
+            if choices is not None and v not in choices:
+                raise argparse.ArgumentTypeError(
+                    f"{s!r} in {text!r} is not one of {', '.join(map(str, choices))}")
+            out.append(v)
+        return out
+    parse.__name__ = "comma list"
+    return parse
+
+
+def positive_float(text: str) -> float:
+    """An argparse ``type``: a finite number > 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return v
+
+
+def positive_int(text: str) -> int:
+    """An argparse ``type``: an integer >= 1."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return v
+
+
+def _joined(values: Sequence[Any]) -> str:
+    return ",".join(map(str, values))
+
+
+# -- option groups ---------------------------------------------------------------------------------
+def add_plant_options(p: argparse.ArgumentParser, default: str | Sequence[str] = "nonlinear",
+                      multiple: bool = False) -> None:
+    """``--plant`` (or ``--plants``, a comma list, with ``multiple``), ``--mapping``, ``--fmi-version``."""
+    if multiple:
+        default = list(default) if not isinstance(default, str) else split_list(default)
+        p.add_argument("--plants", type=comma_list(), default=default, metavar="P1,P2",
+                       help=f"comma list of plants: {PLANT_HELP} (default: {_joined(default)})")
+    else:
+        p.add_argument("--plant", default=default, metavar="PLANT", help=f"{PLANT_HELP} (default: {default})")
+    add_mapping_option(p)
+    add_fmi_version_option(p)
+
+
+def add_mapping_option(p: argparse.ArgumentParser) -> None:
+    """``--mapping FILE``: how an external vessel FMU maps onto the plant interface."""
+    p.add_argument("--mapping", type=Path, default=None, metavar="FILE",
+                   help="plant mapping TOML for a PATH.fmu plant (docs/plant_mapping.md) (default: none, "
+                        "the FMU must offer tau_X tau_Y tau_N -> u v r itself)")
+
+
+def add_fmi_version_option(p: argparse.ArgumentParser, multiple: bool = False) -> None:
+    """``--fmi-version``: which build of our own plant FMUs (a comma list with ``multiple``)."""
+    if multiple:
+        p.add_argument("--fmi-version", type=comma_list(int, FMI_VERSIONS), default=list(FMI_VERSIONS),
+                       metavar="2,3", help=f"comma list of FMI versions (default: {_joined(FMI_VERSIONS)})")
+    else:
+        p.add_argument("--fmi-version", type=int, choices=FMI_VERSIONS, default=2,
+                       help="FMI version of our plant FMUs (default: 2; an external PATH.fmu is used as it is)")
+
+
+def add_controller_options(p: argparse.ArgumentParser, multiple: bool = False) -> None:
+    """``--reference``, ``--nominal``, ``--tde``: the controller options of docs/controllers.md.
+
+    One value each (``run``, ``tune``, ``compare``, ``export-controller``), or with ``multiple`` a
+    comma list of the values to analyse (``analyze``), default all of them.
+    """
+    if multiple:
+        p.add_argument("--reference", type=comma_list(str, REFERENCE_CHOICES), default=list(REFERENCE_CHOICES),
+                       metavar="R1,R2", help="comma list of reference options (preview: v_d(k+1) as in eq. 17; "
+                                             f"causal: v_d(k)) (default: {_joined(REFERENCE_CHOICES)})")
+        p.add_argument("--nominal", type=comma_list(str, NOMINAL_OPTIONS), default=list(NOMINAL_OPTIONS),
+                       metavar="N1,N2", help="comma list of nominal models (M_hat, D_hat) of the controllers "
+                                             f"(default: {_joined(NOMINAL_OPTIONS)})")
+        p.add_argument("--tde", type=comma_list(int, TDE_CHOICES), default=[1, 2], metavar="1,2",
+                       help="comma list of TDE orders (0: none, 1: eq. 14, 2: eqs. 15-16) (default: 1,2)")
+        return
+    note = "; a gains file's [options] apply when this is not given"
+    p.add_argument("--reference", choices=REFERENCE_CHOICES, default=None,
+                   help=f"v_d+ in the control law: v_d(k+1) (preview, eq. 17) or v_d(k) (causal) (default: preview{note})")
+    p.add_argument("--nominal", choices=NOMINAL_OPTIONS, default=None,
+                   help=f"nominal model (M_hat, D_hat) of the controllers (default: paper{note})")
+    p.add_argument("--tde", type=int, choices=TDE_CHOICES, default=None,
+                   help=f"TDE order: 0 none, 1 eq. 14, 2 eqs. 15-16 (default: 2{note})")
+
+
+def add_controllers_option(p: argparse.ArgumentParser, default: Sequence[str] = CONTROLLER_CHOICES,
+                           flag: str = "--controllers") -> None:
+    """``--controllers``: a comma list of presets and/or gains TOML files."""
+    p.add_argument(flag, type=comma_list(allow_empty=True), default=list(default), metavar="C1,C2",
+                   help=f"comma list of controllers: presets ({', '.join(CONTROLLER_CHOICES)}) and/or gains "
+                        f"TOML files (default: {_joined(default)})")
+
+
+def add_scenarios_option(p: argparse.ArgumentParser, default: Sequence[str] = ("paper_s1", "paper_s2")) -> None:
+    """``--scenarios``: a comma list of scenario names (in scenarios/) and/or TOML files."""
+    p.add_argument("--scenarios", type=comma_list(), default=list(default), metavar="S1,S2",
+                   help=f"comma list of scenario names in scenarios/ and/or TOML files (default: {_joined(default)})")
+
+
+def add_executor_options(p: argparse.ArgumentParser) -> None:
+    """``--workers N`` or ``--dask ADDR`` (exclusive): where the batch of runs goes."""
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--workers", type=positive_int, default=None, metavar="N",
+                   help="local worker processes; 1 runs in this process (default: all cores)")
+    g.add_argument("--dask", default=None, metavar="ADDR",
+                   help="run on Dask: 'local' (a LocalCluster on loopback) or a scheduler tcp://HOST:PORT "
+                        "(default: not used, local worker processes)")
+
+
+def add_out_option(p: argparse.ArgumentParser, default: str | Path | None = None, metavar: str = "DIR",
+                   what: str = "output directory") -> None:
+    """``--out``: required unless the command has a default folder."""
+    if default is None:
+        p.add_argument("--out", type=Path, required=True, metavar=metavar, help=f"{what} (required)")
+    else:
+        p.add_argument("--out", type=Path, default=Path(default), metavar=metavar,
+                       help=f"{what} (default: {default})")
+
+
+def add_figures_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--no-figures", action="store_true",
+                   help="skip the PNG figures")
+
+
+def add_progress_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse whose mistakes are one line and exit code 2, like every other user mistake: raises
+    :class:`~cosim.core.errors.ConfigError` (``run: argument --tde: invalid choice: '3' ...``)
+    instead of printing the usage block."""
+
+    def error(self, message: str):
+        from cosim.core.errors import ConfigError
+        cmd = self.prog.split(" ", 1)[1] + ": " if " " in self.prog else ""
+        raise ConfigError(f"{cmd}{message} (see `{self.prog} --help`)")
+
+
+class HelpFormatter(argparse.HelpFormatter):
+    """argparse's formatter without line breaks inside hyphenated words (``ga-dsta``, ``--out``)."""
+
+    def _split_lines(self, text, width):
+        import textwrap
+        return textwrap.wrap(" ".join(text.split()), width, break_on_hyphens=False)
+
+
+# -- options of every command ----------------------------------------------------------------------
+def add_common_options(p: argparse.ArgumentParser) -> None:
+    """``--log-level``: added to every subcommand by :mod:`cosim.cli.main`."""
+    g = p.add_argument_group("logging")
+    g.add_argument("--log-level", choices=LOG_LEVELS, default="warning",
+                   help="messages shown on stderr: debug, info, warning or error (default: warning)")
+
+
+def apply_common_options(args: argparse.Namespace) -> None:
+    """Configure what :func:`add_common_options` asked for, before the command runs."""
+    level = getattr(logging, str(getattr(args, "log_level", "warning")).upper())
+    root = logging.getLogger("cosim")
+    root.setLevel(level)
+    if not any(isinstance(h, _StderrHandler) for h in root.handlers):
+        root.addHandler(_StderrHandler())
+
+
+class _StderrHandler(logging.StreamHandler):
+    """``vessel-cosim: warning: message`` on whatever ``sys.stderr`` is when the record comes (a
+    handler that kept the stream of its creation would write into a replaced or closed one)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.setFormatter(_Formatter())
+
+    @property  # type: ignore[override]
+    def stream(self):
+        import sys
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, _value) -> None:
+        pass
+
+
+class _Formatter(logging.Formatter):
+    def format(self, record: logging.LogRecord) -> str:
+        where = f" ({record.name})" if record.levelno <= logging.DEBUG else ""
+        return f"vessel-cosim: {record.levelname.lower()}{where}: {record.getMessage()}"

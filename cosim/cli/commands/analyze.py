@@ -10,7 +10,7 @@ Scenario 1 run. Writes ``DIR/analysis.json``, PNG figures and ``DIR/summary.md``
 Examples::
 
     vessel-cosim analyze --out results/analysis                  # everything, default points
-    vessel-cosim analyze --plant nonlinear --controller ga-dsta --at 5,0,0 --out /tmp/a
+    vessel-cosim analyze --plants nonlinear --controllers ga-dsta,dsta --at 5,0,0 --out /tmp/a
 """
 from __future__ import annotations
 
@@ -18,35 +18,35 @@ import argparse
 import math
 from pathlib import Path
 
-from controllers import CONTROLLER_NAMES
+from cosim.cli.options import (
+    add_controller_options,
+    add_controllers_option,
+    add_figures_option,
+    add_out_option,
+    add_plant_options,
+    add_progress_option,
+    positive_float,
+)
 from cosim.core.errors import ConfigError
-from cosim.vessel.names import FIDELITIES, NOMINAL_OPTIONS
+from cosim.vessel.names import FIDELITIES
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--plant", nargs="+", metavar="PLANT", default=None,
-                   help=f"plant(s): {', '.join(FIDELITIES)} or PATH.fmu (default: all four fidelities)")
-    p.add_argument("--mapping", metavar="FILE", default=None,
-                   help="plant mapping TOML for an external FMU (see docs/plant_mapping.md)")
-    p.add_argument("--controller", nargs="+", metavar="CTRL", default=None,
-                   help="ga-dsta, dsta, dsmr or GAINS.toml (default: the paper's three Table 3 sets)")
+    add_plant_options(p, default=FIDELITIES, multiple=True)
+    add_controllers_option(p)
     p.add_argument("--at", action="append", metavar="u0,v0,r0", default=None,
-                   help="operating point in m/s, m/s, rad/s (repeatable; default: points covering the "
-                        "paper's scenarios, listed in summary.md)")
-    p.add_argument("--nominal", nargs="+", choices=NOMINAL_OPTIONS, default=list(NOMINAL_OPTIONS),
-                   help="nominal-model options (default: all)")
-    p.add_argument("--tde", nargs="+", type=int, choices=(0, 1, 2), default=[1, 2],
-                   help="TDE orders (default: 1 2)")
-    p.add_argument("--reference", nargs="+", choices=("preview", "causal"), default=["preview", "causal"],
-                   help="reference options (default: both)")
-    p.add_argument("--step", type=float, default=0.01, help="sampling time T, s (default 0.01)")
-    p.add_argument("--fmi-version", type=int, choices=(2, 3), default=2, help="FMI version of our plant FMUs")
+                   help="operating point in m/s, m/s, rad/s; repeat for several points (default: seven "
+                        "points covering the paper's scenarios, listed in summary.md)")
+    add_controller_options(p, multiple=True)
+    p.add_argument("--step", type=positive_float, default=0.01, metavar="T",
+                   help="sampling time T, s (default: 0.01)")
     p.add_argument("--lipschitz", metavar="Lu,Lv,Lr", default=None,
-                   help="L_gamma of Assumption 3 per DOF, m/s^2 (default: estimated from a Scenario 1 run)")
+                   help="L_gamma of Assumption 3 per DOF, m/s^2 (default: estimated from a run of --scenario)")
     p.add_argument("--scenario", default="paper_s1",
-                   help="scenario of the run that estimates L_gamma (default paper_s1)")
-    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+                   help="scenario of the run that estimates L_gamma (default: paper_s1)")
+    add_figures_option(p)
+    add_progress_option(p)
+    add_out_option(p)
 
 
 def parse_point(text: str) -> tuple[float, float, float]:
@@ -81,13 +81,15 @@ def run(args: argparse.Namespace) -> int:
         points = [p for p, _ in DEFAULT_POINTS]
         notes = [n for _, n in DEFAULT_POINTS]
     settings = AnalysisSettings(
-        plants=list(args.plant or FIDELITIES), controllers=list(args.controller or CONTROLLER_NAMES),
+        plants=list(args.plants), controllers=list(args.controllers),
         points=points, point_notes=notes, mapping=args.mapping, nominal=list(args.nominal),
         tde=list(args.tde), reference=list(args.reference), step=args.step, fmi_version=args.fmi_version,
         lipschitz=_parse_triple(args.lipschitz, "--lipschitz") if args.lipschitz else None,
         scenario=args.scenario, figures=not args.no_figures, command=_command_line(args))
+    if not settings.controllers:
+        raise ConfigError("--controllers: give at least one controller")
     out = Path(args.out)
-    doc = run_analysis(settings, out, progress=print)
+    doc = run_analysis(settings, out, progress=None if args.quiet else print)
     print(f"wrote {out / 'analysis.json'}, {out / 'summary.md'} and {len(doc['figures'])} figures "
           f"in {doc['seconds']:.1f} s")
     return 0
@@ -96,17 +98,15 @@ def run(args: argparse.Namespace) -> int:
 def _command_line(args) -> str:
     """The canonical command line that reproduces this analysis."""
     parts = ["vessel-cosim analyze"]
-    if args.plant:
-        parts.append("--plant " + " ".join(args.plant))
+    parts.append("--plants " + ",".join(args.plants))
     if args.mapping:
         parts.append(f"--mapping {args.mapping}")
-    if args.controller:
-        parts.append("--controller " + " ".join(args.controller))
+    parts.append("--controllers " + ",".join(args.controllers))
     for a in args.at or ():
         parts.append(f"--at {a}")
-    parts.append("--nominal " + " ".join(args.nominal))
-    parts.append("--tde " + " ".join(map(str, args.tde)))
-    parts.append("--reference " + " ".join(args.reference))
+    parts.append("--nominal " + ",".join(args.nominal))
+    parts.append("--tde " + ",".join(map(str, args.tde)))
+    parts.append("--reference " + ",".join(args.reference))
     if args.lipschitz:
         parts.append(f"--lipschitz {args.lipschitz}")
     parts.append(f"--out {args.out}")

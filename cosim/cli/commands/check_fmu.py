@@ -14,6 +14,7 @@ import math
 import time
 from pathlib import Path
 
+from cosim.cli.options import add_mapping_option, positive_float
 from cosim.core.errors import CosimError
 
 PLANT_INPUTS = ("tau_X", "tau_Y", "tau_N")
@@ -22,9 +23,9 @@ PLANT_OUTPUTS = ("u", "v", "r")
 
 def add_arguments(p) -> None:
     p.add_argument("fmu", type=Path, help="the FMU file to check")
-    p.add_argument("--mapping", type=Path, default=None, help="plant mapping TOML (docs/plant_mapping.md)")
-    p.add_argument("--duration", type=float, default=1.0, help="open-loop test run length, s (default 1)")
-    p.add_argument("--step", type=float, default=0.01, help="open-loop test step, s (default 0.01)")
+    add_mapping_option(p)
+    p.add_argument("--duration", type=positive_float, default=1.0, help="open-loop test run length, s (default: 1)")
+    p.add_argument("--step", type=positive_float, default=0.01, help="open-loop test step, s (default: 0.01)")
     p.add_argument("--in-process", action="store_true",
                    help="run the open-loop test in this process (default: in a worker process, so "
                         "that a crashing FMU is reported)")

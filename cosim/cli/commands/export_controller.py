@@ -1,19 +1,17 @@
 """``vessel-cosim export-controller``: a configured controller as an FMI 2.0 co-simulation FMU."""
 from __future__ import annotations
 
-from pathlib import Path
-
-from cosim.cli.options import add_controller_options
+from cosim.cli.options import add_controller_options, add_out_option, positive_float
 
 
 def add_arguments(p) -> None:
     p.add_argument("--controller", required=True, metavar="NAME|GAINS.toml",
-                   help="a preset (ga-dsta, dsta, dsmr) or a gains TOML file (its [options] apply)")
+                   help="a preset (ga-dsta, dsta, dsmr) or a gains TOML file (its [options] apply) (required)")
     add_controller_options(p)
-    p.add_argument("--step", type=float, default=0.01,
+    p.add_argument("--step", type=positive_float, default=0.01, metavar="T",
                    help="sampling time T in s: the law's design step and the FMU's only "
-                        "communication step (default 0.01)")
-    p.add_argument("--out", required=True, type=Path, metavar="X.fmu", help="the FMU file to write")
+                        "communication step (default: 0.01)")
+    add_out_option(p, metavar="X.fmu", what="the FMU file to write")
 
 
 def run(args) -> int:

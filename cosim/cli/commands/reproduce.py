@@ -2,14 +2,14 @@
 from __future__ import annotations
 
 import time
-from pathlib import Path
+
+from cosim.cli.options import add_figures_option, add_out_option, add_progress_option
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--out", type=Path, default=Path("results/reproduce"),
-                   help="output directory (default: results/reproduce)")
-    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_out_option(p, default="results/reproduce")
+    add_figures_option(p)
+    add_progress_option(p)
 
 
 def run(args) -> int:

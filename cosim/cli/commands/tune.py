@@ -11,9 +11,15 @@ uninterrupted one. Outputs: see :mod:`cosim.studies.tuning.run`.
 from __future__ import annotations
 
 import logging
-from pathlib import Path
 
-from cosim.cli.options import add_controller_options, add_plant_options
+from cosim.cli.options import (
+    add_controller_options,
+    add_executor_options,
+    add_out_option,
+    add_plant_options,
+    add_progress_option,
+    positive_int,
+)
 
 
 def add_arguments(p) -> None:
@@ -24,24 +30,26 @@ def add_arguments(p) -> None:
     p.add_argument("--optimizer", choices=("ga", "de", "cma"), default="ga",
                    help="ga: the paper's GA (Table 1); de: scipy differential evolution; cma: CMA-ES (default ga)")
     g = p.add_argument_group("GA settings (Table 1)")
-    g.add_argument("--population", type=int, default=250, help="individuals per generation (default 250)")
-    g.add_argument("--generations", type=int, default=15, help="maximum generations after the initial one (default 15)")
-    g.add_argument("--stall", type=int, default=7, help="stall generations, relative tolerance 1e-6 (default 7)")
+    g.add_argument("--population", type=positive_int, default=250, help="individuals per generation (default: 250)")
+    g.add_argument("--generations", type=positive_int, default=15,
+                   help="maximum generations after the initial one (default: 15)")
+    g.add_argument("--stall", type=positive_int, default=7,
+                   help="stall generations, relative tolerance 1e-6 (default: 7)")
     g.add_argument("--scaling", choices=("rank", "inverse"), default="rank",
-                   help="roulette weights: MATLAB's rank scaling (default) or 1/J")
-    p.add_argument("--budget", type=int, default=None,
+                   help="roulette weights: MATLAB's rank scaling or 1/J (default: rank)")
+    p.add_argument("--budget", type=positive_int, default=None,
                    help="de/cma: candidate evaluations (default: the GA's population x (generations + 1))")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0): same seed, same gains")
     p.add_argument("--with-disturbance", action="store_true",
                    help="keep the scenario's disturbances (the paper tunes without them)")
-    w = p.add_mutually_exclusive_group()
-    w.add_argument("--workers", type=int, default=None, help="local worker processes (default: all cores; 1 = in-process)")
-    w.add_argument("--dask", metavar="ADDR", default=None,
-                   help="run on Dask: 'local' (a LocalCluster on loopback) or a scheduler tcp://HOST:PORT")
-    p.add_argument("--chunksize", type=int, default=None, help="runs per task sent to a worker (default: auto)")
+    add_executor_options(p)
+    p.add_argument("--chunksize", type=positive_int, default=None,
+                   help="runs per task sent to a worker (default: automatic)")
     p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.json")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--out", required=True, type=Path, help="output directory")
+    p.add_argument("--force", action="store_true",
+                   help="start afresh even if OUT already holds a tuning (its files are replaced)")
+    add_progress_option(p)
+    add_out_option(p)
 
 
 def _settings(args):
@@ -68,14 +76,18 @@ def run(args) -> int:
     from cosim.studies.tuning import tune
     from cosim.studies.tuning.run import CHECKPOINT_NAME
 
-    if args.workers is not None and args.workers < 1:
-        raise ConfigError(f"--workers must be >= 1, got {args.workers}")
     if args.seed < 0:
         raise ConfigError(f"--seed must be >= 0, got {args.seed}")
+    if args.resume and args.force:
+        raise ConfigError("--resume and --force: choose one (continue the tuning in --out, or replace it)")
+    earlier = [n for n in (CHECKPOINT_NAME, "summary.json", "gains.toml") if (args.out / n).exists()]
+    if earlier and not (args.resume or args.force):
+        raise ConfigError(f"{args.out} already holds a tuning ({', '.join(earlier)}); pass --resume to continue "
+                          "it, --force to replace it, or another --out")
     settings = _settings(args)
     spec = LoopSpec.create(args.scenario, args.plant, mapping=args.mapping, disturbance=args.with_disturbance,
                            nominal=args.nominal, tde_order=args.tde, reference=args.reference,
-                           fmi_version=args.fmi)
+                           fmi_version=args.fmi_version)
     # a bad scenario or plant fails here, in one line, before any worker starts
     spec.load_scenario()
     spec = spec.resolved()
@@ -119,8 +131,10 @@ def run(args) -> int:
     import json
     summary = json.loads((args.out / "summary.json").read_text())
     m = summary.get("metrics") or {}
-    print(f"best J = {result.best_J:.10g} after {len(result.history) - 1} generations ({result.stop_reason}); "
-          f"{result.evaluations} candidates, {result.runs} runs, {result.wall_time:.1f} s")
+    gens = len(result.history) - 1
+    print(f"best J = {result.best_J:.10g} after {gens} generation{'s' * (gens != 1)}, "
+          f"stopped by {stop_text(result.stop_reason, settings)}; {result.evaluations} candidates, "
+          f"{result.runs} runs, {result.wall_time:.1f} s")
     if m:
         print(f"RMSE u {m['u_rmse']:.4g} m/s, v {m['v_rmse']:.4g} m/s, r {m['r_rmse']:.4g} rad/s; "
               f"||U||_F {m['energy_fro']:.4g}")
@@ -128,6 +142,18 @@ def run(args) -> int:
         print(f"{len(result.failures)} candidates diverged or failed (cost +inf): {args.out / 'failures.csv'}")
     print(f"wrote {args.out / 'gains.toml'}, history.csv, convergence.png, summary.json")
     return 0
+
+
+def stop_text(reason: str, settings) -> str:
+    """The optimiser's stop reason in words: ``stall`` -> what the stall test is, with its numbers."""
+    if reason == "generations":
+        return f"the generation limit (--generations {settings.generations})"
+    if reason == "stall":
+        return (f"the stall test (best J changed by <= {getattr(settings, 'tolerance', 1e-6):g} relative over "
+                f"--stall {settings.stall} generations)")
+    if reason == "budget":
+        return f"the evaluation budget (--budget {settings.budget})"
+    return reason or "an unknown reason"
 
 
 class _TqdmHandler(logging.Handler):
