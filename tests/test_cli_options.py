@@ -144,3 +144,13 @@ def test_a_malformed_command_line_is_one_line_and_exit_2(tmp_path, monkeypatch, 
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("vessel-cosim: error: ") and needle in err[0], err
     assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.slow
+def test_build_fmus_says_what_it_built_and_what_it_kept(capsys):
+    assert main(["build-fmus", "--plants", "nominal", "--fmi-version", "2", "--force"]) == 0
+    out = capsys.readouterr().out
+    assert "(built)" in out and "1 FMUs: 1 built (" in out and "up to date" not in out
+    assert main(["build-fmus", "--plants", "nominal", "--fmi-version", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "(up to date, kept)" in out and "1 FMUs: 1 already up to date (" in out

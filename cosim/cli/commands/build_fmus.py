@@ -14,14 +14,19 @@ def add_arguments(p) -> None:
     p.add_argument("--force", action="store_true", help="rebuild even the FMUs that are up to date")
 
 
+def _stamps(directory) -> dict:
+    """FMU file -> (inode, mtime): a rebuilt FMU is a new file (written, then renamed in place)."""
+    return {p: (st.st_ino, st.st_mtime_ns) for p in directory.glob("*.fmu") if (st := p.stat())}
+
+
 def run(args) -> int:
-    from cosim.vessel.fmu_build import build_fmus
-    t0, start_ns = time.perf_counter(), time.time_ns()
+    from cosim.vessel.fmu_build import build_dir, build_fmus
+    before = _stamps(build_dir())
+    t0 = time.perf_counter()
     paths = build_fmus(args.plants, force=args.force, versions=tuple(args.fmi_version))
     seconds = time.perf_counter() - t0
-    # an FMU written by this build is newer than its start (less the file system's timestamp
-    # granularity); one kept as up to date was written by an earlier build
-    built = [p for p in paths if p.stat().st_mtime_ns >= start_ns - 50_000_000]
+    after = _stamps(build_dir())
+    built = [p for p in paths if before.get(p) != after.get(p)]
     for p in paths:
         print(f"{p}  ({'built' if p in built else 'up to date, kept'})")
     kept = len(paths) - len(built)
