@@ -21,10 +21,11 @@ from controllers.gains import GAINS_TYPES, PRESETS, DSMRGains, DSTAGains, Gains,
 from controllers.tde import TDE_ORDERS, TimeDelayEstimator
 from cosim.core.errors import ConfigError
 from cosim.vessel.model import VesselParameters
+from cosim.vessel.nominal import NominalModel, load_design
 
 __all__ = [
     "CONTROLLER_NAMES", "CONTROLLERS", "DEFAULT_OPTIONS", "DSMR", "DSMRGains", "DSTA", "DSTAGains",
-    "DesignModel", "PRESETS", "REFERENCE_OPTIONS", "SlidingModeController", "TDE_ORDERS",
+    "DesignModel", "NominalModel", "PRESETS", "REFERENCE_OPTIONS", "SlidingModeController", "TDE_ORDERS",
     "TimeDelayEstimator", "load_gains", "make_controller", "save_gains",
 ]
 
@@ -54,11 +55,14 @@ def _resolve(spec: str | Path | Gains) -> tuple[Gains, dict[str, Any]]:
 
 def make_controller(spec: str | Path | Gains, *, params: VesselParameters | None = None,
                     T: float = 0.01, nominal: str | None = None, tde_order: int | None = None,
-                    reference: str | None = None, name: str = "ctrl") -> SlidingModeController:
+                    reference: str | None = None, design: NominalModel | str | Path | None = None,
+                    name: str = "ctrl") -> SlidingModeController:
     """Build a controller slave from a preset name, a gains TOML file, or a gains object.
 
-    Options are resolved in the order :data:`DEFAULT_OPTIONS` < the file's ``[options]`` <
-    keywords that are not None.
+    Options are resolved in the order :data:`DEFAULT_OPTIONS` < the file's ``[options]`` (and
+    ``[design]``) < keywords that are not None. The design model is one option given either as
+    ``nominal`` (a built-in pair) or as ``design`` (any pair); a design that recommends a TDE
+    order (the robust design) sets ``tde_order`` unless the file or a keyword does.
 
     Parameters
     ----------
@@ -70,6 +74,8 @@ def make_controller(spec: str | Path | Gains, *, params: VesselParameters | None
         Sampling time, s.
     nominal, tde_order, reference : optional
         ``paper|diagonal|full``, ``0|1|2``, ``preview|causal`` (docs/controllers.md).
+    design : NominalModel or path, optional
+        A design model (M_hat, D_hat) or a design file (docs/design_models.md); not with ``nominal``.
     name : str
         Slave name.
 
@@ -79,7 +85,19 @@ def make_controller(spec: str | Path | Gains, *, params: VesselParameters | None
         Unknown preset or option value (the message lists the valid ones), or a bad gains file.
     """
     gains, options = _resolve(spec)
+    file_design = options.pop("design", None)
+    file_tde = "tde_order" in options
+    if design is not None and nominal is not None:
+        raise ConfigError(f"give the design model once: nominal = {nominal!r} and a design were both given")
+    if isinstance(design, (str, Path)):
+        design = load_design(design)
+    if design is None and nominal is None and "nominal" not in options:
+        design = file_design
     explicit = {"nominal": nominal, "tde_order": tde_order, "reference": reference}
     options = {**DEFAULT_OPTIONS, **options,
                **check_options({k: v for k, v in explicit.items() if v is not None})}
-    return CONTROLLERS[gains.law](gains, params=params, T=T, name=name, **options)
+    if design is not None:
+        if tde_order is None and not file_tde and design.tde_order is not None:
+            options["tde_order"] = design.tde_order
+        options["nominal"] = design.label
+    return CONTROLLERS[gains.law](gains, params=params, T=T, name=name, design=design, **options)

@@ -36,6 +36,7 @@ from controllers.tde import TimeDelayEstimator
 from cosim.core.errors import ConfigError
 from cosim.core.slave import Port, Slave
 from cosim.vessel.model import VesselParameters
+from cosim.vessel.nominal import NominalModel
 
 if TYPE_CHECKING:  # gains imports this module for REFERENCE_OPTIONS
     from controllers.gains import Gains
@@ -90,7 +91,10 @@ class SlidingModeController(Slave):
     T : float
         Sampling time, s (the controller must be stepped every T).
     nominal : ``"paper" | "diagonal" | "full"``
-        Nominal-model option of docs/controllers.md.
+        Built-in nominal model of the paper's vessel (docs/controllers.md); ignored with ``design``.
+    design : NominalModel, optional
+        Any other nominal pair (M_hat, D_hat): a design file, an identified or a robust model
+        (docs/design_models.md); its label becomes the ``nominal`` option.
     tde_order : ``0 | 1 | 2``
         TDE order (eqs. 14-16); 0 switches the TDE off.
     reference : ``"preview" | "causal"``
@@ -111,7 +115,7 @@ class SlidingModeController(Slave):
 
     def __init__(self, gains: Gains, *, params: VesselParameters | None = None, T: float = 0.01,
                  nominal: str = "paper", tde_order: int = 2, reference: str = "preview",
-                 name: str = "ctrl") -> None:
+                 design: NominalModel | None = None, name: str = "ctrl") -> None:
         if not isinstance(gains, self.gains_type):
             raise ConfigError(f"{type(self).__name__} needs {self.gains_type.__name__}, "
                               f"got {type(gains).__name__}")
@@ -121,7 +125,14 @@ class SlidingModeController(Slave):
         self.name = name
         self.gains = gains
         self.params = VesselParameters() if params is None else params
-        self.model = DesignModel.from_vessel(self.params, T, nominal)
+        if design is not None:
+            if not isinstance(design, NominalModel):
+                raise ConfigError(f"design must be a NominalModel (see cosim.vessel.nominal), got {type(design).__name__}")
+            self.model = DesignModel.from_nominal(design, T)
+            nominal = design.label
+        else:
+            self.model = DesignModel.from_vessel(self.params, T, nominal)
+        self.design = design
         self.T = self.model.T
         self.nominal = nominal
         self.reference = reference

@@ -24,6 +24,7 @@ import numpy as np
 from cosim.core.errors import ConfigError
 from cosim.vessel.model import VesselParameters
 from cosim.vessel.names import NOMINAL_OPTIONS
+from cosim.vessel.nominal import NominalModel
 
 __all__ = ["DesignModel", "NOMINAL_OPTIONS", "row_major"]
 
@@ -54,7 +55,7 @@ class DesignModel:
     D_hat : ndarray (3, 3)
         Nominal linear damping matrix, kg/s / kg m/s / kg m^2/s.
     option : str
-        Which nominal pair this is (``paper``, ``diagonal``, ``full``, or ``custom``).
+        Which nominal pair this is (``paper``, ``diagonal``, ``full``, a design's label, or ``custom``).
     A : ndarray (3, 3)
         ``I - T M_hat^-1 D_hat`` (dimensionless).
     B : ndarray (3, 3)
@@ -99,6 +100,11 @@ class DesignModel:
         params = VesselParameters() if params is None else params
         M_hat, D_hat = params.nominal_model(option)
         return cls(T, M_hat, D_hat, option)
+
+    @classmethod
+    def from_nominal(cls, nominal: NominalModel, T: float = 0.01) -> DesignModel:
+        """Design model from a nominal pair of a design file, an identification or the robust design."""
+        return cls(T, nominal.M, nominal.D, nominal.label)
 
     def predict(self, v: Sequence[float], tau: Sequence[float],
                 Gamma: Sequence[float] | float = 0.0) -> np.ndarray:

@@ -17,6 +17,13 @@ A gains file looks like::
     nominal = "paper"
     tde_order = 2
     reference = "preview"
+
+and may carry its own design model instead of ``nominal`` (the tables of a design file,
+docs/design_models.md)::
+
+    [design]
+    units = { mass = "kg", length = "m", time = "s" }
+    matrices = { M_hat = [[...], [...], [...]], D_hat = [[...], [...], [...]] }
 """
 from __future__ import annotations
 
@@ -35,6 +42,7 @@ from controllers.base import REFERENCE_OPTIONS
 from controllers.tde import TDE_ORDERS
 from cosim.core.errors import ConfigError
 from cosim.vessel.names import NOMINAL_OPTIONS
+from cosim.vessel.nominal import NominalModel, design_document, parse_design
 
 __all__ = ["DOF", "DSTAGains", "DSMRGains", "Gains", "GAINS_TYPES", "PRESETS", "OPTION_CHOICES",
            "load_gains", "save_gains", "check_options"]
@@ -188,6 +196,9 @@ def check_options(options: Mapping[str, Any], where: str = "options") -> dict[st
 def load_gains(path: str | Path) -> tuple[str, Gains, dict[str, Any]]:
     """Read a gains TOML file -> ``(law, gains, options)``.
 
+    ``options`` holds the validated ``[options]``, plus ``"design"`` (a
+    :class:`~cosim.vessel.nominal.NominalModel`) when the file carries a ``[design]`` table.
+
     Every mistake (missing file, bad TOML, unknown or missing field, wrong length, non-finite or
     non-positive K_p, bad option) raises :class:`~cosim.core.errors.ConfigError` naming file and field.
     """
@@ -201,10 +212,10 @@ def load_gains(path: str | Path) -> tuple[str, Gains, dict[str, Any]]:
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise ConfigError(f"{path}: invalid TOML: {e}") from None
 
-    unknown = set(doc) - {"law", "gains", "options"}
+    unknown = set(doc) - {"law", "gains", "options", "design"}
     if unknown:
         raise ConfigError(f"{path}: unknown field {sorted(unknown)[0]!r}; "
-                          "valid top-level fields: law, gains, options")
+                          "valid top-level fields: law, gains, options, design")
     law = doc.get("law")
     if law is None:
         raise ConfigError(f"{path}: missing field 'law'; choose one of {', '.join(GAINS_TYPES)}")
@@ -230,7 +241,14 @@ def load_gains(path: str | Path) -> tuple[str, Gains, dict[str, Any]]:
     options = doc.get("options", {})
     if not isinstance(options, dict):
         raise ConfigError(f"{path}: 'options' must be a table [options]")
-    return law, gains, check_options(options, f"{path}: [options]")
+    options = check_options(options, f"{path}: [options]")
+    if "design" in doc:
+        if "nominal" in options:
+            raise ConfigError(f"{path}: [options] nominal and a [design] table both give the design model; "
+                              "keep one of them")
+        options["design"] = parse_design(doc["design"], f"{path}: [design]", allow_options=False,
+                                         label=f"{path.stem}")
+    return law, gains, options
 
 
 def save_gains(path: str | Path, law: str, gains: Gains, options: Mapping[str, Any] | None = None,
@@ -247,8 +265,16 @@ def save_gains(path: str | Path, law: str, gains: Gains, options: Mapping[str, A
         raise ConfigError(f"{path}: law {law!r} needs {GAINS_TYPES[law].__name__}, "
                           f"got {type(gains).__name__}")
     doc: dict[str, Any] = {"law": law, "gains": gains.as_dict()}
+    options = dict(options or {})
+    design = options.pop("design", None)
+    if design is not None:
+        if not isinstance(design, NominalModel):
+            raise ConfigError(f"{path}: the design must be a NominalModel, got {type(design).__name__}")
+        options.pop("nominal", None)       # the design's label is its nominal option
     if options:
         doc["options"] = check_options(options, f"{path}: [options]")
+    if design is not None:
+        doc["design"] = design_document(design, with_options=False)
     head = "".join(f"# {line}\n".replace("# \n", "#\n") for line in comment.splitlines()) if comment else ""
     path.write_text(head + tomli_w.dumps(doc), encoding="utf-8")
     return path

@@ -19,6 +19,7 @@ from cosim.core.errors import ConfigError
 from cosim.export import CONTROLLER_SCRIPT, bundled_modules, export_controller
 from cosim.fmi.cs_slave import FMUSlave, read_description
 from cosim.loop.closed_loop import ClosedLoop, make_plant
+from cosim.vessel.nominal import NominalModel, builtin_nominal
 from cosim.vessel.scenario import load_scenario
 
 SIGNALS = ["u", "v", "r", "x", "y", "psi", "tau_X", "tau_Y", "tau_N"]
@@ -98,6 +99,9 @@ def test_bundle_holds_the_controllers_package_and_only_the_cosim_modules_it_impo
     ("ga-dsta", dict(nominal="full", reference="preview", tde_order=1)),
     ("dsmr", dict(nominal="full", reference="causal", tde_order=0)),
     ("dsta", dict(nominal="paper", reference="preview")),        # diagonal kernel (diverges on F2)
+    # a design model that is none of the built-in ones travels inside the FMU
+    ("dsta", dict(design=NominalModel(tuple(tuple(1.1 * x for x in r) for r in builtin_nominal("full").M_hat),
+                                      builtin_nominal("full").D_hat, "scaled"), reference="causal")),
 ])
 def test_fmu_in_our_master_reproduces_the_python_controller(tmp_path, short_s1, spec, options):
     fmu = export_controller(spec, tmp_path / "ctrl.fmu", step=short_s1.step, **options)

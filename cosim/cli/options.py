@@ -32,6 +32,7 @@ __all__ = [
     "TDE_CHOICES", "add_common_options", "add_controller_options", "add_controllers_option",
     "add_executor_options", "add_figures_option", "add_fmi_version_option", "add_mapping_option", "add_out_option",
     "add_plant_options", "add_progress_option", "add_scenarios_option", "apply_common_options", "comma_list",
+    "design_option",
     "positive_float", "positive_int", "split_list",
 ]
 
@@ -147,6 +148,9 @@ def add_controller_options(p: argparse.ArgumentParser, multiple: bool = False) -
         p.add_argument("--nominal", type=comma_list(str, NOMINAL_OPTIONS), default=list(NOMINAL_OPTIONS),
                        metavar="N1,N2", help="comma list of nominal models (M_hat, D_hat) of the controllers "
                                              f"(default: {_joined(NOMINAL_OPTIONS)})")
+        p.add_argument("--design", type=comma_list(Path, allow_empty=True), default=[], metavar="F1,F2",
+                       help="comma list of design model files (M_hat, D_hat; docs/design_models.md) analysed beside "
+                            "the --nominal options (default: none)")
         p.add_argument("--tde", type=comma_list(int, TDE_CHOICES), default=[1, 2], metavar="1,2",
                        help="comma list of TDE orders (0: none, 1: eq. 14, 2: eqs. 15-16) (default: 1,2)")
         return
@@ -154,9 +158,25 @@ def add_controller_options(p: argparse.ArgumentParser, multiple: bool = False) -
     p.add_argument("--reference", choices=REFERENCE_CHOICES, default=None,
                    help=f"v_d+ in the control law: v_d(k+1) (preview, eq. 17) or v_d(k) (causal) (default: preview{note})")
     p.add_argument("--nominal", choices=NOMINAL_OPTIONS, default=None,
-                   help=f"nominal model (M_hat, D_hat) of the controllers (default: paper{note})")
+                   help=f"built-in nominal model (M_hat, D_hat) of the paper's vessel for the controllers "
+                        f"(default: paper{note})")
+    p.add_argument("--design", type=Path, default=None, metavar="FILE",
+                   help="design model file (M_hat, D_hat; docs/design_models.md) for the controllers instead of a "
+                        f"built-in --nominal (default: none{note})")
     p.add_argument("--tde", type=int, choices=TDE_CHOICES, default=None,
                    help=f"TDE order: 0 none, 1 eq. 14, 2 eqs. 15-16 (default: 2{note})")
+
+
+def design_option(args: argparse.Namespace) -> tuple[str | None, Any]:
+    """``(nominal, design)`` from ``--nominal`` and ``--design``: a built-in name or a loaded design file."""
+    from cosim.core.errors import ConfigError
+    from cosim.vessel.nominal import load_design
+    design = getattr(args, "design", None)
+    if design is None:
+        return args.nominal, None
+    if args.nominal is not None:
+        raise ConfigError(f"--nominal {args.nominal} and --design {design}: give the design model once")
+    return None, load_design(design)
 
 
 def add_controllers_option(p: argparse.ArgumentParser, default: Sequence[str] = CONTROLLER_CHOICES,

@@ -209,7 +209,7 @@ def _build(script: Path, out: Path, resources: Mapping[str, bytes]) -> Path:
 
 def export_controller(spec: Any, out: str | Path, *, nominal: str | None = None,
                       tde_order: int | None = None, reference: str | None = None,
-                      step: float = 0.01, label: str | None = None) -> Path:
+                      step: float = 0.01, label: str | None = None, design: Any = None) -> Path:
     """Export a configured controller as an FMI 2.0 co-simulation FMU (PythonFMU).
 
     Parameters
@@ -222,6 +222,9 @@ def export_controller(spec: Any, out: str | Path, *, nominal: str | None = None,
     nominal, tde_order, reference : optional
         Controller options (``paper|diagonal|full``, ``0|1|2``, ``preview|causal``); None keeps
         the gains file's value or the default (docs/controllers.md).
+    design : NominalModel or path, optional
+        The design model (M_hat, D_hat) instead of ``nominal`` (docs/design_models.md); it travels
+        inside the FMU with the gains.
     step : float
         Sampling time T, s: the controller's design step and the only communication step the
         FMU accepts.
@@ -249,10 +252,14 @@ def export_controller(spec: Any, out: str | Path, *, nominal: str | None = None,
     if isinstance(step, bool) or not isinstance(step, (int, float)) or not (math.isfinite(step) and step > 0):
         raise ConfigError(f"--step: the sampling time must be a positive number of seconds, got {step!r}")
     # make_controller validates spec and options exactly as a run would
-    ctrl = make_controller(spec, T=float(step), nominal=nominal, tde_order=tde_order, reference=reference)
+    ctrl = make_controller(spec, T=float(step), nominal=nominal, tde_order=tde_order, reference=reference,
+                           design=design)
     label = label or (Path(spec).stem if isinstance(spec, (str, Path)) else ctrl.law)
+    options = dict(ctrl.options)
+    if ctrl.design is not None:
+        options["design"] = ctrl.design
     with tempfile.TemporaryDirectory(prefix="vessel_cosim_gains_") as tmp:
-        gains_file = save_gains(Path(tmp) / "gains.toml", ctrl.law, ctrl.gains, ctrl.options,
+        gains_file = save_gains(Path(tmp) / "gains.toml", ctrl.law, ctrl.gains, options,
                                 comment=f"exported by vessel-cosim export-controller: {label}")
         gains_text = gains_file.read_bytes()
     from cosim.export.controller_fmu import EXPORT_FILE, GAINS_FILE

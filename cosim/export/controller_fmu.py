@@ -44,6 +44,9 @@ class VesselController(SlaveFMU):
         super().__init__(**kwargs)
         resources = Path(self.resources)
         law, gains, options = load_gains(resources / GAINS_FILE)
+        self._design = options.pop("design", None)
+        if self._design is not None:
+            options["nominal"] = self._design.label
         export = json.loads((resources / EXPORT_FILE).read_text(encoding="utf-8"))
         self.law = law
         self.step_size = float(export["step"])
@@ -58,7 +61,9 @@ class VesselController(SlaveFMU):
             self.parameter(gene, float(value), _GAIN_UNITS.get(field, ""),
                            f"diagonal entry of {field} for DOF {gene.rsplit('_', 1)[1]}")
         self.parameter("T", self.step_size, "s", "sampling time (the only accepted communication step)")
-        self.parameter("nominal", options["nominal"], description="nominal model (M_hat, D_hat): paper|diagonal|full")
+        self.parameter("nominal", options["nominal"],
+                       description="nominal model (M_hat, D_hat): paper|diagonal|full"
+                       + (f"|{self._design.label} (the exported design model)" if self._design else ""))
         self.parameter("tde_order", int(options["tde_order"]), description="TDE order: 0 (off), 1, 2")
         self.parameter("reference", options["reference"], description="v_d+ in the law: preview (v_d(k+1)) or causal (v_d(k))")
 
@@ -66,6 +71,7 @@ class VesselController(SlaveFMU):
         # T may have been changed by the master: the doStep check follows it
         self.step_size = float(self.T)
         gains = GAINS_TYPES[self.law].from_vector([getattr(self, g) for g in self._genes])
-        return make_controller(gains, T=self.step_size, nominal=self.nominal,
-                               tde_order=int(self.tde_order), reference=self.reference,
+        design = self._design if self._design is not None and self.nominal == self._design.label else None
+        return make_controller(gains, T=self.step_size, nominal=None if design else self.nominal,
+                               tde_order=int(self.tde_order), reference=self.reference, design=design,
                                name=self.instance_name)

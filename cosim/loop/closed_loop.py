@@ -265,9 +265,12 @@ def build_loop(scenario: str | Path | Scenario, plant: str | Path = "nonlinear",
                reference: str | None = None, nominal: str | None = None, tde_order: int | None = None,
                fmi_version: int = 2, mapping: str | Path | None = None,
                plant_parameters: Mapping[str, float] | None = None, method: str = "gauss-seidel",
-               design_parameters: VesselParameters | None = None,
+               design_parameters: VesselParameters | None = None, design: Any = None,
                disturbance_source: bool | None = None) -> ClosedLoop:
     """Build a :class:`ClosedLoop` from names: the Python API's one-liner.
+
+    ``design`` is a design file or a :class:`~cosim.vessel.nominal.NominalModel` (the
+    controllers' M_hat, D_hat, docs/design_models.md), instead of a built-in ``nominal``.
 
     >>> from cosim import build_loop
     >>> result = build_loop("paper_s1", "nonlinear", "ga-dsta").run()
@@ -275,7 +278,7 @@ def build_loop(scenario: str | Path | Scenario, plant: str | Path = "nonlinear",
     """
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     ctrl = make_labelled_controller(controller, sc.step, params=design_parameters, nominal=nominal,
-                                    tde_order=tde_order, reference=reference)
+                                    tde_order=tde_order, reference=reference, design=design)
     pl = make_plant(plant, fmi_version=fmi_version, mapping=mapping)
     loop = ClosedLoop(pl, ctrl, sc, method=method, plant_parameters=plant_parameters,
                       disturbance_source=disturbance_source)
@@ -303,15 +306,19 @@ def run_closed_loop(scenario, plant="nonlinear", controller="ga-dsta", **kw) -> 
 def run_controllers(scenario, plant="nonlinear", controllers=("ga-dsta", "dsta", "dsmr"), *,
                     reference: str | None = None, nominal: str | None = None, tde_order: int | None = None,
                     fmi_version: int = 2, mapping=None, plant_parameters=None,
-                    method: str = "gauss-seidel") -> list[RunResult]:
+                    method: str = "gauss-seidel", design: Any = None) -> list[RunResult]:
     """Run several controllers on one plant and scenario, loading the FMU once.
 
-    ``controllers`` are preset names, gains-file paths or gains objects.
+    ``controllers`` are preset names, gains-file paths or gains objects; ``design`` a design
+    file or NominalModel for all of them (see :func:`build_loop`).
     """
     specs = list(controllers)
     if not specs:
         raise ConfigError("no controller given")
-    options = dict(nominal=nominal, tde_order=tde_order, reference=reference)
+    if isinstance(design, (str, Path)):
+        from cosim.vessel.nominal import load_design
+        design = load_design(design)
+    options = dict(nominal=nominal, tde_order=tde_order, reference=reference, design=design)
     loop = build_loop(scenario, plant, specs[0], fmi_version=fmi_version, mapping=mapping,
                       plant_parameters=plant_parameters, method=method, **options)
     results = []

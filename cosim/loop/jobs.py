@@ -40,7 +40,9 @@ class LoopSpec:
         Controller options (docs/controllers.md); None = the gains file's or the default.
     fmi_version, method : FMI version of our plant FMUs; master method.
     design_parameters : VesselParameters, optional
-        Source of the controllers' nominal model (default Table 2).
+        Source of the controllers' built-in nominal models (default Table 2).
+    design : NominalModel, optional
+        The controllers' design model (docs/design_models.md) instead of a built-in ``nominal``.
     """
 
     scenario: str
@@ -54,6 +56,7 @@ class LoopSpec:
     fmi_version: int = 2
     method: str = "gauss-seidel"
     design_parameters: Any = None
+    design: Any = None
 
     @classmethod
     def create(cls, scenario: str | Path, plant: str | Path = "nonlinear", *,
@@ -89,7 +92,7 @@ class LoopSpec:
 
     def controller_options(self) -> dict[str, Any]:
         return {k: v for k, v in (("nominal", self.nominal), ("tde_order", self.tde_order),
-                                  ("reference", self.reference)) if v is not None}
+                                  ("reference", self.reference), ("design", self.design)) if v is not None}
 
     def build(self, controller: Any = "ga-dsta", disturbance_source: bool | None = None):
         """Build the loop here (in a worker or in the calling process)."""

@@ -211,6 +211,7 @@ class CompareSettings:
     nominal: str | None = None
     tde_order: int | None = None
     fmi_version: int = 2
+    design: Any = None          #: a NominalModel for every plant (docs/design_models.md)
 
 
 def run_matrix(settings: CompareSettings, executor=None, progress: bool = True) -> pd.DataFrame:
@@ -234,7 +235,8 @@ def run_matrix(settings: CompareSettings, executor=None, progress: bool = True) 
         for pl in settings.plants:
             spec = LoopSpec.create(sc, pl, mapping=settings.mapping if str(pl).endswith(".fmu") else None,
                                    nominal=settings.nominal, tde_order=settings.tde_order,
-                                   reference=settings.reference, fmi_version=settings.fmi_version).resolved()
+                                   reference=settings.reference, fmi_version=settings.fmi_version,
+                                   design=settings.design).resolved()
             # the label the user gave (a fidelity name or the FMU's stem), not the resolved path
             jobs.append((plant_label(pl), MonteCarloJob(spec, keep_series=False,
                                                         disturbance_sigma=pert.disturbance_sigma,
@@ -353,7 +355,7 @@ def write_summary(df: pd.DataFrame, out: Path, settings: CompareSettings, second
          f"{len(df)} runs ({df.scenario.nunique()} scenarios x {df.plant.nunique()} plants x "
          f"{df.controller.nunique()} controllers x {df['sample'].nunique()} samples) in {seconds:.1f} s. "
          f"Controller options: reference {settings.reference or 'preview (default)'}, nominal model "
-         f"{settings.nominal or 'paper (default)'}, TDE order {settings.tde_order or 2}. "
+         f"{_nominal_text(settings)}, TDE order {settings.tde_order or 2}. "
          "Every figure below is computed from `compare.csv` (`cosim.studies.compare.cell_stats`, "
          "`best_per_fidelity`, `paper_ranking`).", ""]
     if df["sample"].nunique() > 1:
@@ -397,6 +399,12 @@ def write_summary(df: pd.DataFrame, out: Path, settings: CompareSettings, second
     path = Path(out) / "summary.md"
     atomic_write_text("\n".join(L), path)
     return path
+
+
+def _nominal_text(settings: CompareSettings) -> str:
+    if settings.design is not None:
+        return f"{settings.design.label} (design file {settings.design.source})"
+    return settings.nominal or "paper (default)"
 
 
 def _num(x) -> str:

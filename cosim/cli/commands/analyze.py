@@ -73,6 +73,7 @@ def _parse_triple(text: str, flag: str) -> tuple[float, float, float]:
 
 def run(args: argparse.Namespace) -> int:
     from cosim.studies.analysis.study import DEFAULT_POINTS, AnalysisSettings, run_analysis
+    from cosim.vessel.nominal import load_design
 
     if args.at:
         points = [parse_point(a) for a in args.at]
@@ -83,6 +84,7 @@ def run(args: argparse.Namespace) -> int:
     settings = AnalysisSettings(
         plants=list(args.plants), controllers=list(args.controllers),
         points=points, point_notes=notes, mapping=args.mapping, nominal=list(args.nominal),
+        designs=[load_design(f) for f in args.design],
         tde=list(args.tde), reference=list(args.reference), step=args.step, fmi_version=args.fmi_version,
         lipschitz=_parse_triple(args.lipschitz, "--lipschitz") if args.lipschitz else None,
         scenario=args.scenario, figures=not args.no_figures, command=_command_line(args))
@@ -105,6 +107,8 @@ def _command_line(args) -> str:
     for a in args.at or ():
         parts.append(f"--at {a}")
     parts.append("--nominal " + ",".join(args.nominal))
+    if args.design:
+        parts.append("--design " + ",".join(map(str, args.design)))
     parts.append("--tde " + ",".join(map(str, args.tde)))
     parts.append("--reference " + ",".join(args.reference))
     if args.lipschitz:

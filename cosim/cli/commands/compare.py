@@ -5,6 +5,7 @@ from pathlib import Path
 
 from cosim.cli.options import (
     add_controller_options,
+    design_option,
     add_controllers_option,
     add_executor_options,
     add_figures_option,
@@ -44,10 +45,11 @@ def run(args) -> int:
     pert = Perturbation.load(args.perturb) if args.perturb else None
     if args.samples and pert is None:
         raise ConfigError("--samples needs --perturb FILE (what a Monte Carlo sample changes)")
+    nominal, design = design_option(args)
     settings = CompareSettings(
         plants=list(args.plants), controllers=list(args.controllers), scenarios=list(args.scenarios),
         samples=args.samples, perturbation=pert,
-        mapping=str(args.mapping) if args.mapping else None, reference=args.reference, nominal=args.nominal,
+        mapping=str(args.mapping) if args.mapping else None, reference=args.reference, nominal=nominal, design=design,
         tde_order=args.tde, fmi_version=args.fmi_version)
     with make_executor(args.workers, args.dask) as ex:
         df, summary = compare(args.out, settings, ex, progress=not args.quiet, figures=not args.no_figures)

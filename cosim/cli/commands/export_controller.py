@@ -1,7 +1,7 @@
 """``vessel-cosim export-controller``: a configured controller as an FMI 2.0 co-simulation FMU."""
 from __future__ import annotations
 
-from cosim.cli.options import add_controller_options, add_out_option, positive_float
+from cosim.cli.options import add_controller_options, add_out_option, design_option, positive_float
 
 
 def add_arguments(p) -> None:
@@ -17,7 +17,8 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     from cosim.export import export_controller
     from cosim.fmi.cs_slave import read_description
-    path = export_controller(args.controller, args.out, nominal=args.nominal, tde_order=args.tde,
+    nominal, design = design_option(args)
+    path = export_controller(args.controller, args.out, nominal=nominal, tde_order=args.tde, design=design,
                              reference=args.reference, step=args.step)
     md = read_description(path)
     params = {v.name: v.start for v in md.modelVariables if v.causality == "parameter"}

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 from cosim.cli.options import (
     add_controller_options,
+    design_option,
     add_controllers_option,
     add_figures_option,
     add_out_option,
@@ -30,8 +31,9 @@ def run(args) -> int:
     specs = list(args.controllers) + list(args.gains)
     if not specs:
         raise ConfigError("--controllers: give at least one controller")
-    results = run_controllers(args.scenario, args.plant, specs, reference=args.reference,
-                              nominal=args.nominal, tde_order=args.tde, fmi_version=args.fmi_version,
+    nominal, design = design_option(args)
+    results = run_controllers(args.scenario, args.plant, specs, reference=args.reference, design=design,
+                              nominal=nominal, tde_order=args.tde, fmi_version=args.fmi_version,
                               mapping=args.mapping)
     write_run_outputs(results, args.out, figures=not args.no_figures)
     # runs that the plant refused are reported above; the command then fails like any FMU error

@@ -14,6 +14,7 @@ import logging
 
 from cosim.cli.options import (
     add_controller_options,
+    design_option,
     add_executor_options,
     add_out_option,
     add_plant_options,
@@ -85,8 +86,9 @@ def run(args) -> int:
         raise ConfigError(f"{args.out} already holds a tuning ({', '.join(earlier)}); pass --resume to continue "
                           "it, --force to replace it, or another --out")
     settings = _settings(args)
+    nominal, design = design_option(args)
     spec = LoopSpec.create(args.scenario, args.plant, mapping=args.mapping, disturbance=args.with_disturbance,
-                           nominal=args.nominal, tde_order=args.tde, reference=args.reference,
+                           nominal=nominal, tde_order=args.tde, reference=args.reference, design=design,
                            fmi_version=args.fmi_version)
     # a bad scenario or plant fails here, in one line, before any worker starts
     spec.load_scenario()

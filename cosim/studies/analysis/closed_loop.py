@@ -229,7 +229,7 @@ class LoopAnalysis:
 
 def analyze_loop(plant: ct.StateSpace, gains, *, nominal: str = "paper", tde_order: int = 2,
                  reference: str = "preview", params: VesselParameters | None = None,
-                 frequency: bool = True, labels: dict | None = None) -> LoopAnalysis:
+                 frequency: bool = True, labels: dict | None = None, design=None) -> LoopAnalysis:
     """Interconnect ``plant`` with the controller's linear part and analyse the loop.
 
     Parameters
@@ -239,13 +239,19 @@ def analyze_loop(plant: ct.StateSpace, gains, *, nominal: str = "paper", tde_ord
     gains : DSTAGains | DSMRGains
     nominal, tde_order, reference : controller options (docs/controllers.md).
     params : VesselParameters, optional
-        Source of the design model; default Table 2.
+        Source of the built-in design models; default Table 2.
+    design : NominalModel, optional
+        Any other design model (docs/design_models.md) instead of ``nominal``.
     frequency : bool
         Also compute the sensitivity peaks (skipped for unstable loops).
     """
     from controllers import DesignModel
 
-    model = DesignModel.from_vessel(params or VesselParameters(), plant.dt, nominal)
+    if design is not None:
+        model = DesignModel.from_nominal(design, plant.dt)
+        nominal = design.label
+    else:
+        model = DesignModel.from_vessel(params or VesselParameters(), plant.dt, nominal)
     ctrl = controller_lti(gains, model, tde_order)
     loop = closed_loop_system(plant, ctrl, reference)
     poles = loop.poles()

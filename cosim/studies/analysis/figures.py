@@ -27,6 +27,11 @@ TDE_LS = {0: ":", 1: "--", 2: "-"}
 DOF_LABELS = (("surge", "(m/s)/N"), ("sway", "(m/s)/N"), ("yaw", "(rad/s)/(N m)"))
 
 
+def _style(option: str) -> dict:
+    """Colour and marker of a nominal option (design files share one style)."""
+    return NOMINAL_STYLE.get(option, dict(color="#CC79A7", marker="D"))
+
+
 def save(fig: plt.Figure, path: str | Path) -> Path:
     """Write ``fig`` as PNG through a temporary file and close it."""
     path = Path(path)
@@ -65,8 +70,8 @@ def linearization_figure(lins: Sequence, params: VesselParameters | None = None)
     for opt in NOMINAL_OPTIONS:
         Mh, Dh = params.nominal_model(opt)
         ev = np.linalg.eigvals(-np.linalg.solve(Mh, Dh))
-        ax.scatter(ev.real, ev.imag, s=40, facecolors="none", edgecolors=NOMINAL_STYLE[opt]["color"],
-                   marker=NOMINAL_STYLE[opt]["marker"], label=f"design '{opt}'", zorder=2)
+        ax.scatter(ev.real, ev.imag, s=40, facecolors="none", edgecolors=_style(opt)["color"],
+                   marker=_style(opt)["marker"], label=f"design '{opt}'", zorder=2)
     ax.set_xscale("symlog", linthresh=0.1)
     ax.set_xlabel("Re(lambda) (1/s)")
     ax.set_ylabel("Im(lambda) (1/s)")
@@ -80,7 +85,7 @@ def linearization_figure(lins: Sequence, params: VesselParameters | None = None)
         ax = axes[1 + k]
         for j, opt in enumerate(NOMINAL_OPTIONS):
             vals = [m[opt]["cs"][key] for m in mis]
-            ax.bar(x + (j - 1) * w, vals, width=w, color=NOMINAL_STYLE[opt]["color"], label=f"'{opt}'")
+            ax.bar(x + (j - 1) * w, vals, width=w, color=_style(opt)["color"], label=f"'{opt}'")
         ax.set_yscale("log")
         ax.set_xticks(x, [point_label(lin.nu0) for lin in lins], rotation=35, ha="right")
         ax.set_xlabel("operating point (u0 m/s, v0 m/s, r0 rad/s)")
@@ -134,7 +139,7 @@ def pzmap_figure(analyses: Mapping[tuple[str, int], LoopAnalysis], title: str) -
 
     ``analyses[(nominal, tde_order)]``.
     """
-    nominals = [o for o in NOMINAL_OPTIONS if any(k[0] == o for k in analyses)]
+    nominals = list(dict.fromkeys(k[0] for k in analyses))
     fig, axes = plt.subplots(1, len(nominals), figsize=(3.5 * len(nominals), 3.6), squeeze=False)
     th = np.linspace(0, 2 * np.pi, 400)
     for ax, opt in zip(axes[0], nominals):
@@ -145,7 +150,7 @@ def pzmap_figure(analyses: Mapping[tuple[str, int], LoopAnalysis], title: str) -
                 continue
             p = a.poles
             lim = max(lim, 1.05 * float(np.max(np.abs(p))))
-            ax.scatter(p.real, p.imag, marker="x", s=26, lw=1.1, color=NOMINAL_STYLE[opt]["color"] if order == 2 else "0.25",
+            ax.scatter(p.real, p.imag, marker="x", s=26, lw=1.1, color=_style(opt)["color"] if order == 2 else "0.25",
                        label=f"poles, TDE {order} (rho = {a.spectral_radius:.3f})", zorder=3)
             try:
                 # invariant zeros of the (non-minimal) e/d system: they include z = 1 (the TDE's
@@ -155,7 +160,7 @@ def pzmap_figure(analyses: Mapping[tuple[str, int], LoopAnalysis], title: str) -
                 z = z[np.isfinite(z) & (np.abs(z) < 10)]
                 if z.size:
                     ax.scatter(z.real, z.imag, marker="o", s=24, facecolors="none",
-                               edgecolors=NOMINAL_STYLE[opt]["color"] if order == 2 else "0.25",
+                               edgecolors=_style(opt)["color"] if order == 2 else "0.25",
                                label=f"zeros of e/d, TDE {order}", zorder=2)
             except Exception:  # noqa: BLE001 - zeros are an optional decoration of the figure
                 pass
@@ -194,7 +199,7 @@ def bode_figure(analyses: Mapping[tuple[str, int], LoopAnalysis], title: str) ->
         om = frequency_grid(T, 300)
         ed = sensitivity_response(a.system, "e", om)
         si = sensitivity_response(a.system, "u_p", om)
-        st = dict(color=NOMINAL_STYLE[opt]["color"], ls=TDE_LS.get(order, "-"), lw=1.2)
+        st = dict(color=_style(opt)["color"], ls=TDE_LS.get(order, "-"), lw=1.2)
         lab = f"'{opt}', TDE {order}"
         for i in range(3):
             h = ed[i, i]

@@ -359,7 +359,7 @@ class PlantLinearization:
         return ct.ss(dz.A, dz.B, dz.C, dz.D, dt=self.T, inputs=signal_names("u_p"),
                      outputs=signal_names("v"), states=list(NU) + signal_names("tau_act"), name="plant")
 
-    def as_dict(self, params: VesselParameters | None = None) -> dict[str, Any]:
+    def as_dict(self, params: VesselParameters | None = None, designs: Sequence[Any] = ()) -> dict[str, Any]:
         """JSON-ready summary: matrices, eigenvalues, and the mismatch figures."""
         out: dict[str, Any] = {
             "nu0": self.nu0.tolist(), "tau0": self.tau0.tolist(), "tau0_method": self.tau0_method,
@@ -371,7 +371,7 @@ class PlantLinearization:
         if self.continuous is not None:
             out["continuous_me"] = {"A": self.continuous.A.tolist(), "B": self.continuous.B.tolist(),
                                     "eigenvalues": _complex_list(np.linalg.eigvals(self.continuous.A))}
-        out["mismatch"] = design_mismatch(self, params)
+        out["mismatch"] = design_mismatch(self, params, designs)
         return out
 
 
@@ -515,7 +515,8 @@ def _start_value(md, name: str) -> float:
 
 
 # -- comparison with the design model ------------------------------------------------------------------
-def design_mismatch(lin: PlantLinearization, params: VesselParameters | None = None) -> dict[str, Any]:
+def design_mismatch(lin: PlantLinearization, params: VesselParameters | None = None,
+                    designs: Sequence[Any] = ()) -> dict[str, Any]:
     """How far the plant's discrete linearisation is from the controllers' design model (eq. 7).
 
     For the CS map (Phi, Gamma) and the ZOH of the ME linearisation, against each nominal option
@@ -529,6 +530,7 @@ def design_mismatch(lin: PlantLinearization, params: VesselParameters | None = N
     * ``eigenvalues`` of A_d.
 
     Also ``cs_vs_c2d``: ||Phi - c2d(A)||_2 and ||Gamma - c2d(B)||_2 (agreement of the two routes).
+    ``designs`` (NominalModel) are compared too, under their labels.
     """
     from controllers import DesignModel
 
@@ -542,8 +544,9 @@ def design_mismatch(lin: PlantLinearization, params: VesselParameters | None = N
         out["cs_vs_c2d"] = {"dA": float(np.linalg.norm(lin.discrete.A - zoh.A, 2)),
                             "dB": float(np.linalg.norm(lin.discrete.B - zoh.B, 2)),
                             "dB_rel": float(np.linalg.norm(lin.discrete.B - zoh.B, 2) / np.linalg.norm(zoh.B, 2))}
-    for opt in NOMINAL_OPTIONS:
-        dm = DesignModel.from_vessel(params, lin.T, opt)
+    models = [(opt, DesignModel.from_vessel(params, lin.T, opt)) for opt in NOMINAL_OPTIONS]
+    models += [(d.label, DesignModel.from_nominal(d, lin.T)) for d in designs]
+    for opt, dm in models:
         entry: dict[str, Any] = {"eigenvalues": _complex_list(np.linalg.eigvals(dm.A))}
         for src, (A, B) in srcs.items():
             entry[src] = {"dA": float(np.linalg.norm(A - dm.A, 2) / lin.T),
@@ -553,16 +556,17 @@ def design_mismatch(lin: PlantLinearization, params: VesselParameters | None = N
     return out
 
 
-def format_mismatch(lin: PlantLinearization, params: VesselParameters | None = None) -> str:
+def format_mismatch(lin: PlantLinearization, params: VesselParameters | None = None,
+                    designs: Sequence[Any] = ()) -> str:
     """The mismatch figures as a few lines of text (printed by the CLI)."""
-    m = design_mismatch(lin, params)
+    m = design_mismatch(lin, params, designs)
     u, v, r = lin.nu0
     lines = [f"{lin.plant} at nu0 = ({u:g} m/s, {v:g} m/s, {r:g} rad/s), tau0 = "
              f"({lin.tau0[0]:.4g} N, {lin.tau0[1]:.4g} N, {lin.tau0[2]:.4g} N m) [{lin.tau0_method}]"]
     if "cs_vs_c2d" in m:
         c = m["cs_vs_c2d"]
         lines.append(f"  CS map vs c2d(ME): ||dA||_2 = {c['dA']:.2e}, ||dB||_2/||B||_2 = {c['dB_rel']:.2e}")
-    for opt in NOMINAL_OPTIONS:
+    for opt in list(NOMINAL_OPTIONS) + [d.label for d in designs]:
         e = m[opt]["cs"]
         g = ", ".join(f"{a:.3g}" + (f"{b:+.3g}j" if abs(b) > 1e-12 else "") for a, b in e["tde_gain_eigenvalues"])
         lines.append(f"  design '{opt}': ||Phi - A_d||_2/T = {e['dA']:.3g} 1/s, "

@@ -9,6 +9,7 @@ Scenario 1 run. :func:`run_analysis` writes ``analysis.json``, PNG figures and `
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
@@ -55,6 +56,7 @@ class AnalysisSettings:
     controllers : presets or gains TOML paths
     points : operating points (u0 m/s, v0 m/s, r0 rad/s), with ``point_notes`` saying where each comes from
     nominal, tde, reference : the controller options to analyse (every combination)
+    designs : design models (NominalModel, docs/design_models.md) analysed beside the built-in ``nominal``
     step : sampling time T, s
     lipschitz : L_gamma of Assumption 3 per DOF (m/s^2); None estimates it from a ``scenario`` run
     """
@@ -65,6 +67,7 @@ class AnalysisSettings:
     point_notes: Sequence[str] = tuple(n for _, n in DEFAULT_POINTS)
     mapping: str | None = None
     nominal: Sequence[str] = NOMINAL_OPTIONS
+    designs: Sequence[Any] = ()
     tde: Sequence[int] = (1, 2)
     reference: Sequence[str] = ("preview", "causal")
     step: float = 0.01
@@ -103,7 +106,12 @@ def run_analysis(settings: AnalysisSettings, out: str | Path,
     """Run the analyses of ``settings`` and write ``out/analysis.json``, figures, ``out/summary.md``.
 
     Returns the JSON document (plants' linearisations, closed-loop cases, Theorem 1)."""
-    args = settings
+    designs = {d.label: d for d in settings.designs}
+    clash = [lab for lab in designs if lab in settings.nominal]
+    if clash:
+        raise ConfigError(f"design {clash[0]!r}: its label is also a --nominal option; relabel the design file")
+    # from here on the design files are analysed as further nominal options, by label
+    args = dataclasses.replace(settings, nominal=list(settings.nominal) + list(designs))
     t_start = time.time()
     points = [tuple(p) for p in args.points]
     point_notes = list(args.point_notes)
@@ -125,7 +133,7 @@ def run_analysis(settings: AnalysisSettings, out: str | Path,
             lin = linearize_plant(plant, nu0, T=T, fmi_version=args.fmi_version, mapping=args.mapping)
             lins[(lab, i)] = lin
             if progress is not None:
-                progress(format_mismatch(lin, params))
+                progress(format_mismatch(lin, params, list(designs.values())))
 
     # 2. closed-loop analyses
     cases: list[dict[str, Any]] = []
@@ -139,7 +147,7 @@ def run_analysis(settings: AnalysisSettings, out: str | Path,
                         freq_done = None
                         for ref in args.reference:
                             a = analyze_loop(P, c.gains, nominal=nom, tde_order=order, reference=ref,
-                                             params=params, frequency=freq_done is None,
+                                             params=params, frequency=freq_done is None, design=designs.get(nom),
                                              labels={"plant": lab, "controller": c.label,
                                                      "point": i, "nu0": list(nu0)})
                             if freq_done is not None:
@@ -152,7 +160,7 @@ def run_analysis(settings: AnalysisSettings, out: str | Path,
                             cases.append(a.as_dict())
 
     # 3. Theorem 1 (DSTA gain sets)
-    lmi_section = _theorem1(controllers, labels, plants, args, T, lipschitz, params)
+    lmi_section = _theorem1(controllers, labels, plants, args, T, lipschitz, params, designs)
     lmi_index = {(e["plant"], e["controller"], e["nominal"], e["tde_order"]): e for e in lmi_section["cases"]}
     for case in cases:
         e = lmi_index.get((case["plant"], case["controller"], case["nominal"], case["tde_order"]))
@@ -165,7 +173,8 @@ def run_analysis(settings: AnalysisSettings, out: str | Path,
         "T": T,
         "fmi_version": args.fmi_version,
         "operating_points": [{"index": i, "nu0": list(p), "note": n} for i, (p, n) in enumerate(zip(points, point_notes))],
-        "plants": {lab: {"points": [lins[(lab, i)].as_dict(params) for i in range(len(points))]} for lab in labels},
+        "plants": {lab: {"points": [lins[(lab, i)].as_dict(params, list(designs.values())) for i in range(len(points))]}
+                   for lab in labels},
         "controllers": {c.label: {"law": c.gains.law, "gains": c.gains.as_dict()} for c in controllers},
         "options": {"nominal": list(args.nominal), "tde_order": list(args.tde), "reference": list(args.reference)},
         "closed_loop": cases,
@@ -199,7 +208,7 @@ def _json_clean(x):
     return x
 
 
-def _theorem1(controllers, labels, plants, args, T, lipschitz, params) -> dict[str, Any]:
+def _theorem1(controllers, labels, plants, args, T, lipschitz, params, designs) -> dict[str, Any]:
     """Theorem 1 per DSTA gain set and TDE order; L_gamma per (plant, nominal, TDE) from a run."""
     from cosim.loop.closed_loop import build_loop
     from cosim.studies.analysis.lmi import lipschitz_from_series, theorem1_gains
@@ -222,7 +231,9 @@ def _theorem1(controllers, labels, plants, args, T, lipschitz, params) -> dict[s
                     if lipschitz is not None:
                         Lg = list(lipschitz)
                     else:
-                        loop = build_loop(args.scenario, plant, c.gains, reference=ref, nominal=nom,
+                        design = designs.get(nom)
+                        loop = build_loop(args.scenario, plant, c.gains, reference=ref,
+                                          nominal=None if design else nom, design=design,
                                           tde_order=order, fmi_version=args.fmi_version, mapping=args.mapping)
                         try:
                             res = loop.run()

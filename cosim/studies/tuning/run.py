@@ -48,6 +48,9 @@ def problem_fingerprint(spec: LoopSpec, space: GeneSpace) -> dict[str, Any]:
     """What a checkpoint must agree on to be resumed: the loop and the search space."""
     d = dataclasses.asdict(spec)
     d["design_parameters"] = repr(spec.design_parameters)
+    des = spec.design
+    d["design"] = None if des is None else {"label": des.label, "M_hat": [list(r) for r in des.M_hat],
+                                             "D_hat": [list(r) for r in des.D_hat], "tde_order": des.tde_order}
     d["plant_parameters"] = [list(p) for p in spec.plant_parameters]
     return {**d, "law": space.law, "low": list(space.low), "high": list(space.high)}
 
@@ -119,6 +122,9 @@ def write_outputs(result: OptimizationResult, out: str | Path, spec: LoopSpec, o
     metrics = best.metrics.as_dict() if getattr(best, "metrics", None) is not None else None
     options = {"nominal": best.nominal, "tde_order": best.tde_order, "reference": best.reference} \
         if hasattr(best, "nominal") else spec.controller_options()
+    if spec.design is not None:
+        # the gains file carries the design model it was tuned with (a [design] table)
+        options = {**{k: v for k, v in options.items() if k != "nominal"}, "design": spec.design}
     s = result.settings
     comment = "\n".join([
         f"tuned by `vessel-cosim tune` ({result.optimizer}, seed {s.get('seed')}): J = {result.best_J!r} (eq. 42)",
@@ -140,7 +146,8 @@ def write_outputs(result: OptimizationResult, out: str | Path, spec: LoopSpec, o
     summary = {
         "optimizer": result.optimizer, "law": result.law, "best_J": result.best_J,
         "gains": dict(zip(objective.space.names, map(float, result.best_genes))),
-        "options": options, "metrics": metrics, "best_run_diverged": bool(getattr(best, "diverged", True)),
+        "options": {k: (v.label if k == "design" else v) for k, v in options.items()}, "metrics": metrics,
+        "best_run_diverged": bool(getattr(best, "diverged", True)),
         "stop_reason": result.stop_reason, "generations": len(result.history) - 1,
         "evaluations": result.evaluations, "runs": result.runs, "wall_time": result.wall_time,
         "failures": len(result.failures), "settings": s, "scenario": spec.scenario, "plant": spec.plant,
