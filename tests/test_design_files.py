@@ -167,7 +167,7 @@ def test_bad_design_files_exit_2_from_every_command(tmp_path, capsys, short_scen
         ["tune", str(short_scenario), "--controller", "dsta", "--design", str(path), "--out", str(out)],
         ["compare", "--plants", "linear", "--scenarios", str(short_scenario), "--design", str(path), "--out", str(out)],
         ["export-controller", "--controller", "dsta", "--design", str(path), "--out", str(tmp_path / "c.fmu")],
-        ["analyze", "--plant", "linear", "--at", "0,0,0", "--design", str(path), "--out", str(out)],
+        ["analyze", "--plants", "linear", "--at", "0,0,0", "--design", str(path), "--out", str(out)],
     ]
     for argv in commands:
         assert main(argv) == 2, argv[0]

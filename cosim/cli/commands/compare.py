@@ -5,7 +5,6 @@ from pathlib import Path
 
 from cosim.cli.options import (
     add_controller_options,
-    design_option,
     add_controllers_option,
     add_executor_options,
     add_figures_option,
@@ -13,6 +12,7 @@ from cosim.cli.options import (
     add_plant_options,
     add_progress_option,
     add_scenarios_option,
+    design_option,
 )
 from cosim.vessel.names import FIDELITIES
 

@@ -3,12 +3,12 @@ from __future__ import annotations
 
 from cosim.cli.options import (
     add_controller_options,
-    design_option,
     add_controllers_option,
     add_figures_option,
     add_out_option,
     add_plant_options,
     comma_list,
+    design_option,
 )
 from cosim.studies.run_outputs import write_run_outputs
 

@@ -14,11 +14,11 @@ import logging
 
 from cosim.cli.options import (
     add_controller_options,
-    design_option,
     add_executor_options,
     add_out_option,
     add_plant_options,
     add_progress_option,
+    design_option,
     positive_int,
 )
 
