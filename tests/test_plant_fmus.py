@@ -360,3 +360,66 @@ def test_build_is_incremental(plant_fmu_paths):
         assert os.stat(p).st_mtime == t
     with pytest.raises(FMUError, match="unknown plant FMU"):
         fmu_build.build_fmus(["wobbly"])
+
+
+# -- where FMUs are found, and when they are rebuilt (cosim.vessel.fmu_build.builder) -------------
+def _copy_with_token(src: str, dst, new_token: str | None = None, keep_binaries: bool = True):
+    """A copy of the FMU ``src`` at ``dst``, its token replaced or its binaries left out."""
+    import zipfile
+    old = fmu_build.builder.read_token(src)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for n in zin.namelist():
+            data = zin.read(n)
+            if n == "modelDescription.xml" and new_token is not None:
+                data = data.replace(old.encode(), new_token.encode())
+            if keep_binaries or not n.startswith("binaries/"):
+                zout.writestr(n, data)
+    return dst
+
+
+@pytest.fixture
+def search_dirs(tmp_path, monkeypatch):
+    """Three empty search directories (checkout build, prebuilt, cache); builds go to the last."""
+    from cosim.vessel.fmu_build import builder
+    dirs = [tmp_path / "checkout", tmp_path / "prebuilt", tmp_path / "cache"]
+    monkeypatch.setattr(builder, "fmu_search_dirs", lambda: list(dirs))
+    monkeypatch.setattr(builder, "build_dir", lambda: dirs[-1])
+    return dirs
+
+
+def test_an_fmu_is_current_by_its_token_not_by_its_date(plant_fmu_paths, search_dirs):
+    src = plant_fmu_paths["nominal", 2]
+    old = _copy_with_token(src, search_dirs[0] / "vessel_nominal.fmu")
+    os.utime(old, (0, 0))          # older than every source file: an mtime rule would rebuild it
+    assert fmu_build.build_fmus(["nominal"], versions=(2,)) == [old]
+    assert os.stat(old).st_mtime == 0
+
+
+def test_search_order_skips_stale_fmus(plant_fmu_paths, search_dirs):
+    src = plant_fmu_paths["nominal", 2]
+    _copy_with_token(src, search_dirs[0] / "vessel_nominal.fmu", new_token="{built-from-other-sources}")
+    _copy_with_token(src, search_dirs[1] / "vessel_nominal.fmu", keep_binaries=False)
+    good = _copy_with_token(src, search_dirs[2] / "vessel_nominal.fmu")
+    assert fmu_build.fmu_path("nominal") == good
+    # the first current one wins
+    first = _copy_with_token(src, search_dirs[1] / "vessel_nominal.fmu")
+    assert fmu_build.fmu_path("nominal") == first
+
+
+def test_stale_fmu_without_a_toolchain_is_one_line(plant_fmu_paths, search_dirs, monkeypatch):
+    from cosim.vessel.fmu_build import builder
+    src = plant_fmu_paths["linear", 2]
+    stale = _copy_with_token(src, search_dirs[1] / "vessel_linear.fmu", new_token="{other}")
+    monkeypatch.setattr(builder, "_find_cmake", lambda: None)
+    with pytest.raises(FMUError) as e:
+        fmu_build.build_fmus(["linear"], versions=(2,))
+    msg = str(e.value)
+    assert "\n" not in msg
+    assert msg.startswith(f"vessel_linear.fmu must be built ({stale} was built from other sources) but cmake was not found")
+    assert "pip install 'vessel-cosim[build]'" in msg
+    monkeypatch.setattr(builder, "_find_cmake", lambda: "cmake")
+    monkeypatch.setenv("CC", str(search_dirs[0] / "no-such-cc"))
+    with pytest.raises(FMUError, match=r"^vessel_linear_fmi3.fmu must be built \(not built yet\) but a C compiler was not found"):
+        fmu_build.build_fmus(["linear"], versions=(3,))
+    assert not search_dirs[2].exists()      # nothing was attempted

@@ -1,6 +1,6 @@
 """Plant FMUs by fidelity name or by file (docs/model.md fidelity ladder).
 
-``plant_fmu("nonlinear")`` builds ``fmus/build/vessel_nonlinear.fmu`` on demand (see
+``plant_fmu("nonlinear")`` returns a current ``vessel_nonlinear.fmu``, built on demand (see
 :mod:`cosim.vessel.fmu_build`); ``plant_fmu("my_vessel.fmu")`` returns an existing FMU exported by
 another tool as is (it is mapped onto the project's plant interface elsewhere).
 """

@@ -26,6 +26,7 @@ import tomllib
 
 from cosim.core.errors import ConfigError
 from cosim.core.expr import compile_expression
+from cosim.vessel import resources
 from cosim.vessel.names import A_EXT, ETA, NU, REFERENCES, TAU_EXT
 
 __all__ = [
@@ -213,8 +214,9 @@ class Scenario:
 
 # -- loading ---------------------------------------------------------------------------
 def scenarios_dir() -> Path:
-    """The repository's ``scenarios/`` directory, where bare scenario names are looked up."""
-    return Path(__file__).resolve().parents[2] / "scenarios"
+    """Where bare scenario names are looked up: the repository's ``scenarios/``, or the copy an
+    installed wheel carries (:func:`cosim.vessel.resources.scenarios_dir`)."""
+    return resources.scenarios_dir()
 
 
 def available_scenarios() -> list[str]:
@@ -240,7 +242,7 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
     ----------
     path_or_name : str or Path
         A path to a ``.toml`` file, or a bare name such as ``"paper_s1"`` resolved in the
-        repository's ``scenarios/`` directory.
+        bundled scenarios (:func:`scenarios_dir`).
 
     Returns
     -------

@@ -1,4 +1,13 @@
-"""Compile and zip the plant FMUs with fmpy's CMake project, on demand and in parallel."""
+"""Find, compile and zip the plant FMUs with fmpy's CMake project, on demand and in parallel.
+
+An FMU is current when the token in its ``modelDescription.xml`` (GUID in FMI 2.0,
+instantiationToken in FMI 3.0) equals the token its sources give now
+(:func:`~cosim.vessel.fmu_build.descriptions.token`, a hash of the C sources and of the Python
+that writes the interface) and it has a binary for this platform. File times play no part: a
+checkout, a wheel's prebuilt set and a user cache are compared by content. FMUs are looked for
+in :func:`cosim.vessel.resources.fmu_search_dirs` (checkout ``fmus/build``, the wheel's prebuilt
+set, the user cache) and built into :func:`build_dir` only when none is current.
+"""
 from __future__ import annotations
 
 import hashlib
@@ -13,21 +22,23 @@ import zipfile
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from xml.etree import ElementTree as ET
 
 from cosim.core.errors import FMUError
 from cosim.vessel.fmu_build.descriptions import (
-    _token,
     generate_build_description,
     generate_header,
     generate_model_description,
     model_identifier,
+    token,
 )
-from cosim.vessel.fmu_build.sources import C_HEADERS, C_SOURCES, GENERATED_HEADER, GLUE, GLUE_FMI1, SOURCE_DIR, source_files
+from cosim.vessel.fmu_build.sources import C_HEADERS, C_SOURCES, GENERATED_HEADER, GLUE, GLUE_FMI1, source_dir
 from cosim.vessel.fmu_build.variables import KINDS, variables_for
 from cosim.vessel.names import FIDELITIES
+from cosim.vessel.resources import checkout_root, fmu_search_dirs, user_cache_dir
 
 
-# -- building --------------------------------------------------------------------------------
+# -- where FMUs are, and whether they are current ---------------------------------------------
 def _writable(d: Path) -> bool:
     try:
         d.mkdir(parents=True, exist_ok=True)
@@ -37,26 +48,102 @@ def _writable(d: Path) -> bool:
 
 
 def build_dir() -> Path:
-    """``fmus/build`` or, when that is not writable (installed package), a user cache dir."""
-    d = SOURCE_DIR / "build"
-    if _writable(d):
-        return d
-    cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "vessel-cosim" / "fmus"
+    """Where FMUs are (re)built: the checkout's ``fmus/build`` or, in an installed package (or a
+    read-only checkout), the user cache :func:`cosim.vessel.resources.user_cache_dir`."""
+    root = checkout_root()
+    if root is not None and _writable(root / "fmus" / "build"):
+        return root / "fmus" / "build"
+    cache = user_cache_dir()
     if not _writable(cache):
-        raise FMUError(f"cannot write plant FMUs: neither {d} nor {cache} is writable")
+        raise FMUError(f"cannot write plant FMUs: {cache} is not writable (set XDG_CACHE_HOME to a writable folder)")
     return cache
 
 
-def _fmu_file(name: str, fmi_version: int, directory: Path | None = None) -> Path:
-    d = build_dir() if directory is None else directory
-    return d / (f"vessel_{name}.fmu" if fmi_version == 2 else f"vessel_{name}_fmi3.fmu")
+def _file_name(name: str, fmi_version: int) -> str:
+    return f"vessel_{name}.fmu" if fmi_version == 2 else f"vessel_{name}_fmi3.fmu"
 
 
-def _up_to_date(fmu: Path) -> bool:
+def _header(fmu: str | os.PathLike) -> tuple[str, str | None, list[str]] | None:
+    """``(fmiVersion, token, member names)`` of an FMU; None if it is not a readable FMU."""
+    try:
+        with zipfile.ZipFile(fmu) as zf:
+            root = ET.fromstring(zf.read("modelDescription.xml"))
+            names = zf.namelist()
+    except (OSError, zipfile.BadZipFile, KeyError, ET.ParseError):
+        return None
+    return root.get("fmiVersion", ""), root.get("instantiationToken") or root.get("guid"), names
+
+
+def read_token(fmu: str | os.PathLike) -> str | None:
+    """The GUID (FMI 1.0, 2.0) or instantiationToken (FMI 3.0) of an FMU; None if unreadable."""
+    header = _header(fmu)
+    return None if header is None else header[1]
+
+
+def stale_reason(fmu: Path, expected: str) -> str | None:
+    """Why ``fmu`` cannot be used as the FMU whose token is ``expected``; None if it is current."""
+    import fmpy
     if not fmu.is_file():
-        return False
-    t = fmu.stat().st_mtime
-    return all(f.stat().st_mtime <= t for f in source_files())
+        return "not built yet"
+    header = _header(fmu)
+    if header is None:
+        return f"{fmu} is not a readable FMU"
+    version, found, names = header
+    if found != expected:
+        return f"{fmu} was built from other sources"
+    # FMI 3.0 names binary folders by platform tuple (x86_64-linux), FMI 1.0/2.0 by linux64 etc.
+    platform = fmpy.platform_tuple if version.startswith("3") else fmpy.platform
+    if not any(n.startswith(f"binaries/{platform}/") for n in names):
+        return f"{fmu} has no binary for {platform}"
+    return None
+
+
+def _locate(name: str, fmi_version: int) -> tuple[Path | None, str]:
+    """The first current FMU of ``name`` in the search directories, or None and why not."""
+    expected = token(name, fmi_version)
+    why = "not built yet"
+    for d in fmu_search_dirs():
+        p = d / _file_name(name, fmi_version)
+        reason = stale_reason(p, expected)
+        if reason is None:
+            return p, ""
+        if p.exists() and why == "not built yet":
+            why = reason
+    return None, why
+
+
+# -- building --------------------------------------------------------------------------------
+def _find_cmake() -> str | None:
+    exe = shutil.which("cmake")
+    if exe is not None:
+        return exe
+    try:   # the `cmake` wheel: its bin folder is on PATH only while its venv is activated
+        import cmake
+    except ImportError:
+        return None
+    exe = os.path.join(cmake.CMAKE_BIN_DIR, "cmake.exe" if os.name == "nt" else "cmake")
+    return exe if os.path.isfile(exe) else None
+
+
+def _find_c_compiler() -> str | None:
+    if os.name == "nt":
+        return "cl"     # CMake finds Visual Studio by itself
+    cc = os.environ.get("CC")
+    for c in ([cc.split()[0]] if cc and cc.split() else ["cc", "gcc", "clang"]):
+        if shutil.which(c) is not None:
+            return c
+    return None
+
+
+def _toolchain(what: str, why: str) -> str:
+    """The cmake executable, or a one-line FMUError saying what is missing and how to get it."""
+    cmake = _find_cmake()
+    missing = "cmake" if cmake is None else "a C compiler" if _find_c_compiler() is None else None
+    if missing is not None:
+        raise FMUError(f"{what} must be built ({why}) but {missing} was not found; install cmake and a C "
+                       f"compiler (cmake: pip install 'vessel-cosim[build]'), or use a wheel with prebuilt FMUs")
+    assert cmake is not None
+    return cmake
 
 
 def _run(cmd: list[str], what: str) -> None:
@@ -69,12 +156,12 @@ def _run(cmd: list[str], what: str) -> None:
 
 def _variant_token(name: str, fmi_version: int, kinds: Sequence[str]) -> str:
     """The token of a :func:`build_fmu` variant: the default token, the interfaces, the glue."""
-    base = _token(name, 2 if fmi_version == 1 else fmi_version)
+    base = token(name, 2 if fmi_version == 1 else fmi_version)
     if fmi_version != 1 and tuple(kinds) == KINDS:
         return base
     h = hashlib.sha256(repr((base, fmi_version, tuple(kinds))).encode())
     if fmi_version == 1:
-        h.update((SOURCE_DIR / "src" / GLUE_FMI1).read_bytes())
+        h.update((source_dir() / GLUE_FMI1).read_bytes())
     return "{" + str(uuid.UUID(bytes=h.digest()[:16], version=5)) + "}"
 
 
@@ -95,26 +182,24 @@ def _cmake_settings_fmi1(unzip: Path, cmake_dir: Path, ident: str, sources: Sequ
         cache.write("FMI_ALL_WARNINGS:BOOL=OFF\n")
 
 
-def _build_one(name: str, fmi_version: int, out_dir: Path, kinds: Sequence[str] = KINDS,
-               target: Path | None = None) -> Path:
-    """Stage, compile (fmpy's CMake project) and zip one FMU; atomic replace of the result."""
+def _build_one(name: str, fmi_version: int, target: Path, cmake: str, kinds: Sequence[str] = KINDS) -> Path:
+    """Stage, compile (fmpy's CMake project) and zip one FMU into ``target``; atomic replace."""
     from fmpy import build as fmpy_build
 
-    target = _fmu_file(name, fmi_version, out_dir) if target is None else target
     ident = model_identifier(name, fmi_version, kinds)
     glue = GLUE_FMI1 if fmi_version == 1 else GLUE[fmi_version]
     with tempfile.TemporaryDirectory(prefix=f"{ident}_") as tmp:
         unzip = Path(tmp) / "fmu"
         (unzip / "sources").mkdir(parents=True)
-        src = SOURCE_DIR / "src"
+        src = source_dir()
         for f in C_SOURCES + C_HEADERS + (glue,):
             if not (src / f).is_file():
                 raise FMUError(f"building {ident} failed: source file {src / f} is missing")
             shutil.copy2(src / f, unzip / "sources" / f)
-        token = _variant_token(name, fmi_version, kinds)
-        (unzip / "sources" / GENERATED_HEADER).write_text(generate_header(name, fmi_version, token, kinds))
+        tok = _variant_token(name, fmi_version, kinds)
+        (unzip / "sources" / GENERATED_HEADER).write_text(generate_header(name, fmi_version, tok, kinds))
         (unzip / "modelDescription.xml").write_text(
-            generate_model_description(name, fmi_version, token, kinds))
+            generate_model_description(name, fmi_version, tok, kinds))
         if fmi_version == 3:
             (unzip / "sources" / "buildDescription.xml").write_text(generate_build_description(name, kinds))
         cmake_dir = Path(tmp) / "cmake"
@@ -125,10 +210,9 @@ def _build_one(name: str, fmi_version: int, out_dir: Path, kinds: Sequence[str] 
             _cmake_settings_fmi1(unzip, cmake_dir, ident, C_SOURCES + (glue,))
         else:
             fmpy_build.create_cmake_settings(unzip, cmake_dir)
-        source_dir = Path(fmpy_build.__file__).parent / "c-code"
-        _run(["cmake", "-S", source_dir.as_posix(), "-B", cmake_dir.as_posix()], ident)
-        _run(["cmake", "--build", cmake_dir.as_posix(), "--target", "install",
-              "--config", "Release"], ident)
+        project = Path(fmpy_build.__file__).parent / "c-code"
+        _run([cmake, "-S", project.as_posix(), "-B", cmake_dir.as_posix()], ident)
+        _run([cmake, "--build", cmake_dir.as_posix(), "--target", "install", "--config", "Release"], ident)
         if not any((unzip / "binaries").rglob(f"{ident}.*")):
             raise FMUError(f"building {ident} failed: cmake produced no binary")
         part = target.with_name(f".{target.name}.{os.getpid()}.{threading.get_ident()}.part")
@@ -140,6 +224,17 @@ def _build_one(name: str, fmi_version: int, out_dir: Path, kinds: Sequence[str] 
     return target
 
 
+def _build_one_line(name: str, fmi_version: int, target: Path, cmake: str, kinds: Sequence[str] = KINDS) -> Path:
+    """:func:`_build_one` with any failure (fmpy's XML checks, OS errors) as a one-line FMUError."""
+    try:
+        return _build_one(name, fmi_version, target, cmake, kinds)
+    except FMUError:
+        raise
+    except Exception as e:
+        first = (str(e).strip().splitlines() or [type(e).__name__])[0]
+        raise FMUError(f"building {model_identifier(name, fmi_version, kinds)} failed: {first}") from e
+
+
 _LOCK = threading.Lock()
 last_build_seconds: float = 0.0
 """Wall time of the last :func:`build_fmus` call that compiled anything, s."""
@@ -147,11 +242,14 @@ last_build_seconds: float = 0.0
 
 def build_fmus(names: Sequence[str] | None = None, force: bool = False,
                versions: Sequence[int] = (2, 3)) -> list[Path]:
-    """Build the plant FMUs that are missing or older than their sources; return their paths.
+    """Paths of current plant FMUs, building those that have none; in the order asked.
 
-    ``names`` are fidelities (default: all four); ``versions`` FMI major versions (2, 3).
-    The FMUs are compiled in parallel (one cmake configure and build each). Raises
-    :class:`~cosim.core.errors.FMUError` with a one-line reason if cmake or the compiler fails.
+    ``names`` are fidelities (default: all four); ``versions`` FMI major versions (2, 3). An FMU
+    is taken from the first of :func:`cosim.vessel.resources.fmu_search_dirs` that holds a
+    current one (see the module docstring); the others are compiled in parallel into
+    :func:`build_dir` (one cmake configure and build each), all of them if ``force``. Raises
+    :class:`~cosim.core.errors.FMUError` with a one-line reason if a build is needed and cmake or
+    a C compiler is missing, or if the build fails.
     """
     global last_build_seconds
     names = tuple(FIDELITIES if names is None else ([names] if isinstance(names, str) else names))
@@ -160,28 +258,29 @@ def build_fmus(names: Sequence[str] | None = None, force: bool = False,
     for v in versions:
         if v not in (2, 3):
             raise FMUError(f"FMI version {v!r} is not supported; use 2 or 3")
-    out_dir = build_dir()
     wanted = [(n, v) for n in names for v in versions]
     with _LOCK:
-        todo = [(n, v) for n, v in wanted if force or not _up_to_date(_fmu_file(n, v, out_dir))]
-        if todo:
-            if shutil.which("cmake") is None:
-                raise FMUError("cannot build the plant FMUs: cmake was not found on PATH "
-                               "(install cmake >= 3.15, e.g. `pip install cmake`)")
+        found: dict[tuple[str, int], Path] = {}
+        why: dict[tuple[str, int], str] = {}
+        for key in dict.fromkeys(wanted):
+            path, reason = (None, "a rebuild was asked for") if force else _locate(*key)
+            if path is None:
+                why[key] = reason
+            else:
+                found[key] = path
+        if why:
+            first = next(iter(why))
+            what = _file_name(*first) if len(why) == 1 else f"{_file_name(*first)} and {len(why) - 1} more plant FMUs"
+            cmake = _toolchain(what, why[first])
+            out_dir = build_dir()
             t0 = time.perf_counter()
-            workers = max(1, min(len(todo), os.cpu_count() or 1))
+            workers = max(1, min(len(why), os.cpu_count() or 1))
             with ThreadPoolExecutor(max_workers=workers) as pool:
-                futures = [pool.submit(_build_one, n, v, out_dir) for n, v in todo]
-                for (n, v), f in zip(todo, futures):
-                    try:
-                        f.result()
-                    except FMUError:
-                        raise
-                    except Exception as e:   # fmpy's XML checks, OS errors: one line
-                        first = (str(e).strip().splitlines() or [type(e).__name__])[0]
-                        raise FMUError(f"building {model_identifier(n, v)} failed: {first}") from e
+                futures = {key: pool.submit(_build_one_line, *key, out_dir / _file_name(*key), cmake) for key in why}
+                for key, f in futures.items():
+                    found[key] = f.result()
             last_build_seconds = time.perf_counter() - t0
-    return [_fmu_file(n, v, out_dir) for n, v in wanted]
+    return [found[k] for k in wanted]
 
 
 def build_fmu(name: str, fmi_version: int = 2, kinds: Sequence[str] = KINDS,
@@ -199,7 +298,7 @@ def build_fmu(name: str, fmi_version: int = 2, kinds: Sequence[str] = KINDS,
     out_dir : path, optional
         Where to write the FMU (default :func:`build_dir`).
     force : bool
-        Rebuild even when the FMU is newer than its sources.
+        Rebuild even when the FMU in ``out_dir`` is current (same token as its sources give).
 
     Returns
     -------
@@ -219,27 +318,18 @@ def build_fmu(name: str, fmi_version: int = 2, kinds: Sequence[str] = KINDS,
     d = build_dir() if out_dir is None else Path(out_dir)
     d.mkdir(parents=True, exist_ok=True)
     target = d / f"{model_identifier(name, fmi_version, kinds)}.fmu"
-    extra = [SOURCE_DIR / "src" / GLUE_FMI1] if fmi_version == 1 else []
-    fresh = target.is_file() and all(f.stat().st_mtime <= target.stat().st_mtime
-                                     for f in source_files() + extra)
-    if force or not fresh:
-        if shutil.which("cmake") is None:
-            raise FMUError("cannot build the plant FMUs: cmake was not found on PATH "
-                           "(install cmake >= 3.15, e.g. `pip install cmake`)")
-        try:
-            _build_one(name, fmi_version, d, kinds, target)
-        except FMUError:
-            raise
-        except Exception as e:   # fmpy's XML checks, OS errors: one line
-            first = (str(e).strip().splitlines() or [type(e).__name__])[0]
-            raise FMUError(f"building {model_identifier(name, fmi_version, kinds)} failed: {first}") from e
+    reason = "a rebuild was asked for" if force else stale_reason(target, _variant_token(name, fmi_version, kinds))
+    if reason is not None:
+        _build_one_line(name, fmi_version, target, _toolchain(target.name, reason), kinds)
     return target
 
 
 def fmu_path(name: str, fmi_version: int = 2, build: bool = True) -> Path:
-    """Path of fidelity ``name``'s FMU for FMI ``fmi_version``, built on demand if ``build``."""
+    """Path of fidelity ``name``'s current FMU for FMI ``fmi_version``, built on demand if ``build``.
+
+    With ``build=False``, the path a current FMU has or would be built to (it may not exist)."""
     if build:
         return build_fmus([name], versions=(fmi_version,))[0]
     variables_for(name)
-    return _fmu_file(name, fmi_version)
-
+    path, _ = _locate(name, fmi_version)
+    return build_dir() / _file_name(name, fmi_version) if path is None else path
