@@ -133,6 +133,12 @@ def _check_out(out: str | Path) -> Path:
     return out
 
 
+def _require_pythonfmu() -> None:
+    """A one-line error naming the ``export`` extra when PythonFMU is not installed."""
+    from cosim.core.extras import require  # not at module level: this module is bundled into FMUs
+    require("pythonfmu", "exporting an FMU")
+
+
 def _fmu_builder():
     """PythonFMU's ``FmuBuilder`` from the installed package (with its FMU binaries).
 
@@ -162,7 +168,7 @@ def _fmu_builder():
             finally:
                 sys.path[:] = saved
     except ImportError as e:
-        raise FMUError(f"exporting an FMU needs PythonFMU (pip install pythonfmu): {e}") from None
+        raise FMUError(f"exporting an FMU needs a working PythonFMU (pip install 'vessel-cosim[export]'): {e}") from None
     if not builder.has_binary():
         raise FMUError("PythonFMU has no FMU binary for this platform; cannot export")
     return builder
@@ -244,10 +250,13 @@ def export_controller(spec: Any, out: str | Path, *, nominal: str | None = None,
     ConfigError
         Unknown preset, bad gains file or option, a non-positive step, an out name without
         ``.fmu``.
+    MissingExtraError
+        PythonFMU is not installed (the ``export`` extra).
     FMUError
-        PythonFMU missing or failing to build.
+        PythonFMU failing to build.
     """
     from controllers import make_controller, save_gains
+    _require_pythonfmu()
     out = _check_out(out)
     if isinstance(step, bool) or not isinstance(step, (int, float)) or not (math.isfinite(step) and step > 0):
         raise ConfigError(f"--step: the sampling time must be a positive number of seconds, got {step!r}")
@@ -278,6 +287,7 @@ def export_table_source(source: TableSource, out: str | Path, *, description: st
 
     import numpy as np
 
+    _require_pythonfmu()
     from cosim.export.table_source_fmu import DATA_FILE, META_FILE
     out = _check_out(out)
     meta = {"names": [p.name for p in source.outputs], "units": {p.name: p.unit for p in source.outputs},

@@ -9,6 +9,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from cosim.core.errors import ConfigError, CosimError
+from cosim.core.extras import require
 from cosim.parallel.executor import Executor
 from cosim.parallel.job import ExecutorError, Job, Progress, TaskFailure, WorkerEvent, run_chunk
 
@@ -48,11 +49,8 @@ class DaskExecutor(Executor):
                  chunksize: int | None = None, retries: int = 1,
                  on_event: Callable[[WorkerEvent], None] | None = None):
         super().__init__(chunksize, retries, on_event)
-        try:
-            import dask
-            import distributed
-        except ImportError:  # pragma: no cover
-            raise ExecutorError("--dask needs the 'distributed' package (pip install 'dask[distributed]')") from None
+        dask = require("dask", "--dask")
+        distributed = require("distributed", "--dask")
         self.address = address
         self._cluster = None
         if address == "local":

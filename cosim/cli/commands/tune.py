@@ -75,7 +75,7 @@ def run(args) -> int:
     from cosim.loop.jobs import LoopSpec
     from cosim.parallel import make_executor
     from cosim.studies.tuning import tune
-    from cosim.studies.tuning.run import CHECKPOINT_NAME
+    from cosim.studies.tuning.run import CHECKPOINT_NAME, require_optimizer
 
     if args.seed < 0:
         raise ConfigError(f"--seed must be >= 0, got {args.seed}")
@@ -86,6 +86,7 @@ def run(args) -> int:
         raise ConfigError(f"{args.out} already holds a tuning ({', '.join(earlier)}); pass --resume to continue "
                           "it, --force to replace it, or another --out")
     settings = _settings(args)
+    require_optimizer(args.optimizer)
     nominal, design = design_option(args)
     spec = LoopSpec.create(args.scenario, args.plant, mapping=args.mapping, disturbance=args.with_disturbance,
                            nominal=nominal, tde_order=args.tde, reference=args.reference, design=design,

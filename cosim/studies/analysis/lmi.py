@@ -88,6 +88,8 @@ from typing import Any
 
 import numpy as np
 
+from cosim.core.extras import require
+
 __all__ = ["LMIResult", "GainSetLMI", "psi_matrix", "solve_lmi", "theorem1", "theorem1_gains",
            "lipschitz_from_series"]
 
@@ -177,9 +179,14 @@ def solve_lmi(K1: float, K2: float, r: float, *, alpha: float = ALPHA, phi_min: 
     return status, (None if L is None else np.array(L)), (None if Y is None else np.array(Y))
 
 
+def require_cvxpy():
+    """cvxpy, or a one-line error naming the ``lmi`` extra."""
+    return require("cvxpy", "Theorem 1's LMI (vessel-cosim analyze)")
+
+
 @functools.lru_cache(maxsize=1024)
 def _solve_lmi_cached(K1, K2, r, alpha, phi_min, solver):
-    import cvxpy as cp
+    cp = require_cvxpy()
 
     Psi = psi_matrix(K1, K2)
     L = cp.Variable((2, 2), symmetric=True)

@@ -26,6 +26,7 @@ from cosim.core.io import atomic_write_text
 from cosim.loop.closed_loop import plant_label
 from cosim.studies.analysis.closed_loop import analyze_loop
 from cosim.studies.analysis.linearize import format_mismatch, linearize_plant
+from cosim.studies.analysis.lmi import require_cvxpy
 from cosim.studies.analysis.report import summary_markdown
 from cosim.vessel.model import VesselParameters
 from cosim.vessel.names import FIDELITIES, NOMINAL_OPTIONS
@@ -120,6 +121,8 @@ def run_analysis(settings: AnalysisSettings, out: str | Path,
     plants = list(args.plants)
     _check_plants(plants, args.fmi_version)
     controllers = _resolve_controllers(args.controllers)
+    if any(c.gains.law == "dsta" for c in controllers):
+        require_cvxpy()     # before the runs: Theorem 1 is solved last
     lipschitz = args.lipschitz
     out = Path(out)
     T = float(args.step)

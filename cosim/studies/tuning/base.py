@@ -59,6 +59,12 @@ class Optimizer(ABC):
     #: settings keys that a resumed run may change
     resumable_changes: tuple[str, ...] = ()
 
+    @classmethod
+    def require(cls) -> object:
+        """Import the optional package this optimiser runs on, or raise
+        :class:`~cosim.core.extras.MissingExtraError` naming the extra; None if it needs none."""
+        return None
+
     def __init__(self, objective: Objective, *, checkpoint: str | Path | None = None,
                  callback: Callable[[GenerationRecord], None] | None = None,
                  problem: dict[str, Any] | None = None):

@@ -53,9 +53,11 @@ from typing import Any
 import numpy as np
 
 from cosim.core.errors import ConfigError
+from cosim.core.extras import require
 from cosim.studies.tuning.base import Optimizer
 
 __all__ = ["GASettings", "GeneticAlgorithm", "SCALINGS", "scaled_expectation"]
+
 
 SCALINGS = ("rank", "inverse")
 
@@ -175,14 +177,19 @@ class GeneticAlgorithm(Optimizer):
     resumable_changes = ("generations",)
 
     def __init__(self, objective, settings: GASettings | None = None, **kw):
+        self.require()      # before any evaluation: a missing extra is told at once
         super().__init__(objective, **kw)
         self.settings = settings or GASettings()
 
     def settings_dict(self) -> dict[str, Any]:
         return self.settings.as_dict()
 
+    @classmethod
+    def require(cls):
+        return require("pygad", "the genetic algorithm (vessel-cosim tune)")
+
     def _pygad(self):
-        import pygad
+        pygad = self.require()
         s = self.settings
         n = self.space.size
         # The instance holds the validated operator configuration and the seeded generators

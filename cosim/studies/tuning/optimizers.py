@@ -20,9 +20,11 @@ from typing import Any
 import numpy as np
 
 from cosim.core.errors import ConfigError
+from cosim.core.extras import require
 from cosim.studies.tuning.base import Optimizer
 
 __all__ = ["DESettings", "DifferentialEvolution", "CMASettings", "CMAES", "PENALTY", "OPTIMIZERS"]
+
 
 PENALTY = 1e30
 """Cost handed to CMA-ES for a diverged candidate (the history keeps +inf)."""
@@ -145,14 +147,19 @@ class CMAES(Optimizer):
     name = "cma"
 
     def __init__(self, objective, settings: CMASettings | None = None, **kw):
+        self.require()      # before any evaluation: a missing extra is told at once
         super().__init__(objective, **kw)
         self.settings = settings or CMASettings()
 
     def settings_dict(self) -> dict[str, Any]:
         return self.settings.as_dict()
 
+    @classmethod
+    def require(cls):
+        return require("cma", "CMA-ES tuning (vessel-cosim tune --optimizer cma)")
+
     def _generations(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-        import cma
+        cma = self.require()
         s = self.settings
         n = self.space.size
         opts = {"bounds": [0.0, 1.0], "seed": s.seed + 1, "verbose": -9, "maxfevals": s.budget}

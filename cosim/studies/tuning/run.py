@@ -55,6 +55,14 @@ def problem_fingerprint(spec: LoopSpec, space: GeneSpace) -> dict[str, Any]:
     return {**d, "law": space.law, "low": list(space.low), "high": list(space.high)}
 
 
+def require_optimizer(name: str) -> None:
+    """A one-line error now if optimiser ``name`` is unknown or its extra is not installed."""
+    try:
+        _CLASSES[name][0].require()
+    except KeyError:
+        raise ConfigError(f"unknown optimizer {name!r}; choose one of {', '.join(_CLASSES)}") from None
+
+
 def make_optimizer(name: str, objective: Objective, settings=None, **kw):
     """``"ga" | "de" | "cma"`` -> the optimiser on ``objective`` (settings default to Table 1's budget)."""
     try:
