@@ -150,13 +150,14 @@ def test_a_stale_prebuilt_fmu_is_rebuilt_into_the_user_cache(installed):
     with zipfile.ZipFile(prebuilt, "w") as zf:
         for n, b in entries.items():
             zf.writestr(n, b)
-    p = installed.cli("build-fmus", "--plants", "linear", "--fmi", "2")
+    p = installed.cli("build-fmus", "--plants", "linear", "--fmi-version", "2")
     assert p.returncode == 0, p.stderr
-    rebuilt = Path(p.stdout.splitlines()[0])
-    assert rebuilt == installed.cache / "vessel-cosim" / "fmus" / "vessel_linear.fmu"
+    first = p.stdout.splitlines()[0]
+    rebuilt = installed.cache / "vessel-cosim" / "fmus" / "vessel_linear.fmu"
+    assert first == f"{rebuilt}  (built)"
     assert read_token(rebuilt) == good and read_token(prebuilt) == "{stale}"
     # and a second call finds it there without building again
     mtime = rebuilt.stat().st_mtime_ns
-    p = installed.cli("build-fmus", "--plants", "linear", "--fmi", "2")
-    assert p.returncode == 0 and Path(p.stdout.splitlines()[0]) == rebuilt
+    p = installed.cli("build-fmus", "--plants", "linear", "--fmi-version", "2")
+    assert p.returncode == 0 and p.stdout.splitlines()[0] == f"{rebuilt}  (up to date, kept)"
     assert rebuilt.stat().st_mtime_ns == mtime

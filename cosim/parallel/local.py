@@ -121,7 +121,7 @@ class LocalExecutor(Executor):
             raise ConfigError(f"--workers must be >= 1, got {workers}")
         self.workers = workers
         self.start_method = start_method or _default_start_method()
-        self._mp = None
+        self._mp: multiprocessing.context.BaseContext | None = None
         self._preload: tuple[str, ...] = ()     # the first job's Job.preload
         self._pool: list[_LocalWorker] = []
         self._chunk_ids = 0
@@ -261,6 +261,7 @@ class LocalExecutor(Executor):
 
     def _handle_death(self, job, tasks, w: _LocalWorker, queue, attempts, finish) -> None:
         """The worker died in its chunk: the first unfinished task is the culprit."""
+        assert w.chunk is not None       # called only for a worker that died in a chunk
         left = w.chunk[1]
         w.chunk = None
         culprit, rest = left[0], left[1:]

@@ -217,9 +217,9 @@ def _build_one(name: str, fmi_version: int, target: Path, cmake: str, kinds: Seq
             raise FMUError(f"building {ident} failed: cmake produced no binary")
         part = target.with_name(f".{target.name}.{os.getpid()}.{threading.get_ident()}.part")
         with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as zf:
-            for f in sorted(unzip.rglob("*")):
-                if f.is_file():
-                    zf.write(f, f.relative_to(unzip).as_posix())
+            for member in sorted(unzip.rglob("*")):
+                if member.is_file():
+                    zf.write(member, member.relative_to(unzip).as_posix())
         os.replace(part, target)
     return target
 
