@@ -20,7 +20,7 @@ COMMANDS = {
     "compare": ("compare", "compare controllers across plant fidelities (and Monte Carlo)"),
     "check-fmu": ("check_fmu", "inspect an FMU and a plant mapping: what loads, what is missing"),
     "export-controller": ("export_controller", "export a configured controller as an FMI 2.0 FMU"),
-    "build-fmus": ("build_fmus", "(re)build the vessel plant FMUs in fmus/build"),
+    "build-fmus": ("build_fmus", "(re)build the vessel plant FMUs that are not current (fmus/build or the user cache)"),
 }
 
 

@@ -1,4 +1,4 @@
-"""``vessel-cosim build-fmus``: (re)build the plant FMUs in fmus/build."""
+"""``vessel-cosim build-fmus``: (re)build the plant FMUs that are not current (docs/model.md, Building)."""
 from __future__ import annotations
 
 import time
