@@ -38,7 +38,7 @@ class Job(ABC):
     the workers. The context stays in the worker (:func:`_context`), keyed by :meth:`cache_key`.
     """
 
-    #: modules a fresh worker process imports before its first task (forkserver preload)
+    #: modules a fresh worker process imports before its first task (while the caller prepares the batch)
     preload: ClassVar[tuple[str, ...]] = ()
 
     def cache_key(self) -> Hashable:

@@ -1,4 +1,14 @@
-"""Worker processes on this machine: the embedded default executor."""
+"""Worker processes on this machine: the embedded default executor.
+
+A worker is a fresh interpreter of ours (``python -c`` with :data:`_BOOTSTRAP`, talking to the
+caller over a socket pair), not a :mod:`multiprocessing` child: the spawn and forkserver start
+methods re-run the caller's ``__main__`` in every child, which breaks a plain script without an
+``if __name__ == "__main__":`` guard (each child starts workers again) and a script read from
+standard input (there is no file to re-run). Our workers import only this package and the job's
+modules, with the caller's ``sys.path``, so ``compare(...)`` works the same from a script, a
+notebook, ``python - < script.py`` and the CLI. (Where a socket cannot be passed to a child,
+i.e. Windows, the multiprocessing ``spawn`` method is used, with its guard requirement.)
+"""
 from __future__ import annotations
 
 import collections
@@ -6,6 +16,9 @@ import multiprocessing
 import multiprocessing.connection
 import os
 import signal
+import socket
+import subprocess
+import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -49,23 +62,92 @@ def _worker_main(conn: multiprocessing.connection.Connection) -> None:
         conn.send(("done", chunk_id))
 
 
+#: What a worker interpreter runs: ignore Ctrl-C (the caller decides), take the caller's sys.path
+#: and the job's preload list from the socket, then serve. Nothing here touches ``__main__``.
+_BOOTSTRAP = """\
+import signal, sys
+signal.signal(signal.SIGINT, signal.SIG_IGN)
+from multiprocessing.connection import Connection
+conn = Connection(int(sys.argv[1]))
+sys.path[:], preload = conn.recv()
+from cosim.parallel.local import _serve
+_serve(conn, preload)
+"""
+
+
+def _serve(conn: multiprocessing.connection.Connection, preload: Sequence[str]) -> None:
+    """Worker interpreter: import the job's modules, then run :func:`_worker_main`."""
+    import importlib
+    for name in preload:
+        importlib.import_module(name)
+    _worker_main(conn)
+
+
 def _default_start_method() -> str:
-    # forkserver: children fork from a clean server process (no threads, no FMU handles of the
-    # parent), cheaper than spawn once the server has imported the modules below.
-    return "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+    return "subprocess" if os.name == "posix" else "spawn"
+
+
+class _Interpreter:
+    """A worker interpreter (``subprocess.Popen``) with the part of the ``multiprocessing.Process``
+    interface the pool uses: ``pid``, ``sentinel``, ``is_alive``, ``exitcode``, ``kill``, ``join``."""
+
+    def __init__(self, conn_fd: int):
+        self._popen = subprocess.Popen([sys.executable, "-c", _BOOTSTRAP, str(conn_fd)], pass_fds=(conn_fd,),
+                                       stdin=subprocess.DEVNULL, close_fds=True)
+        self.pid = self._popen.pid
+        # a pidfd becomes readable when the process exits (Linux >= 5.3): waited on beside the
+        # socket, it reports a death even when a grandchild still holds the socket open
+        try:
+            self.sentinel: int | None = os.pidfd_open(self.pid)
+        except (AttributeError, OSError):
+            self.sentinel = None
+
+    def is_alive(self) -> bool:
+        return self._popen.poll() is None
+
+    @property
+    def exitcode(self) -> int | None:
+        return self._popen.poll()
+
+    def kill(self) -> None:
+        if self.is_alive():
+            self._popen.kill()
+
+    def join(self, timeout: float | None = None) -> None:
+        try:
+            self._popen.wait(timeout)
+        except subprocess.TimeoutExpired:
+            return
+        if self.sentinel is not None:
+            os.close(self.sentinel)
+            self.sentinel = None
 
 
 class _LocalWorker:
-    """One worker process with its duplex pipe and the chunk it is running."""
+    """One worker process with its duplex connection and the chunk it is running."""
 
-    def __init__(self, ctx):
-        parent, child = ctx.Pipe(duplex=True)
-        self.process = ctx.Process(target=_worker_main, args=(child,), daemon=True,
-                                   name="vessel-cosim-worker")
-        self.process.start()
-        child.close()
-        self.conn = parent
+    def __init__(self, ctx, preload: Sequence[str] = ()):
+        if ctx is None:                                   # our own interpreter (POSIX)
+            parent_sock, child_sock = socket.socketpair()
+            try:
+                self.process: Any = _Interpreter(child_sock.fileno())
+            finally:
+                child_sock.close()
+            self.conn = multiprocessing.connection.Connection(parent_sock.detach())
+            self.conn.send((list(sys.path), list(preload)))
+        else:                                             # a multiprocessing start method
+            parent, child = ctx.Pipe(duplex=True)
+            self.process = ctx.Process(target=_worker_main, args=(child,), daemon=True,
+                                       name="vessel-cosim-worker")
+            self.process.start()
+            child.close()
+            self.conn = parent
         self.chunk: tuple[int, list[int]] | None = None      # (chunk id, task indices left)
+
+    def wait_handles(self) -> list:
+        """What :func:`multiprocessing.connection.wait` watches: the connection and the death."""
+        s = self.process.sentinel
+        return [self.conn] if s is None else [self.conn, s]
 
     def kill(self) -> None:
         try:
@@ -101,9 +183,11 @@ class LocalExecutor(Executor):
         Number of worker processes; default ``os.cpu_count()``. ``1`` runs the tasks in the
         calling process (no process start-up, no crash protection: a segfaulting FMU takes the
         caller with it).
-    start_method : {"forkserver", "spawn", "fork"}, optional
-        multiprocessing start method; default forkserver where available, else spawn. Jobs and
-        the worker function are module-level, so every method works.
+    start_method : {"subprocess", "forkserver", "spawn", "fork"}, optional
+        How workers start. Default ``subprocess`` (POSIX): a fresh interpreter of ours that never
+        imports the caller's ``__main__`` (see the module docstring), so no ``__main__`` guard is
+        needed; elsewhere ``spawn``. The others are :mod:`multiprocessing` start methods. Jobs
+        must be classes of an importable module (not of the caller's ``__main__``).
     chunksize, retries, on_event
         See :class:`Executor`.
 
@@ -128,6 +212,8 @@ class LocalExecutor(Executor):
 
     # -- pool management --------------------------------------------------------------------------
     def _context_mp(self):
+        if self.start_method == "subprocess":
+            return None
         if self._mp is None:
             self._mp = multiprocessing.get_context(self.start_method)
             if self.start_method == "forkserver":
@@ -136,11 +222,14 @@ class LocalExecutor(Executor):
 
     def _spawn(self) -> _LocalWorker:
         try:
-            return _LocalWorker(self._context_mp())
+            return _LocalWorker(self._context_mp(), self._preload)
         except OSError as e:
             raise ExecutorError(f"cannot start a worker process: {e}") from None
 
     def _ensure_pool(self) -> None:
+        for w in [w for w in self._pool if not w.process.is_alive()]:
+            self._pool.remove(w)
+            w.kill()                       # closes its connection and reaps it
         self._pool = [w for w in self._pool if w.process.is_alive()]
         while len(self._pool) < self.workers:
             self._pool.append(self._spawn())
@@ -191,7 +280,7 @@ class LocalExecutor(Executor):
         finished = [False] * n
         attempts = [0] * n
         done = 0
-        if self._mp is None:
+        if not self._pool:
             self._preload = tuple(job.preload)
         self._ensure_pool()
 
@@ -223,9 +312,9 @@ class LocalExecutor(Executor):
             busy = [w for w in self._pool if w.chunk is not None]
             if not busy:  # pragma: no cover - would be a bookkeeping bug
                 raise ExecutorError(f"{n - done} tasks neither queued nor running")
-            ready = multiprocessing.connection.wait([w.conn for w in busy] + [w.process.sentinel for w in busy])
+            ready = multiprocessing.connection.wait([h for w in busy for h in w.wait_handles()])
             for w in busy:
-                if w.conn in ready or w.process.sentinel in ready:
+                if any(h in ready for h in w.wait_handles()):
                     self._drain(w, finish)
             for w in list(self._pool):
                 if w.chunk is not None and not w.process.is_alive():
