@@ -1,58 +1,49 @@
 """The fixed-step co-simulation master algorithm.
 
 The master connects slaves (FMUs and Python components, all behind :class:`cosim.core.slave.Slave`)
-by named signals ``"slave.port"``, orders them from their declared feedthrough, steps them at
-T (or integer multiples of T) and records every output into a preallocated array that becomes a
-pandas DataFrame at the end. See ``docs/architecture.md`` for the exact semantics of a step.
+by named signals ``"slave.port"``, orders them from their declared port-level feedthrough
+(:mod:`cosim.core.schedule`), steps them at T (or integer multiples of T) and records every
+output into a record that grows in chunks (:mod:`cosim.core.record`) and becomes a pandas
+DataFrame at the end. See ``docs/architecture.md`` for the exact semantics of a step.
 
-Why it is fast: all slave inputs and outputs live in one ctypes ``double`` bus; connections are
-compiled into tuples of bus indices copied element by element (a foreign call such as
-``ctypes.memmove`` costs more than a dozen element copies on the machines we measured);
-recording a step is one copy of the output region into a prepared row view of a preallocated
-record; the per-step loop touches only pre-bound locals. No array grows and no name is looked
-up per step.
+Why it is fast: all slave inputs and outputs whose values a double holds live in one ctypes
+``double`` bus; connections are compiled into tuples of bus indices copied element by element (a
+foreign call such as ``ctypes.memmove`` costs more than a dozen element copies on the machines we
+measured); recording a step is one copy of the output region into a prepared row view of the
+current chunk; the per-step loop touches only pre-bound locals. No array grows and no name is
+looked up per step. Ports of the object types (Int64, UInt64, String, Binary) live in a second,
+object bus that exists only when some slave has such ports; only then does the loop copy and
+record it (a second loop, so that the all-real case pays nothing for it).
 """
 from __future__ import annotations
 
 import ctypes
-from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+import math
+import re
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
-import pandas as pd
 
-from cosim.core.errors import AlgebraicLoopError, ConnectionError_, CosimError, DivergenceError
+from cosim.core.errors import (
+    ConnectionError_,
+    CosimError,
+    DivergenceError,
+    RunError,
+    SimulationTerminated,
+)
+from cosim.core.record import Layout, Record, SimulationResult
+from cosim.core.schedule import Conn, Group, is_ft_output, stepping_order
 from cosim.core.slave import Slave
+
+__all__ = ["Master", "SimulationResult", "METHODS"]
 
 METHODS = ("gauss-seidel", "jacobi")
 
 _DOUBLE = ctypes.sizeof(ctypes.c_double)
+_ELEMENT = re.compile(r"^(.*)\[[0-9, ]+\]$")
 
-
-@dataclass
-class SimulationResult:
-    """A recorded run: one row per sample t_k = t_0 + k T, k = 0..N.
-
-    ``data`` has a ``time`` index (s) and one column per recorded signal, named
-    ``"slave.port"``. Row k holds the values valid at t_k: states at t_k and feedthrough outputs
-    (e.g. the control) computed at t_k; in the last row feedthrough outputs are held.
-    """
-
-    data: pd.DataFrame
-    step_size: float
-    units: dict[str, str] = field(default_factory=dict)
-
-    @property
-    def time(self) -> np.ndarray:
-        return self.data.index.to_numpy()
-
-    def __getitem__(self, signal: str) -> np.ndarray:
-        return self.data[signal].to_numpy()
-
-    def to_csv(self, path) -> None:
-        """Write the time series as CSV (atomically: a partial file never remains)."""
-        from cosim.core.io import atomic_write_csv
-        atomic_write_csv(self.data, path)
+Pairs = tuple[tuple[int, int], ...]
 
 
 @dataclass(frozen=True)
@@ -70,8 +61,8 @@ class Master:
         Master (communication) step T, s.
     method : {"gauss-seidel", "jacobi"}
         Gauss-Seidel (default) passes feedthrough outputs on within the same macro step, in the
-        order the feedthrough dictates; Jacobi exchanges every signal at the start of the macro
-        step, which delays feedthrough signals by one step.
+        order the port-level feedthrough dictates; Jacobi exchanges every signal at the start of
+        the macro step, which delays feedthrough signals by one step.
 
     Examples
     --------
@@ -91,7 +82,7 @@ class Master:
         self.slaves: dict[str, Slave] = {}
         self.multiples: dict[str, int] = {}
         self.connections: list[_Conn] = []
-        self._plan = None
+        self._plan: _Plan | None = None
         self._runs = 0
 
     # -- building ------------------------------------------------------------------------------
@@ -109,21 +100,28 @@ class Master:
     def replace(self, slave: Slave) -> Slave:
         """Swap in a slave with the same name and ports (e.g. a controller with other gains)."""
         old = self.slave(slave.name)
-        if ([p.name for p in old.inputs], [p.name for p in old.outputs]) != \
-                ([p.name for p in slave.inputs], [p.name for p in slave.outputs]):
+        if ([(p.name, p.type) for p in old.inputs], [(p.name, p.type) for p in old.outputs]) != \
+                ([(p.name, p.type) for p in slave.inputs], [(p.name, p.type) for p in slave.outputs]):
             raise ConnectionError_(f"slave {slave.name!r}: the replacement has other ports")
         self.slaves[slave.name] = slave
-        if self._plan is not None and dict(old.feedthrough) == dict(slave.feedthrough):
+        plan = self._plan
+        if plan is not None and dict(old.feedthrough) == dict(slave.feedthrough) and old in plan.order \
+                and not old.has_object_ports:
             # same ports and feedthrough: keep the plan, bind the newcomer to the old buffers
             slave.bind(old.u, old.y)
-            self._plan.order[:] = [slave if s is old else s for s in self._plan.order]
-            self._plan.steps[:] = [(slave if s is old else s, m, c) for s, m, c in self._plan.steps]
+            plan.order[:] = [slave if s is old else s for s in plan.order]
+            plan.steps[:] = [(slave if s is old else s, m, c, oc) for s, m, c, oc in plan.steps]
         else:
             self._plan = None
         return slave
 
     def connect(self, src: str, dst: str) -> None:
-        """Connect output ``"slave.port"`` to input ``"slave.port"``."""
+        """Connect output ``"slave.port"`` to input ``"slave.port"``.
+
+        An FMI 3.0 array variable may be named whole (``"a.x"`` for ``a.x[1]``, ``a.x[2]``, ...):
+        its elements are connected one to one. Types must be equal (checked when the run is
+        compiled).
+        """
         self.connections.append(_Conn(src, dst))
         self._plan = None
 
@@ -145,96 +143,69 @@ class Master:
             raise ConnectionError_(f"signal {signal!r} must be written 'slave.port'")
         return self.slave(name), port
 
+    @staticmethod
+    def _elements(ports, name: str) -> list[int]:
+        """Indices of the port ``name`` or, for an array variable, of its elements."""
+        for i, p in enumerate(ports):
+            if p.name == name:
+                return [i]
+        return [i for i, p in enumerate(ports) if (m := _ELEMENT.match(p.name)) and m.group(1) == name]
+
+    def _resolve(self, signal: str, side: str) -> tuple[Slave, list[int]]:
+        s, port = self._split(signal)
+        found = self._elements(s.outputs if side == "output" else s.inputs, port)
+        if not found:
+            s.output_index(port) if side == "output" else s.input_index(port)   # raises, listing ports
+        return s, found
+
     # -- ordering --------------------------------------------------------------------------------
     def order(self) -> list[str]:
-        """Slave names in stepping order (topological order of feedthrough edges)."""
-        return [s.name for s in self._compile().order]
+        """Slave names in stepping order (a feedthrough group's members in their order)."""
+        out: list[str] = []
+        for s in self._compile().order:
+            out.extend(m.name for m in s.members) if isinstance(s, Group) else out.append(s.name)
+        return out
 
-    def _is_ft_output(self, slave: Slave, port: str) -> bool:
-        return bool(slave.feedthrough.get(port))
-
-    def _check_algebraic_loops(self, conns: list[tuple[Slave, int, Slave, int]]) -> None:
-        # Port graph: output -> input (connection), input -> output (feedthrough). A cycle is an
-        # algebraic loop, whatever the stepping method: report its members in order.
-        succ: dict[tuple[str, str, str], list[tuple[str, str, str]]] = {}
-        for s, oi, d, ii in conns:
-            succ.setdefault(("o", s.name, s.outputs[oi].name), []).append(("i", d.name, d.inputs[ii].name))
-        for sl in self.slaves.values():
-            for out, ins in sl.feedthrough.items():
-                for i in ins:
-                    succ.setdefault(("i", sl.name, i), []).append(("o", sl.name, out))
-        colour: dict = {}
-        stack: list = []
-
-        def visit(node):
-            colour[node] = 1
-            stack.append(node)
-            for nxt in succ.get(node, ()):
-                c = colour.get(nxt, 0)
-                if c == 1:
-                    cyc = stack[stack.index(nxt):] + [nxt]
-                    raise AlgebraicLoopError("algebraic loop: " + " -> ".join(f"{n[1]}.{n[2]}" for n in cyc))
-                if c == 0:
-                    visit(nxt)
-            stack.pop()
-            colour[node] = 2
-
-        for node in list(succ):
-            if colour.get(node, 0) == 0:
-                visit(node)
-
-    def _topological(self, edges: set[tuple[str, str]]) -> list[Slave]:
-        names = list(self.slaves)
-        indeg = {n: 0 for n in names}
-        for _a, b in edges:
-            indeg[b] += 1
-        order: list[str] = []
-        ready = [n for n in names if indeg[n] == 0]
-        while ready:
-            n = ready.pop(0)
-            order.append(n)
-            for a, b in sorted(edges, key=lambda e: names.index(e[1])):
-                if a == n:
-                    indeg[b] -= 1
-                    if indeg[b] == 0:
-                        ready.append(b)
-        if len(order) < len(names):
-            rest = [n for n in names if n not in order]
-            raise AlgebraicLoopError(
-                "feedthrough between co-simulation slaves forms a cycle that a fixed-step master "
-                f"cannot order: {', '.join(rest)} (split a slave or use method='jacobi')")
-        return [self.slaves[n] for n in order]
+    def _connections(self) -> list[Conn]:
+        conns: list[Conn] = []
+        seen_dst: dict[tuple[str, int], str] = {}
+        for c in self.connections:
+            s, outs = self._resolve(c.src, "output")
+            d, ins = self._resolve(c.dst, "input")
+            if len(outs) != len(ins):
+                raise ConnectionError_(f"cannot connect {c.src} ({len(outs)} elements) to {c.dst} "
+                                       f"({len(ins)} elements): sizes differ")
+            for oi, ii in zip(outs, ins):
+                po, pi = s.outputs[oi], d.inputs[ii]
+                if po.type != pi.type:
+                    raise ConnectionError_(f"cannot connect {s.name}.{po.name} ({po.type}) to "
+                                           f"{d.name}.{pi.name} ({pi.type}): the types differ")
+                key = (d.name, ii)
+                if key in seen_dst:
+                    raise ConnectionError_(f"input {d.name}.{pi.name} is connected twice "
+                                           f"(from {seen_dst[key]} and {s.name}.{po.name})")
+                seen_dst[key] = f"{s.name}.{po.name}"
+                conns.append((s, oi, d, ii))
+        return conns
 
     # -- compilation -------------------------------------------------------------------------------
-    def _compile(self):
+    def _compile(self) -> _Plan:
         if self._plan is not None:
             return self._plan
         if not self.slaves:
             raise CosimError("the master has no slaves")
-        conns: list[tuple[Slave, int, Slave, int]] = []
-        seen_dst: dict[tuple[str, int], str] = {}
-        for c in self.connections:
-            s, sp = self._split(c.src)
-            d, dp = self._split(c.dst)
-            oi = s.output_index(sp)
-            ii = d.input_index(dp)
-            key = (d.name, ii)
-            if key in seen_dst:
-                raise ConnectionError_(f"input {c.dst} is connected twice (from {seen_dst[key]} and {c.src})")
-            seen_dst[key] = c.src
-            conns.append((s, oi, d, ii))
-        self._check_algebraic_loops(conns)
-
-        ft_edges = {(s.name, d.name) for s, oi, d, ii in conns
-                    if self._is_ft_output(s, s.outputs[oi].name) and s is not d}
+        conns = self._connections()
         jacobi = self.method == "jacobi"
-        order = self._topological(set() if jacobi else ft_edges)
+        order = stepping_order(self.slaves, conns, not jacobi, self.multiples)
 
         # Bus layout: every output block, then every input block (contiguous per slave so that an
-        # FMU reads/writes all its ports in one call).
+        # FMU reads/writes all its ports in one call). The object bus, when there is one, has the
+        # same layout (a slot per port; the real bus keeps a placeholder for object ports).
         n_out = sum(len(s.outputs) for s in self.slaves.values())
         n_in = sum(len(s.inputs) for s in self.slaves.values())
         bus = (ctypes.c_double * max(n_out + n_in, 1))()
+        objects = any(s.has_object_ports for s in self.slaves.values())
+        obj_bus = np.full(max(n_out + n_in, 1), None, dtype=object) if objects else None
         out_off: dict[str, int] = {}
         in_off: dict[str, int] = {}
         o = 0
@@ -247,35 +218,80 @@ class Master:
         for s in self.slaves.values():
             u = (ctypes.c_double * len(s.inputs)).from_buffer(bus, in_off[s.name] * _DOUBLE)
             y = (ctypes.c_double * len(s.outputs)).from_buffer(bus, out_off[s.name] * _DOUBLE)
+            if obj_bus is not None and s.has_object_ports:
+                s.bind_objects(obj_bus[in_off[s.name]:in_off[s.name] + len(s.inputs)],
+                               obj_bus[out_off[s.name]:out_off[s.name] + len(s.outputs)])
             s.bind(u, y)
 
         pre: list[tuple[int, int]] = []            # (dst, src) bus indices copied at step start
+        opre: list[tuple[int, int]] = []
         per_slave: dict[str, list[tuple[int, int]]] = {n: [] for n in self.slaves}
+        oper_slave: dict[str, list[tuple[int, int]]] = {n: [] for n in self.slaves}
         for s, oi, d, ii in conns:
             pair = (in_off[d.name] + ii, out_off[s.name] + oi)
-            if jacobi or not self._is_ft_output(s, s.outputs[oi].name):
-                pre.append(pair)
+            obj = s.outputs[oi].on_object_bus
+            if jacobi or not is_ft_output(s, s.outputs[oi].name):
+                (opre if obj else pre).append(pair)
             else:
-                per_slave[d.name].append(pair)
+                (oper_slave if obj else per_slave)[d.name].append(pair)
 
         columns: list[str] = []
+        dtypes: list[np.dtype] = []
         units: dict[str, str] = {}
         ft_cols: list[int] = []
+        obj_cols: list[int] = []
         for s in self.slaves.values():
             for p in s.outputs:
                 col = f"{s.name}.{p.name}"
-                if self._is_ft_output(s, p.name):
+                if is_ft_output(s, p.name):
                     ft_cols.append(len(columns))
+                if p.on_object_bus:
+                    obj_cols.append(len(columns))
                 columns.append(col)
+                dtypes.append(p.dtype)
                 units[col] = p.unit
+        steps: list[tuple[Slave | Group, int, Pairs, Pairs]] = []
+        for st in order:
+            if isinstance(st, Group):
+                name = st.members[0].name
+                steps.append((st, self.multiples[name],
+                              tuple(sorted(p for m in st.members for p in per_slave[m.name])),
+                              tuple(sorted(p for m in st.members for p in oper_slave[m.name]))))
+            else:
+                steps.append((st, self.multiples[st.name], tuple(sorted(per_slave[st.name])),
+                              tuple(sorted(oper_slave[st.name]))))
         self._plan = _Plan(
-            bus=bus, n_out=n_out, order=order,
-            pre=tuple(sorted(pre)),
-            steps=[(s, self.multiples[s.name], tuple(sorted(per_slave[s.name]))) for s in order],
-            ft_cols=np.array(ft_cols, dtype=int),
-            columns=columns, units=units)
+            bus=bus, obj_bus=obj_bus, n_out=n_out, order=order, pre=tuple(sorted(pre)),
+            opre=tuple(sorted(opre)), steps=steps,
+            layout=Layout(columns, dtypes, units, np.array(ft_cols, dtype=int), np.array(obj_cols, dtype=int)),
+            in_off=in_off, out_off=out_off)
         self._runs = 0
         return self._plan
+
+    def _group_step(self, plan: _Plan, g: Group) -> Callable[[float, float], None]:
+        """One callable for a feedthrough group (see cosim.core.schedule): evaluate, then step."""
+        bus, obus = plan.bus, plan.obj_bus
+        # (dst, src, on the object bus, evaluate) per entry: a copy when evaluate is None
+        seq: list[tuple[int, int, bool, Callable[[float], None] | None]] = []
+        for kind, what in g.sequence:
+            if isinstance(what, tuple):
+                s, oi, d, ii = what
+                seq.append((plan.in_off[d.name] + ii, plan.out_off[s.name] + oi, s.outputs[oi].on_object_bus, None))
+            elif isinstance(what, Slave):
+                seq.append((0, 0, False, what.evaluate))
+        steps = tuple(m.step for m in g.members)
+
+        def step(t: float, dt: float) -> None:
+            for dst, src, obj, evaluate in seq:
+                if evaluate is not None:
+                    evaluate(t)
+                elif obj and obus is not None:
+                    obus[dst] = obus[src]
+                else:
+                    bus[dst] = bus[src]
+            for member_step in steps:
+                member_step(t, dt)
+        return step
 
     # -- running ---------------------------------------------------------------------------------
     def run(self, stop_time: float, start_time: float = 0.0, record: Sequence[str] | None = None,
@@ -285,7 +301,8 @@ class Master:
         Parameters
         ----------
         record : sequence of "slave.port", optional
-            Signals to put in the result (default: every output).
+            Signals to put in the result (default: every output); an array variable stands for
+            its elements.
         limits : mapping "slave.port" -> float, optional
             A run whose |signal| exceeds its bound stops with :class:`DivergenceError`
             (used to cut short diverging candidates when tuning).
@@ -293,11 +310,22 @@ class Master:
             Non-finite values and limits are checked on the record every this many steps; the
             reported time is still that of the first offending sample.
 
+        Returns
+        -------
+        SimulationResult
+            Every sample t_0 .. t_N; when an FMU ended the run early, the samples up to the time
+            it did, with ``result.terminated`` saying so.
+
         Raises
         ------
         DivergenceError
             A recorded output became NaN/Inf or left its bound; ``err.partial`` holds the
             :class:`SimulationResult` up to and including the offending sample.
+        RunError (FMUError, ...)
+            A slave refused a step; ``err.step_index`` is the master step and ``err.partial``
+            the record up to t_k.
+        RecordTooLarge
+            The record does not fit in memory.
         """
         plan = self._compile()
         h = self.step_size
@@ -305,122 +333,44 @@ class Master:
         if n < 1 or abs(start_time + n * h - stop_time) > 1e-9 * max(1.0, abs(stop_time)):
             raise CosimError(f"stop time {stop_time} s is not a positive whole number of master steps "
                              f"({h} s) after the start time {start_time} s")
-        cols = [plan.columns.index(c) if c in plan.columns else self._unknown_signal(c)
-                for c in (record or ())] if record else list(range(len(plan.columns)))
-        lim_cols = np.array([plan.columns.index(c) if c in plan.columns else self._unknown_signal(c)
-                             for c in (limits or {})], dtype=int)
-        lim_vals = np.array(list((limits or {}).values()), dtype=float)
+        cols = self._columns(plan, record) if record else list(range(len(plan.layout.columns)))
+        lim = self._columns(plan, list(limits or {}))
+        lim_cols = np.array(lim, dtype=int)
+        lim_vals = np.repeat(np.array(list((limits or {}).values()), dtype=float),
+                             [len(self._columns(plan, [c])) for c in (limits or {})])
+        rec = Record(plan.layout, cols, n + 1, plan.n_out, plan.obj_bus is not None)
+        self._start(plan, start_time)
+        run = _Run(self, plan, rec, n, start_time, h, max(1, int(check_every)), lim_cols, lim_vals)
+        return run.go()
 
-        for s in plan.order:
-            if self._runs:
-                s.reset()
-            s.start(start_time)
+    def _columns(self, plan: _Plan, names: Sequence[str]) -> list[int]:
+        index = {c: i for i, c in enumerate(plan.layout.columns)}
+        out: list[int] = []
+        for c in names:
+            if c in index:
+                out.append(index[c])
+                continue
+            s, elems = self._resolve(c, "output")
+            out.extend(index[f"{s.name}.{s.outputs[i].name}"] for i in elems)
+        return out
+
+    def _start(self, plan: _Plan, start_time: float) -> None:
+        """Start every slave in order, each with the connected values its inputs have at t_0."""
+        bus, obus = plan.bus, plan.obj_bus
+        for s in self.slaves.values():
+            s.write_starts()
+        for st, _m, copies, ocopies in plan.steps:
+            members = st.members if isinstance(st, Group) else (st,)
+            for d, src in plan.pre + copies:
+                bus[d] = bus[src]
+            if obus is not None:
+                for d, src in plan.opre + ocopies:
+                    obus[d] = obus[src]
+            for s in members:
+                if self._runs:
+                    s.reset()
+                s.start(start_time)
         self._runs += 1
-
-        rec = np.empty((n + 1, max(plan.n_out, 1)))
-        try:
-            self._loop(plan, rec, n, start_time, h, check_every, lim_cols, lim_vals)
-        except DivergenceError as err:
-            k = int(round((err.time - start_time) / h))
-            err.partial = self._result(rec[: k + 1], start_time, h, cols, plan)
-            raise
-        return self._result(rec, start_time, h, cols, plan)
-
-    def _unknown_signal(self, col: str):
-        s, p = self._split(col)
-        s.output_index(p)           # raises with the list of outputs
-        raise ConnectionError_(f"unknown signal {col!r}")
-
-    def _loop(self, plan, rec, n, t0, h, check_every, lim_cols, lim_vals):
-        # The record is written once per step, at its start: row k then holds the states at t_k
-        # and the feedthrough outputs of t_(k-1); _shift() moves the latter up one row after the
-        # run (so row k holds everything valid at t_k) instead of a second copy per step.
-        bus = plan.bus
-        outputs = np.frombuffer(bus, dtype=np.float64, count=max(plan.n_out, 1))
-        rows = list(rec)            # one view per row, made before the loop
-        pre = plan.pre
-        steps = [(s.step, m, copies, m * h) for s, m, copies in plan.steps]
-        try:
-            k = self._steps(rows, outputs, bus, pre, steps, t0, h, n, check_every, rec, plan, lim_cols, lim_vals)
-        except CosimError as err:
-            if isinstance(err, DivergenceError):
-                raise
-            # A slave refused a step (e.g. an FMU whose state overflowed): if the record already
-            # shows the run leaving its bounds, report that divergence, which says more.
-            k_fail = getattr(err, "step_index", None)
-            if k_fail is None:
-                raise
-            try:
-                self._check(rec, 0, k_fail + 1, t0, h, plan, lim_cols, lim_vals, shift=False)
-            except DivergenceError as div:
-                self._shift(rec[: int(round((div.time - t0) / h)) + 2], plan)
-                raise div from err
-            raise
-        rows[n][...] = outputs
-        self._check(rec, k, n + 1, t0, h, plan, lim_cols, lim_vals)
-        self._shift(rec, plan)
-
-    def _steps(self, rows, outputs, bus, pre, steps, t0, h, n, check_every, rec, plan, lim_cols, lim_vals) -> int:
-        """The per-step loop; returns the first record row not yet checked."""
-        next_check = check_every
-        k0 = 0
-        k = 0
-        try:
-            for k in range(n):
-                t = t0 + k * h          # from the step counter, never accumulated
-                rows[k][...] = outputs
-                for d, s in pre:
-                    bus[d] = bus[s]
-                for step, m, copies, dt in steps:
-                    if m == 1 or k % m == 0:
-                        for d, s in copies:
-                            bus[d] = bus[s]
-                        step(t, dt)
-                if k == next_check:
-                    self._check(rec, k0, k + 1, t0, h, plan, lim_cols, lim_vals)
-                    k0 = k + 1
-                    next_check += check_every
-        except CosimError as err:
-            if not isinstance(err, DivergenceError):
-                err.step_index = k
-            raise
-        return k0
-
-    @staticmethod
-    def _shift(rec, plan) -> None:
-        if plan.ft_cols.size and rec.shape[0] > 1:
-            ft = plan.ft_cols
-            rec[:-1, ft] = rec[1:, ft]        # the last row keeps the held value
-
-    def _check(self, rec, a, b, t0, h, plan, lim_cols, lim_vals, shift=True):
-        # Raw rows: row k has states at t_k and feedthrough outputs at t_(k-1).
-        blk = rec[a:b]
-        bad = ~np.isfinite(blk)
-        if lim_cols.size:
-            bad[:, lim_cols] |= np.abs(blk[:, lim_cols]) > lim_vals
-        if not bad.any():
-            return
-        hits = np.argwhere(bad)
-        ft = set(plan.ft_cols.tolist())
-        # sample index of each hit: feedthrough columns lag one row
-        ks = [a + int(k) - (1 if int(j) in ft else 0) for k, j in hits]
-        i = int(np.argmin(ks))
-        k, j = ks[i], int(hits[i][1])
-        value = float(blk[int(hits[i][0]), j])
-        slave, _, signal = plan.columns[j].partition(".")
-        reason = "non-finite"
-        if np.isfinite(value):
-            reason = f"|{signal}| > {lim_vals[list(lim_cols).index(j)]:g}"
-        err = DivergenceError(slave, signal, t0 + k * h, value, reason)
-        if shift:
-            self._shift(rec[: a + int(hits[i][0]) + 1], plan)
-        raise err
-
-    def _result(self, rec, t0, h, cols, plan) -> SimulationResult:
-        names = [plan.columns[c] for c in cols]
-        t = t0 + np.arange(rec.shape[0]) * h
-        df = pd.DataFrame(rec[:, cols], index=pd.Index(t, name="time"), columns=names)
-        return SimulationResult(df, h, {c: plan.units[c] for c in names})
 
     def terminate(self) -> None:
         """Terminate every slave (free FMU instances, stop worker processes)."""
@@ -437,10 +387,204 @@ class Master:
 @dataclass
 class _Plan:
     bus: ctypes.Array
+    obj_bus: np.ndarray | None
     n_out: int
-    order: list[Slave]
-    pre: tuple[tuple[int, int], ...]
-    steps: list[tuple[Slave, int, tuple[tuple[int, int], ...]]]
-    ft_cols: np.ndarray
-    columns: list[str]
-    units: dict[str, str]
+    order: list[Slave | Group]
+    pre: Pairs
+    opre: Pairs
+    steps: list[tuple[Slave | Group, int, Pairs, Pairs]]
+    layout: Layout
+    in_off: dict[str, int]
+    out_off: dict[str, int]
+
+
+class _Run:
+    """One run of a compiled plan: the per-step loop over the chunks of the record."""
+
+    def __init__(self, master: Master, plan: _Plan, rec: Record, n: int, t0: float, h: float,
+                 check_every: int, lim_cols: np.ndarray, lim_vals: np.ndarray):
+        self.master, self.plan, self.rec = master, plan, rec
+        self.n, self.t0, self.h = n, t0, h
+        self.check_every, self.lim_cols, self.lim_vals = check_every, lim_cols, lim_vals
+        self.ft = set(plan.layout.ft_cols.tolist())
+        lay = plan.layout
+        # only floating columns can be non-finite (integer columns hold integral doubles, and an
+        # object port's real slot is a placeholder)
+        self.float_cols = np.array([j for j, d in enumerate(lay.dtypes) if d.kind == "f"], dtype=int)
+
+    def go(self) -> SimulationResult:
+        plan, rec, n, h = self.plan, self.rec, self.n, self.h
+        bus = plan.bus
+        outputs = np.ctypeslib.as_array(bus)[: max(plan.n_out, 1)]
+        obus = plan.obj_bus
+        oout = obus[: max(plan.n_out, 1)] if obus is not None else None
+        steps = [(s.step if isinstance(s, Slave) else self.master._group_step(plan, s), m, c, oc, m * h)
+                 for s, m, c, oc in plan.steps]
+        k = 0                                   # the next row to write
+        while k <= n:
+            buf, obuf = rec.new_chunk()
+            rows = list(buf)                    # one view per row, made before the loop
+            orows = list(obuf) if obuf is not None else None
+            base = k
+            end = base + len(rows)              # rows base .. end-1 go in this chunk
+            while k < min(end, n):
+                b = min(k + self.check_every, end, n)
+                try:
+                    if oout is None:
+                        self._steps(rows, outputs, bus, steps, base, k, b)
+                    else:
+                        self._steps_objects(rows, orows, outputs, oout, bus, obus, steps, base, k, b)
+                except _Stopped as stop:
+                    return self._stopped(stop, buf, obuf, base)
+                self._check(buf, base, k, b)
+                k = b
+            if k == n and end > n:              # the last row: states at t_N, feedthrough held
+                rows[n - base][...] = outputs
+                if orows is not None:
+                    orows[n - base][...] = oout
+                self._check(buf, base, n, n + 1)
+                k = n + 1
+            rec.commit(buf, obuf, k - base)
+        return rec.result(self.t0, h)
+
+    def _steps(self, rows, outputs, bus, steps, base, k0, k1) -> None:
+        """The per-step loop for rows k0 .. k1-1 of the chunk starting at row ``base``."""
+        pre = self.plan.pre
+        t0, h = self.t0, self.h
+        k = k0
+        try:
+            for k, row in zip(range(k0, k1), rows[k0 - base:k1 - base]):
+                t = t0 + k * h          # from the step counter, never accumulated
+                row[...] = outputs
+                for d, s in pre:
+                    bus[d] = bus[s]
+                for step, m, copies, _oc, dt in steps:
+                    if m == 1 or k % m == 0:
+                        for d, s in copies:
+                            bus[d] = bus[s]
+                        step(t, dt)
+        except (RunError, CosimError) as err:
+            raise _Stopped(err, k) from err
+
+    def _steps_objects(self, rows, orows, outputs, oout, bus, obus, steps, base, k0, k1) -> None:
+        """:meth:`_steps` with the object bus copied and recorded too."""
+        pre, opre = self.plan.pre, self.plan.opre
+        t0, h = self.t0, self.h
+        k = k0
+        try:
+            for k in range(k0, k1):
+                t = t0 + k * h
+                rows[k - base][...] = outputs
+                orows[k - base][...] = oout
+                for d, s in pre:
+                    bus[d] = bus[s]
+                for d, s in opre:
+                    obus[d] = obus[s]
+                for step, m, copies, ocopies, dt in steps:
+                    if m == 1 or k % m == 0:
+                        for d, s in copies:
+                            bus[d] = bus[s]
+                        for d, s in ocopies:
+                            obus[d] = obus[s]
+                        step(t, dt)
+        except (RunError, CosimError) as err:
+            raise _Stopped(err, k) from err
+
+    # -- checks and early ends ------------------------------------------------------------------
+    def _check(self, buf: np.ndarray, base: int, a: int, b: int) -> None:
+        """DivergenceError (with the partial record) for the first bad sample in rows a..b-1."""
+        k, j, value = self._first_bad(buf, base, a, b)
+        if k < 0:
+            return
+        raise self._divergence(buf, None, base, k, j, value, b)
+
+    def _first_bad(self, buf: np.ndarray, base: int, a: int, b: int) -> tuple[int, int, float]:
+        # Raw rows: row k has states at t_k and feedthrough outputs at t_(k-1).
+        blk = buf[a - base:b - base]
+        fc = self.float_cols
+        bad = np.zeros(blk.shape, dtype=bool)
+        if fc.size:
+            bad[:, fc] = ~np.isfinite(blk[:, fc])
+        if self.lim_cols.size:
+            bad[:, self.lim_cols] |= np.abs(blk[:, self.lim_cols]) > self.lim_vals
+        if not bad.any():
+            return -1, -1, math.nan
+        hits = np.argwhere(bad)
+        ks = [max(0, a + int(r) - (1 if int(c) in self.ft else 0)) for r, c in hits]
+        i = int(np.argmin(ks))
+        j = int(hits[i][1])
+        return ks[i], j, float(blk[int(hits[i][0]), j])
+
+    def _divergence(self, buf, obuf, base: int, k: int, j: int, value: float, written: int) -> DivergenceError:
+        slave, _, signal = self.plan.layout.columns[j].partition(".")
+        reason = "non-finite"
+        if np.isfinite(value):
+            reason = f"|{signal}| > {self.lim_vals[list(self.lim_cols).index(j)]:g}"
+        # keep the raw rows through k + 1 (the feedthrough values of sample k are in row k + 1)
+        self.rec.commit(buf, obuf, min(written, k + 2) - base)
+        partial = self.rec.result(self.t0, self.h, rows=k + 1)
+        return DivergenceError(slave, signal, self.t0 + k * self.h, value, reason, step_index=k,
+                               partial=partial)
+
+    def _stopped(self, stop: _Stopped, buf, obuf, base: int) -> SimulationResult:
+        err, k = stop.err, stop.k
+        if isinstance(err, SimulationTerminated):
+            return self._terminated(err, k, buf, obuf, base)
+        if isinstance(err, DivergenceError):
+            raise err
+        # A slave refused a step (e.g. an FMU whose state overflowed): if the record already
+        # shows the run leaving its bounds, report that divergence, which says more.
+        kd, j, value = self._first_bad(buf, base, max(base, 0), k + 1)
+        if kd >= 0:
+            raise self._divergence(buf, obuf, base, kd, j, value, k + 1) from err
+        self.rec.commit(buf, obuf, k + 1 - base)
+        partial = self.rec.result(self.t0, self.h)
+        if isinstance(err, RunError):
+            raise err.in_run(step_index=k, partial=partial)
+        raise err
+
+    def _terminated(self, term: SimulationTerminated, k: int, buf, obuf, base: int) -> SimulationResult:
+        """The record up to the time the FMU ended the run (see Master.run)."""
+        plan = self.plan
+        t_next = self.t0 + (k + 1) * self.h
+        self.rec.commit(buf, obuf, k + 1 - base)
+        if term.time is not None and term.time >= t_next - 1e-9 * max(1.0, abs(t_next)):
+            # the FMU completed its step: finish the macro step for the others, keep row k + 1
+            self._finish_step(term, k)
+            buf, obuf = self.rec.new_chunk()
+            buf[0][...] = np.ctypeslib.as_array(plan.bus)[: max(plan.n_out, 1)]
+            if obuf is not None and plan.obj_bus is not None:
+                obuf[0][...] = plan.obj_bus[: max(plan.n_out, 1)]
+            self.rec.commit(buf, obuf, 1)
+        res = self.rec.result(self.t0, self.h)
+        term.in_run(step_index=k)
+        res.terminated = term
+        return res
+
+    def _finish_step(self, term: SimulationTerminated, k: int) -> None:
+        plan, h = self.plan, self.h
+        bus = plan.bus
+        t = self.t0 + k * h
+        after = False
+        for st, m, copies, _oc in plan.steps:
+            members = st.members if isinstance(st, Group) else (st,)
+            if any(s.name == term.slave for s in members):
+                after = True
+                continue
+            if not after or not (m == 1 or k % m == 0):
+                continue
+            for d, src in copies:
+                bus[d] = bus[src]
+            for member in members:
+                try:
+                    member.step(t, m * h)
+                except CosimError:
+                    pass        # the run ends here anyway; the termination is what is reported
+
+
+class _Stopped(Exception):
+    """Internal: a slave raised during step k."""
+
+    def __init__(self, err: CosimError, k: int):
+        super().__init__(str(err))
+        self.err, self.k = err, k

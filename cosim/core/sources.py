@@ -58,7 +58,7 @@ class TableSource(Slave):
     def bind(self, u, y) -> None:
         super().bind(u, y)
         # row views made once: a step is one numpy copy into the bound outputs
-        self._yview = np.frombuffer(y, dtype=np.float64, count=len(self.outputs))
+        self._yview = np.ctypeslib.as_array(y) if len(self.outputs) else np.zeros(0)
         self._rows = list(self._table)
 
     def start(self, start_time: float) -> None:

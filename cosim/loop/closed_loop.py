@@ -84,12 +84,6 @@ class RunResult:
         return base
 
 
-def _error_time(message: str) -> float | None:
-    import re
-    m = re.search(r"at t = ([-+0-9.eE]+) s", message)
-    return float(m.group(1)) if m else None
-
-
 def make_plant(plant: str | Path, *, fmi_version: int = 2, parameters: Mapping[str, float] | None = None,
                mapping: str | Path | None = None, name: str = "plant") -> Slave:
     """A plant slave: a fidelity name (our FMU, built on demand) or a path to an FMU.
@@ -221,8 +215,13 @@ class ClosedLoop:
             # unusable now: free it, so that the next run instantiates a fresh one.
             self.plant.terminate()
             return RunResult(series=pd.DataFrame(), metrics=None, failed=True, message=str(err),
-                             diverged_at=_error_time(str(err)), **meta)
+                             diverged_at=err.time, **meta)
         series = self._series(sim)
+        if sim.terminated is not None:
+            # the plant FMU ended the simulation before the scenario's end: the series stops
+            # there, and metrics over the scenario's N samples do not exist
+            return RunResult(series=series, metrics=None, failed=True, message=sim.message,
+                             diverged_at=sim.terminated.time, **meta)
         return RunResult(series=series, metrics=self._metrics(series), **meta)
 
     def _series(self, sim) -> pd.DataFrame:
