@@ -100,7 +100,9 @@ def test_faulty_c_fmu(capsys, faulty_fmu, tmp_path, fault, expected):
 
 
 @pytest.mark.parametrize("fault,expected", [
-    (1, "fmi2DoStep returned Discard at t = 0.2000 s"),       # PythonFMU: do_step returned False
+    # PythonFMU: do_step returned False, which PythonFMU reports as Discard with fmi2Terminated
+    # true: by the standard a request to end the simulation there
+    (1, "the FMU ended the simulation at t = 0.2000 s (fmi2DoStep returned Discard with fmi2Terminated)"),
     (3, "fmi2DoStep returned Fatal at t = 0.2000 s"),         # do_step raised
     (2, "the FMU's worker process died during doStep at t = 0.2000 s (exit code 3)"),
 ])

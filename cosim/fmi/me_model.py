@@ -1,9 +1,10 @@
-"""Model-exchange FMUs (FMI 2.0 and 3.0) as plain numerical models, on top of fmpy.
+"""Model-exchange FMUs (FMI 1.0, 2.0 and 3.0) as numerical models with events, on top of fmpy.
 
-A model-exchange (ME) FMU exposes the right-hand side of its ODE: the importer sets time,
-continuous states and inputs, and reads the state derivatives and outputs. :class:`FMUModel` is a
-small, explicit access layer for that: it does *not* integrate (a model-exchange slave that
-integrates with a solver can be built on top of it) and has no notion of steps.
+A model-exchange (ME) FMU exposes the right-hand side of its ODE and its events: the importer
+sets time, continuous states and inputs, and reads the state derivatives, event indicators and
+outputs; at an event it lets the FMU update its discrete states. :class:`FMUModel` is a small,
+explicit access layer for that: it does *not* integrate (:class:`~cosim.fmi.me_slave.MEFMUSlave`
+integrates with it) and has no notion of steps.
 
 Typical use (the linearisation of :mod:`cosim.studies.analysis.linearize`)::
 
@@ -15,93 +16,131 @@ Typical use (the linearisation of :mod:`cosim.studies.analysis.linearize`)::
         model.set_states(x + [1e-7, 0, 0, 0, 0, 0])
         xdot = model.get_derivatives()
 
-Life cycle (FMI 2.0 §3.2.1 / FMI 3.0 §3.2): instantiate -> start values -> initialization mode
--> event mode (discrete-state iteration) -> continuous-time mode, where :meth:`set_time`,
-:meth:`set_states`, :meth:`set_real` and the getters may be called in any order.
+Life cycle (FMI 2.0 section 3.2.1 / FMI 3.0 section 3.2): instantiate -> start values ->
+initialization mode -> event mode (discrete-state iteration) -> continuous-time mode, where
+:meth:`set_time`, :meth:`set_states`, :meth:`set_real` and the getters may be called in any
+order; an event (:meth:`event`) goes back to event mode, iterates ``newDiscreteStates`` /
+``updateDiscreteStates`` until the FMU needs no more, and returns to continuous-time mode. FMI
+1.0 has no modes: its event iteration is ``fmiEventUpdate`` until ``iterationConverged``.
 
-Like :mod:`cosim.fmi.cs_slave`, the versions differ only in a small :class:`_MEApi` table (the
-fmpy class, the C function names, whether array functions take a value count, how
-initialisation and the event iteration are entered); the class itself is shared. Every FMI call
-is checked and a failure raises :class:`~cosim.core.errors.FMUError` with one line naming the file.
+The shared life cycle is :class:`~cosim.fmi.instance.FMUInstance`'s; what differs between
+versions here is the small :class:`_MEApi` table. Every FMI call is checked and a failure raises
+:class:`~cosim.core.errors.FMUError` with one line naming the file.
 """
 from __future__ import annotations
 
 import ctypes
-import shutil
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import fmpy
 import numpy as np
-from fmpy.model_description import ModelDescription
 
-from cosim.core.errors import FMUError
-from cosim.fmi.cs_slave import (
-    _CONVERT,
-    _SETTERS,
-    _STATUS,
-    check_platform,
-    fmi2_callbacks,
-    fmu_state_call,
-    read_description,
-    real_ports,
-)
+from cosim.core.errors import FMUError, SimulationTerminated
+from cosim.fmi.instance import FMILogging, FMUInstance
+from cosim.fmi.variables import port_table
 
-__all__ = ["FMUModel", "ValueRefs"]
+__all__ = ["FMUModel", "ValueRefs", "EventInfo"]
 
 _DOUBLE_P = ctypes.POINTER(ctypes.c_double)
 
-
-def _fmi2_enter_init(fmu, start_time: float) -> None:
-    fmu.setupExperiment(startTime=start_time)
-    fmu.enterInitializationMode()
+#: event iterations allowed at one event before the FMU is declared broken
+MAX_EVENT_ITERATIONS = 100
 
 
-def _fmi3_enter_init(fmu, start_time: float) -> None:
-    fmu.enterInitializationMode(startTime=start_time)
+@dataclass(frozen=True)
+class EventInfo:
+    """What the FMU said at the end of an event iteration.
+
+    Attributes
+    ----------
+    terminate : bool
+        The FMU asked to end the simulation.
+    next_time_event : float or None
+        Time of its next time event, s.
+    values_changed : bool
+        The continuous states were changed (an integrator must restart).
+    nominals_changed : bool
+    """
+
+    terminate: bool = False
+    next_time_event: float | None = None
+    values_changed: bool = False
+    nominals_changed: bool = False
 
 
-def _fmi2_update_discrete(fmu) -> tuple[bool, bool]:
-    """One event-iteration step -> (another iteration needed, terminate requested)."""
-    needed, terminate, *_ = fmu.newDiscreteStates()
-    return bool(needed), bool(terminate)
+def _update2(fmu: Any) -> tuple[bool, EventInfo]:
+    needed, term, nom, val, defined, t_next = fmu.newDiscreteStates()
+    return bool(needed), EventInfo(bool(term), float(t_next) if defined else None, bool(val), bool(nom))
 
 
-def _fmi3_update_discrete(fmu) -> tuple[bool, bool]:
-    needed, terminate, *_ = fmu.updateDiscreteStates()
-    return bool(needed), bool(terminate)
+def _update3(fmu: Any) -> tuple[bool, EventInfo]:
+    needed, term, nom, val, defined, t_next = fmu.updateDiscreteStates()
+    return bool(needed), EventInfo(bool(term), float(t_next) if defined else None, bool(val), bool(nom))
+
+
+def _update1(fmu: Any) -> tuple[bool, EventInfo]:
+    return _info1(fmu.eventUpdate())
+
+
+def _info1(info: Any) -> tuple[bool, EventInfo]:
+    converged, _svr, values, term, upcoming, t_next = info
+    return (not converged), EventInfo(bool(term), float(t_next) if upcoming else None, bool(values), False)
+
+
+def _completed2(fmu: Any) -> tuple[bool, bool]:
+    enter, term = fmu.completedIntegratorStep()
+    return bool(enter), bool(term)
+
+
+def _completed1(fmu: Any) -> tuple[bool, bool]:
+    return bool(fmu.completedIntegratorStep()), False
+
+
+def _noop(fmu: Any) -> None:
+    pass
 
 
 @dataclass(frozen=True)
 class _MEApi:
     """What differs between FMI versions for a model-exchange instance."""
 
-    model_class: Callable[..., Any]
-    vr_type: type                    # fmi2ValueReference (unsigned int) / fmi3ValueReference (uint32)
+    vr_type: Any                     # the value-reference C type (a ctypes integer type)
     set_real: str
     get_real: str
     set_time: str
     set_states: str
     get_states: str
     get_derivatives: str
+    get_indicators: str
+    get_nominals: str
     counted: bool                    # FMI 3 get/set array functions take an extra nValues argument
-    enter_init: Callable[[Any, float], None]
-    update_discrete: Callable[[Any], tuple[bool, bool]]
+    update: Callable[[Any], tuple[bool, EventInfo]]
+    completed: Callable[[Any], tuple[bool, bool]]
+    enter_event: Callable[[Any], None]
+    enter_continuous: Callable[[Any], None]
+
+
+def _enter_event(fmu: Any) -> None:
+    fmu.enterEventMode()
+
+
+def _enter_ct(fmu: Any) -> None:
+    fmu.enterContinuousTimeMode()
 
 
 _ME_API = {
-    "2": _MEApi(fmpy.fmi2.FMU2Model, ctypes.c_uint, "fmi2SetReal", "fmi2GetReal", "fmi2SetTime",
-                "fmi2SetContinuousStates", "fmi2GetContinuousStates", "fmi2GetDerivatives",
-                False, _fmi2_enter_init, _fmi2_update_discrete),
-    "3": _MEApi(fmpy.fmi3.FMU3Model, ctypes.c_uint32, "fmi3SetFloat64", "fmi3GetFloat64",
-                "fmi3SetTime", "fmi3SetContinuousStates", "fmi3GetContinuousStates",
-                "fmi3GetContinuousStateDerivatives", True, _fmi3_enter_init, _fmi3_update_discrete),
+    1: _MEApi(ctypes.c_uint, "fmi1SetReal", "fmi1GetReal", "fmi1SetTime", "fmi1SetContinuousStates",
+              "fmi1GetContinuousStates", "fmi1GetDerivatives", "fmi1GetEventIndicators",
+              "fmi1GetNominalContinuousStates", False, _update1, _completed1, _noop, _noop),
+    2: _MEApi(ctypes.c_uint, "fmi2SetReal", "fmi2GetReal", "fmi2SetTime", "fmi2SetContinuousStates",
+              "fmi2GetContinuousStates", "fmi2GetDerivatives", "fmi2GetEventIndicators",
+              "fmi2GetNominalsOfContinuousStates", False, _update2, _completed2, _enter_event, _enter_ct),
+    3: _MEApi(ctypes.c_uint32, "fmi3SetFloat64", "fmi3GetFloat64", "fmi3SetTime", "fmi3SetContinuousStates",
+              "fmi3GetContinuousStates", "fmi3GetContinuousStateDerivatives", "fmi3GetEventIndicators",
+              "fmi3GetNominalsOfContinuousStates", True, _update3, _completed2, _enter_event, _enter_ct),
 }
-
-#: event iterations allowed at initialisation before the FMU is declared broken
-_MAX_EVENT_ITERATIONS = 100
 
 
 @dataclass(frozen=True)
@@ -123,8 +162,8 @@ class ValueRefs:
         return len(self.names)
 
 
-class FMUModel:
-    """A model-exchange FMU (FMI 2.0 or 3.0): states, inputs, derivatives and outputs by name.
+class FMUModel(FMUInstance):
+    """A model-exchange FMU (FMI 1.0, 2.0 or 3.0): states, events, inputs and outputs.
 
     Parameters
     ----------
@@ -135,75 +174,86 @@ class FMUModel:
     parameters : mapping name -> value, optional
         Start values (parameters, initial states, input start values) applied before every
         :meth:`initialize`; more can be added with :meth:`set_start_values`.
+    logging : FMILogging, optional
 
     Attributes
     ----------
     path : Path
     model_description : fmpy ModelDescription
     fmi_version : str
-        ``"2"`` or ``"3"``.
+        ``"1"``, ``"2"`` or ``"3"``.
     state_names : tuple of str
         Names of the continuous states, in the FMU's state-vector order (the order of
-        ``ModelStructure/Derivatives`` / ``ContinuousStateDerivative``).
+        ``ModelStructure/Derivatives``; an array state's elements ``x[1]``, ``x[2]``, ...).
     derivative_names : tuple of str
         Names of the derivative variables, same order.
+    n_event_indicators : int
     inputs, outputs : tuple of :class:`~cosim.core.slave.Port`
-        Real inputs and outputs (name, unit, start value, description).
+        Inputs and outputs of every supported type (:mod:`cosim.fmi.variables`).
 
     Raises
     ------
     FMUError
-        Missing or corrupt file, no model-exchange interface, FMI version other than 2.0/3.0, no
-        binary for this platform, an unknown or unsettable start value, or a status worse than
-        Warning from any FMI call. The message is one line and names the file.
+        Missing or corrupt file, no model-exchange interface, no binary for this platform, an
+        unknown or unsettable start value, or a status worse than Warning from any FMI call. The
+        message is one line and names the file.
     """
 
-    def __init__(self, path: str | Path, name: str = "model", parameters: Mapping[str, float] | None = None):
-        self.path = Path(path)
-        self.name = name
-        md = read_description(self.path)
-        self.model_description: ModelDescription = md
-        major = md.fmiVersion.split(".")[0]
-        if major not in _ME_API:
-            raise FMUError(f"{self.path}: FMI {md.fmiVersion} model exchange is not supported here "
-                           f"(supported: 2.0, 3.0)")
-        if md.modelExchange is None:
-            raise FMUError(f"{self.path}: the FMU has no model-exchange interface (co-simulation only)")
-        check_platform(self.path, md)
-        self.fmi_version = major
-        self._api = _ME_API[major]
-        self._vars = {v.name: v for v in md.modelVariables}
-        self.state_names = tuple(u.variable.derivative.name for u in md.derivatives)
-        self.derivative_names = tuple(u.variable.name for u in md.derivatives)
+    def __init__(self, path: str | Path, name: str = "model", parameters: Mapping[str, Any] | None = None,
+                 logging: FMILogging | None = None):
+        super().__init__(path, name, "me", parameters, logging)
+        md = self.model_description
+        self.fmi_version = str(self.fmi)
+        self._api = _ME_API[self.fmi]
+        states, ders = self._state_variables()
+        self.state_names = tuple(states)
+        self.derivative_names = tuple(ders)
         self.n_states = len(self.state_names)
-        _, self.inputs = real_ports(md, "input")
-        _, self.outputs = real_ports(md, "output")
-        self._output_refs = self.refs([p.name for p in self.outputs]) if self.outputs else None
+        self.n_event_indicators = int(md.numberOfEventIndicators or 0)
+        self.input_table = port_table(md, "input", split_discrete=True)
+        self.output_table = port_table(md, "output")
+        self.inputs = self.input_table.ports
+        self.outputs = self.output_table.ports
+        real_out = [p.name for p in self.outputs if p.type == "Float64"]
+        self._output_refs = self.refs(real_out) if real_out else None
         self._ref_cache: dict[tuple[str, ...], ValueRefs] = {}
-        self.start_values: dict[str, float] = {}
-        self.set_start_values(parameters or {})
-        self._unzipdir: str | None = None
-        self._fmu = None
-        self._initialised = False
-        self._log: list[str] = []
         # preallocated buffers: get_states/get_derivatives return copies of these
         self._x = np.zeros(self.n_states)
         self._dx = np.zeros(self.n_states)
+        self._z = np.zeros(self.n_event_indicators)
+        self._f: dict[str, Any] = {}
+
+    def _state_variables(self) -> tuple[list[str], list[str]]:
+        md = self.model_description
+        if self.fmi == 1:
+            # FMI 1.0 links no variable to a state: the states are numbered
+            n = int(md.numberOfContinuousStates or 0)
+            return [f"x[{i + 1}]" for i in range(n)], [f"der(x[{i + 1}])" for i in range(n)]
+        states: list[str] = []
+        ders: list[str] = []
+        for u in md.derivatives:
+            der = u.variable
+            st = der.derivative
+            n = len(self._elements(der))
+            if n == 1 and not der.dimensions:
+                states.append(st.name if st is not None else der.name)
+                ders.append(der.name)
+            else:
+                states += [f"{st.name if st is not None else der.name}[{i + 1}]" for i in range(n)]
+                ders += [f"{der.name}[{i + 1}]" for i in range(n)]
+        return states, ders
 
     # -- configuration ---------------------------------------------------------------------------
-    def set_start_values(self, values: Mapping[str, float]) -> None:
+    @property
+    def start_values(self) -> dict[str, Any]:
+        return self.parameters
+
+    def set_start_values(self, values: Mapping[str, Any]) -> None:
         """Start values by name for the next :meth:`initialize` (checked against the FMU now)."""
-        for k, v in values.items():
-            var = self._vars.get(k)
-            if var is None:
-                raise FMUError(f"{self.path}: no variable named {k!r} to set")
-            if var.causality == "output" or var.variability == "constant":
-                raise FMUError(f"{self.path}: variable {k!r} is {var.causality or var.variability} "
-                               f"and cannot be set")
-            self.start_values[k] = v
+        self.set_parameters(values)
 
     def refs(self, names: Sequence[str]) -> ValueRefs:
-        """Resolve real variables by name once, for :meth:`set_real` / :meth:`get_real`.
+        """Resolve Float64 variables by name once, for :meth:`set_real` / :meth:`get_real`.
 
         Raises FMUError naming the first unknown or non-real variable.
         """
@@ -212,9 +262,10 @@ class FMUModel:
         for n in names:
             var = self._vars.get(n)
             if var is None:
-                raise FMUError(f"{self.path}: no variable named {n!r}")
-            if var.type not in ("Real", "Float64"):
-                raise FMUError(f"{self.path}: variable {n!r} is {var.type}, not a 64-bit real")
+                raise FMUError(f"{self.path}: no variable named {n!r}", path=str(self.path))
+            if var.type not in ("Real", "Float64") or var.dimensions:
+                raise FMUError(f"{self.path}: variable {n!r} is {var.type}, not a scalar 64-bit real",
+                               path=str(self.path))
             vrs.append(var.valueReference)
         return ValueRefs(names, (self._api.vr_type * len(vrs))(*vrs))
 
@@ -226,120 +277,85 @@ class FMUModel:
         return r
 
     # -- life cycle -------------------------------------------------------------------------------
-    def _instantiate(self) -> None:
-        md = self.model_description
-        if self._unzipdir is None:
-            self._unzipdir = fmpy.extract(str(self.path)) if self.path.is_file() else str(self.path)
-        kw = dict(guid=md.guid, unzipDirectory=self._unzipdir,
-                  modelIdentifier=md.modelExchange.modelIdentifier, instanceName=self.name)
-        try:
-            fmu = self._api.model_class(**kw)
-            if self.fmi_version == "2":
-                self._callbacks = fmi2_callbacks(self._logger2)   # alive as long as the instance
-                fmu.instantiate(callbacks=self._callbacks)
-            else:
-                fmu.instantiate(logMessage=self._logger3)
-        except OSError as e:
-            raise FMUError(f"{self.path}: cannot load the FMU's binary ({e})") from None
-        except Exception as e:
-            raise FMUError(f"{self.path}: model-exchange instantiation failed ({e}){self._last_log()}") from None
-        self._fmu = fmu
-        f = fmu._functions
-        self._c = fmu.component
+    def instantiate(self) -> None:
+        super().instantiate()
+        f = self._fmu._functions
         api = self._api
-        self._f_set, self._f_get = f[api.set_real], f[api.get_real]
-        self._f_time, self._f_setx, self._f_getx = f[api.set_time], f[api.set_states], f[api.get_states]
-        self._f_der = f[api.get_derivatives]
+        self._c = self._fmu.component
+        self._f = {k: f[getattr(api, k)] for k in ("set_real", "get_real", "set_time", "set_states",
+                                                    "get_states", "get_derivatives", "get_indicators",
+                                                    "get_nominals")}
 
-    def _logger2(self, env, instance, status, category, message):
-        self._log.append(message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message))
-        del self._log[:-20]
-
-    def _logger3(self, env, status, category, message):
-        self._logger2(env, None, status, category, message)
-
-    def _last_log(self) -> str:
-        return f": {self._log[-1]}" if self._log else ""
-
-    def _check(self, function: str, status: int) -> None:
+    def _check(self, function: str, status: int, t: float | None = None) -> None:
         # OK (0) and Warning (1) pass; Discard, Error, Fatal, Pending are failures here
         if status > 1:
-            name = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
-            raise FMUError(f"{self.path}: {function} returned {name}{self._last_log()}")
+            self.fail(function, status, t)
 
     def _require(self) -> None:
         if not self._initialised:
-            raise FMUError(f"{self.path}: model used before initialize()")
+            raise FMUError(f"{self.path}: model used before initialize()", path=str(self.path))
 
-    def initialize(self, start_time: float = 0.0) -> None:
+    def initialize(self, start_time: float = 0.0, set_inputs: Callable[[], None] = lambda: None,
+                   tolerance: float | None = None) -> EventInfo:
         """Instantiate (once), apply the start values, initialise at ``start_time`` (s).
 
-        Runs the initial event iteration and leaves the FMU in continuous-time mode with the
-        time set to ``start_time``. Calling it again resets the instance first.
+        ``set_inputs`` sets the inputs in initialisation mode. Runs the initial event iteration
+        and leaves the FMU in continuous-time mode with the time set to ``start_time``. Calling
+        it again resets the instance first. Returns the :class:`EventInfo` of the initial
+        iteration; an FMU that asks to terminate there raises SimulationTerminated.
         """
-        if self._fmu is None:
-            self._instantiate()
-        elif self._initialised:
-            self.reset()
+        out = super().initialize(start_time, set_inputs, tolerance)
         fmu = self._fmu
         try:
-            self._apply_start_values()
-            self._api.enter_init(fmu, float(start_time))
-            fmu.exitInitializationMode()
-            for _ in range(_MAX_EVENT_ITERATIONS):
-                needed, terminate = self._api.update_discrete(fmu)
-                if terminate:
-                    raise FMUError(f"{self.path}: the FMU asked to terminate during initialisation"
-                                   f"{self._last_log()}")
-                if not needed:
-                    break
+            if self.fmi == 1:
+                needed, info = _info1(out)
+                if needed:
+                    info = self._iterate(start_time)
             else:
-                raise FMUError(f"{self.path}: event iteration at initialisation did not converge in "
-                               f"{_MAX_EVENT_ITERATIONS} iterations")
-            fmu.enterContinuousTimeMode()
+                info = self._iterate(start_time)
+            if info.terminate:
+                raise SimulationTerminated(self.name, float(start_time), "during initialisation"
+                                           + (f": {self.last_log}" if self.last_log else ""), path=str(self.path))
+            self._api.enter_continuous(fmu)
+        except (FMUError, SimulationTerminated):
+            raise
+        except Exception as e:
+            raise self._wrap("initialisation", e, start_time) from None
+        self.set_time(start_time)
+        return info
+
+    def _iterate(self, t: float | None) -> EventInfo:
+        update = self._api.update
+        for _ in range(MAX_EVENT_ITERATIONS):
+            needed, info = update(self._fmu)
+            if info.terminate or not needed:
+                return info
+        raise FMUError(f"{self.path}: the event iteration did not converge in {MAX_EVENT_ITERATIONS} "
+                       f"iterations" + (f" at t = {t:.6g} s" if t is not None else ""), path=str(self.path), time=t)
+
+    def event(self, t: float, set_discrete: Callable[[], None] = lambda: None) -> EventInfo:
+        """Handle an event at ``t``: event mode, ``set_discrete()`` (discrete inputs), the
+        discrete-state iteration, back to continuous-time mode."""
+        self._require()
+        fmu = self._fmu
+        try:
+            self._api.enter_event(fmu)
+            set_discrete()
+            info = self._iterate(t)
+            if not info.terminate:
+                self._api.enter_continuous(fmu)
         except FMUError:
             raise
         except Exception as e:
-            raise FMUError(f"{self.path}: initialisation failed ({e}){self._last_log()}") from None
-        self._initialised = True
-        self.set_time(start_time)
+            raise self._wrap("the event iteration", e, t) from None
+        return info
 
-    def _apply_start_values(self) -> None:
-        fmu = self._fmu
-        fmi3 = self.fmi_version == "3"
-        for k, v in self.start_values.items():
-            var = self._vars[k]
-            setter = _SETTERS.get((fmi3, var.type))
-            if setter is None:
-                raise FMUError(f"{self.path}: cannot set {k!r} of type {var.type}")
-            try:
-                getattr(fmu, setter)([var.valueReference], [_CONVERT[var.type](v)])
-            except Exception as e:
-                raise FMUError(f"{self.path}: setting {k!r} = {v!r} failed ({e}){self._last_log()}") from None
-
-    def reset(self) -> None:
-        """Return the instance to the state after instantiation (start values are kept)."""
-        if self._fmu is not None and self._initialised:
-            try:
-                self._fmu.reset()
-            except Exception as e:
-                raise FMUError(f"{self.path}: reset failed ({e}){self._last_log()}") from None
-            self._initialised = False
-
-    def terminate(self) -> None:
-        """Terminate and free the instance and its extracted files. Idempotent."""
-        fmu, self._fmu = self._fmu, None
-        if fmu is not None:
-            try:
-                if self._initialised:
-                    fmu.terminate()
-                fmu.freeInstance()
-            except Exception:
-                pass  # freeing a failed instance must not mask the original error
-            self._initialised = False
-        if self._unzipdir is not None and self.path.is_file():
-            shutil.rmtree(self._unzipdir, ignore_errors=True)
-        self._unzipdir = None
+    def completed_integrator_step(self) -> tuple[bool, bool]:
+        """(step event: enter event mode, terminate) after an accepted integrator step."""
+        try:
+            return self._api.completed(self._fmu)
+        except Exception as e:
+            raise self._wrap("completedIntegratorStep", e) from None
 
     def __enter__(self) -> FMUModel:
         return self
@@ -347,50 +363,66 @@ class FMUModel:
     def __exit__(self, *exc) -> None:
         self.terminate()
 
-    def __del__(self):
-        try:
-            self.terminate()
-        except Exception:
-            pass
-
     # -- continuous-time mode ------------------------------------------------------------------------
     def set_time(self, t: float) -> None:
         """Set the independent variable, s."""
         self._require()
-        self._check(self._api.set_time, self._f_time(self._c, float(t)))
+        self._check(self._api.set_time, self._f["set_time"](self._c, float(t)), t)
 
-    def set_states(self, x: Sequence[float]) -> None:
+    def set_states(self, x: Sequence[float] | np.ndarray) -> None:
         """Set the continuous states (length :attr:`n_states`, order :attr:`state_names`)."""
         self._require()
-        x = np.ascontiguousarray(x, dtype=float)
-        if x.shape != (self.n_states,):
+        arr = np.ascontiguousarray(x, dtype=float)
+        if arr.shape != (self.n_states,):
             raise FMUError(f"{self.path}: expected {self.n_states} states "
-                           f"({', '.join(self.state_names)}), got shape {x.shape}")
-        self._x[:] = x
-        self._check(self._api.set_states, self._f_setx(self._c, self._x.ctypes.data_as(_DOUBLE_P), self.n_states))
+                           f"({', '.join(self.state_names)}), got shape {arr.shape}", path=str(self.path))
+        self._x[:] = arr
+        self._check(self._api.set_states, self._f["set_states"](self._c, self._x.ctypes.data_as(_DOUBLE_P),
+                                                                self.n_states))
 
     def get_states(self) -> np.ndarray:
         """The continuous states (a new array, order :attr:`state_names`)."""
         self._require()
-        self._check(self._api.get_states, self._f_getx(self._c, self._x.ctypes.data_as(_DOUBLE_P), self.n_states))
+        self._check(self._api.get_states, self._f["get_states"](self._c, self._x.ctypes.data_as(_DOUBLE_P),
+                                                                self.n_states))
         return self._x.copy()
 
     def get_derivatives(self) -> np.ndarray:
         """State derivatives at the current time, states and inputs (a new array)."""
         self._require()
         self._check(self._api.get_derivatives,
-                    self._f_der(self._c, self._dx.ctypes.data_as(_DOUBLE_P), self.n_states))
+                    self._f["get_derivatives"](self._c, self._dx.ctypes.data_as(_DOUBLE_P), self.n_states))
         return self._dx.copy()
 
-    def set_real(self, refs: ValueRefs, values: Sequence[float]) -> None:
+    def get_event_indicators(self) -> np.ndarray:
+        """The event indicators at the current time, states and inputs (a new array)."""
+        self._require()
+        if not self.n_event_indicators:
+            return np.zeros(0)
+        self._check(self._api.get_indicators,
+                    self._f["get_indicators"](self._c, self._z.ctypes.data_as(_DOUBLE_P), self.n_event_indicators))
+        return self._z.copy()
+
+    def get_nominals(self) -> np.ndarray:
+        """Nominal values of the continuous states (ones when the FMU gives none)."""
+        self._require()
+        out = np.ones(self.n_states)
+        if self.n_states:
+            s = self._f["get_nominals"](self._c, out.ctypes.data_as(_DOUBLE_P), self.n_states)
+            if s > 1:
+                return np.ones(self.n_states)
+        return out
+
+    def set_real(self, refs: ValueRefs, values: Sequence[float] | np.ndarray) -> None:
         """Set real variables (inputs, or tunable parameters) resolved with :meth:`refs`."""
         self._require()
         n = len(refs)
         buf = np.ascontiguousarray(values, dtype=float)
         if buf.shape != (n,):
-            raise FMUError(f"{self.path}: expected {n} values for {', '.join(refs.names)}, got shape {buf.shape}")
+            raise FMUError(f"{self.path}: expected {n} values for {', '.join(refs.names)}, got shape {buf.shape}",
+                           path=str(self.path))
         args = (self._c, refs.vr, n, buf.ctypes.data_as(_DOUBLE_P)) + ((n,) if self._api.counted else ())
-        self._check(self._api.set_real, self._f_set(*args))
+        self._check(self._api.set_real, self._f["set_real"](*args))
 
     def get_real(self, refs: ValueRefs) -> np.ndarray:
         """Current values of real variables resolved with :meth:`refs` (a new array)."""
@@ -398,7 +430,7 @@ class FMUModel:
         n = len(refs)
         out = np.empty(n)
         args = (self._c, refs.vr, n, out.ctypes.data_as(_DOUBLE_P)) + ((n,) if self._api.counted else ())
-        self._check(self._api.get_real, self._f_get(*args))
+        self._check(self._api.get_real, self._f["get_real"](*args))
         return out
 
     def set_inputs(self, values: Mapping[str, float]) -> None:
@@ -407,37 +439,15 @@ class FMUModel:
         self.set_real(refs, list(values.values()))
 
     def get_outputs(self) -> np.ndarray:
-        """All real outputs, in :attr:`outputs` order (a new array)."""
+        """All Float64 outputs, in :attr:`outputs` order (a new array)."""
         if self._output_refs is None:
             return np.zeros(0)
         return self.get_real(self._output_refs)
 
-    def get_value(self, name: str) -> float:
-        """Current value of one real variable by name (slow path, for inquiries)."""
-        return float(self.get_real(self._cached_refs((name,)))[0])
-
     # -- FMU state (optional capability) -----------------------------------------------------------
-    @property
-    def can_get_and_set_state(self) -> bool:
-        """Whether the FMU's model-exchange interface declares canGetAndSetFMUstate."""
-        return bool(self.model_description.modelExchange.canGetAndSetFMUstate)
-
     def get_fmu_state(self):
-        """An opaque FMU state handle; free it with :meth:`free_fmu_state`."""
         self._require()
-        if not self.can_get_and_set_state:
-            raise FMUError(f"{self.path}: the FMU cannot get and set its state (canGetAndSetFMUstate is false)")
-        return fmu_state_call(self._fmu, self.path, "get")
-
-    def set_fmu_state(self, state) -> None:
-        fmu_state_call(self._fmu, self.path, "set", state)
-
-    def free_fmu_state(self, state) -> None:
-        fmu_state_call(self._fmu, self.path, "free", state)
-
-    # -- inquiry --------------------------------------------------------------------------------------
-    def variable_names(self) -> list[str]:
-        return list(self._vars)
+        return super().get_fmu_state()
 
     def __repr__(self) -> str:
         return f"FMUModel({str(self.path)!r}, fmi={self.fmi_version}, states={self.state_names})"

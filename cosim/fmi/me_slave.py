@@ -1,41 +1,49 @@
-"""Model-exchange FMUs as co-simulation slaves: the FMU's ODE integrated inside ``step``.
+"""Model-exchange FMUs as co-simulation slaves: the FMU's ODE and events handled inside ``step``.
 
-A model-exchange FMU (:class:`~cosim.fmi.me_model.FMUModel`) only gives the right-hand side
-x_dot = f(t, x, u); :class:`MEFMUSlave` integrates it over each master step with the inputs held
-(sample and hold, the same contract as a co-simulation FMU's ``doStep``):
+A model-exchange FMU (:class:`~cosim.fmi.me_model.FMUModel`) gives the right-hand side
+x_dot = f(t, x, u) and its events; :class:`MEFMUSlave` integrates it over each master step with
+the inputs held (sample and hold, the same contract as a co-simulation FMU's ``doStep``) and
+handles every kind of event the FMI standard defines, as fmpy's own model-exchange loop does:
 
-``rk4`` (default)
-    classical fixed-step Runge-Kutta with ``substeps`` sub-steps per master step; the same
-    scheme our own co-simulation FMUs use inside ``doStep``, so an ME-only build of one of them
-    reproduces its CS results to round-off at equal ``substeps``.
-``cvode``
-    fmpy's CVode (SUNDIALS BDF, through :mod:`fmpy.sundials`) with relative tolerance ``rtol``,
-    re-initialised at every master step because the held inputs jump there. Accurate for stiff
-    models, but much slower per step.
+* state events: an event indicator changing its domain, located by the integrator
+  (:mod:`cosim.fmi.me_integrators`: bisection for RK4, CVode's root finding);
+* time events: the FMU's next event time from its last event iteration; the integration stops
+  exactly there;
+* step events: ``completedIntegratorStep`` asking for event mode after an accepted step (called
+  when the FMU declares ``needsCompletedIntegratorStep``, and always in FMI 1.0);
+* input events: discrete inputs (Integer, Boolean, String, enumerations, discrete reals) whose
+  value changed at a master step are set in event mode, as FMI requires, never in
+  continuous-time mode.
 
-Limits: the FMU's event indicators and time events are not handled (the integrators do not
-locate state events, and FMUModel has no event-mode entry after initialisation), which is right
-for smooth vessel models; :func:`cosim.fmi.importer.inspect_fmu` reports an FMU that declares
-event indicators.
+At each event the FMU is put in event mode and its discrete states are iterated to a fixed point
+(``fmi2NewDiscreteStates`` / ``fmi3UpdateDiscreteStates`` / ``fmiEventUpdate``), then the
+integrator restarts. An FMU that asks to terminate ends the run
+(:class:`~cosim.core.errors.SimulationTerminated`, with the time).
 """
 from __future__ import annotations
 
-import ctypes
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from cosim.core.errors import ConfigError, FMUError
+from cosim.core.errors import ConfigError, FMUError, SimulationTerminated
 from cosim.core.slave import Slave
-from cosim.fmi.cs_slave import feedthrough_of, real_ports
-from cosim.fmi.me_model import FMUModel
+from cosim.fmi.access import Access, reader, writer
+from cosim.fmi.cs_slave import port_feedthrough
+from cosim.fmi.instance import FMILogging
+from cosim.fmi.me_integrators import INTEGRATORS, RK4, CVode
+from cosim.fmi.me_model import EventInfo, FMUModel
 
-INTEGRATORS = ("rk4", "cvode")
+__all__ = ["MEFMUSlave", "INTEGRATORS"]
+
+#: events one master step may hold before the FMU is declared to chatter
+MAX_EVENTS_PER_STEP = 10000
 
 
 class MEFMUSlave(Slave):
-    """A model-exchange FMU (FMI 2.0 or 3.0) stepped by a fixed-step or fmpy's integrator.
+    """A model-exchange FMU (FMI 1.0, 2.0 or 3.0) stepped with events by RK4 or CVode.
 
     Parameters
     ----------
@@ -44,15 +52,17 @@ class MEFMUSlave(Slave):
     name : str
         Slave name.
     parameters : mapping name -> value, optional
-        Start values applied before every initialisation.
+        Start values applied before every initialisation (any type; an input's wins over the
+        modelDescription's, as for co-simulation).
     integrator : {"rk4", "cvode"}
-        See the module doc.
+        See :mod:`cosim.fmi.me_integrators`.
     substeps : int
         RK4 sub-steps per master step (``rk4``); at T = 0.01 s, 4 keeps the paper's vessel's error
         below 1e-9 m/s (docs/model.md).
     rtol : float
         CVode relative tolerance (``cvode``); the absolute tolerance is rtol times the states'
         nominal values.
+    logging : FMILogging, optional
 
     Raises
     ------
@@ -60,151 +70,253 @@ class MEFMUSlave(Slave):
         As :class:`~cosim.fmi.me_model.FMUModel`; also when a state becomes non-finite in a step.
     """
 
-    def __init__(self, path: str | Path, name: str = "plant", parameters: Mapping[str, float] | None = None,
-                 integrator: str = "rk4", substeps: int = 4, rtol: float = 1e-8):
+    can_evaluate = True
+
+    def __init__(self, path: str | Path, name: str = "plant", parameters: Mapping[str, Any] | None = None,
+                 integrator: str = "rk4", substeps: int = 4, rtol: float = 1e-8,
+                 logging: FMILogging | None = None):
         if integrator not in INTEGRATORS:
             raise ConfigError(f"unknown model-exchange integrator {integrator!r}; choose one of "
                               f"{', '.join(INTEGRATORS)}")
         if int(substeps) != substeps or substeps < 1:
             raise ConfigError(f"substeps must be a positive integer, got {substeps!r}")
+        if not (rtol > 0):
+            raise ConfigError(f"rtol must be positive, got {rtol!r}")
         self.path = Path(path)
         self.name = name
-        self.model = FMUModel(path, name=name, parameters=parameters)
+        self.model = FMUModel(path, name=name, parameters=None, logging=logging)
         md = self.model.model_description
         self.model_description = md
-        in_vars, self.inputs = real_ports(md, "input")
-        out_vars, self.outputs = real_ports(md, "output")
-        self.feedthrough = feedthrough_of(md, out_vars, in_vars)
+        self._in, self._out = self.model.input_table, self.model.output_table
+        self.inputs = self._in.ports
+        self.outputs = self._out.ports
+        self.unsupported = self._in.unsupported + self._out.unsupported
+        self.feedthrough = port_feedthrough(md, self._in, self._out, self.path)
         self.integrator = integrator
         self.substeps = int(substeps)
         self.rtol = float(rtol)
-        self._in_refs = self.model.refs([p.name for p in self.inputs]) if self.inputs else None
-        self._out_refs = self.model.refs([p.name for p in self.outputs]) if self.outputs else None
-        self._cvode = None
+        self._needs_completed = self.model.fmi == 1 or bool(getattr(md.modelExchange, "needsCompletedIntegratorStep", True))
+        self._input_vars = {pv.var.name for pv in self._in.vars}
+        self._integ: RK4 | CVode = RK4(self.model, self.substeps) if integrator == "rk4" else CVode(self.model, rtol)
+        self._access: Access | None = None
+        self._attached_to: Any = None
+        self._cont_writers: list[Callable] = []
+        self._disc_writers: list[Callable] = []
+        self._readers: list[Callable] = []
         self._t = 0.0
+        self._next_event: float | None = None
+        self._step_event = False
+        self._last_cont: np.ndarray | None = None
+        self._last_disc: tuple | None = None
+        self.set_parameters(parameters or {})
 
     # -- configuration ---------------------------------------------------------------------------
     @property
-    def parameters(self) -> dict[str, float]:
-        return self.model.start_values
+    def parameters(self) -> dict[str, Any]:
+        return self.model.parameters
 
-    def set_parameters(self, values: Mapping[str, float]) -> None:
-        """Start values by name for the next :meth:`start` (checked against the FMU now)."""
-        self.model.set_start_values(values)
+    def set_parameters(self, values: Mapping[str, Any]) -> None:
+        """Start values by name for the next :meth:`start` (checked against the FMU now); an
+        input's value becomes its port's start value."""
+        self.model.set_parameters(values)
+        from cosim.fmi.cs_slave import FMUSlave
+        self.inputs = FMUSlave._with_starts(self, self._in, self.inputs, values)   # type: ignore[arg-type]
+        if hasattr(self, "u"):
+            FMUSlave.write_input_starts(self)                                     # type: ignore[arg-type]
 
     def variable_names(self) -> list[str]:
         return self.model.variable_names()
 
+    # -- bus access -------------------------------------------------------------------------------
+    def _attach(self) -> None:
+        m = self.model
+        if self._access is not None:
+            self._access.close()
+        a = self._access = Access(m.fmi, m.library_path, m.component, m.model_identifier, self._fail)
+        self._cont_writers, self._disc_writers = [], []
+        for t, first, n, vs, discrete in self._in.groups:
+            w = writer(a, t, [v.valueReference for v in vs], n, self.u, self.su, first)
+            (self._disc_writers if discrete else self._cont_writers).append(w)
+        self._readers = [reader(a, t, [v.valueReference for v in vs], n, self.y, self.sy, first)
+                         for t, first, n, vs, _d in self._out.groups]
+        cont = [i for g in self._in.groups if not g[4] for i in range(g[1], g[1] + g[2])]
+        disc = [i for g in self._in.groups if g[4] for i in range(g[1], g[1] + g[2])]
+        self._cont_idx = np.array(cont, dtype=int)
+        self._disc_idx = disc
+
+    def bind(self, u, y) -> None:
+        super().bind(u, y)
+        if self._attached_to is not None:
+            self._attach()              # the group functions point into the buffers
+
+    def _fail(self, function: str, status: int, t: float | None) -> None:
+        self.model.fail(function, status, t)
+
+    def _discrete_values(self) -> tuple:
+        obj = self.su
+        return tuple(obj[i] if (obj is not None and self.inputs[i].on_object_bus) else self.u[i]
+                     for i in self._disc_idx)
+
+    def _write_outputs(self, t: float | None) -> None:
+        for f in self._readers:
+            f(t)
+
     # -- life cycle -------------------------------------------------------------------------------
     def start(self, start_time: float) -> None:
         """Initialise the FMU at ``start_time`` (s) with the current inputs; write the outputs."""
-        self.model.initialize(start_time)
-        self._set_inputs()
-        self._t = float(start_time)
-        self._cvode = None
-        self._write_outputs()
-
-    def _set_inputs(self) -> None:
-        if self._in_refs is not None:
-            self.model.set_real(self._in_refs, np.frombuffer(self.u, dtype=np.float64))
-
-    def _write_outputs(self) -> None:
-        if self._out_refs is not None:
-            ctypes.memmove(self.y, self.model.get_real(self._out_refs).ctypes.data, 8 * len(self.outputs))
-
-    def _rhs(self, t: float, x: np.ndarray) -> np.ndarray:
         m = self.model
-        m.set_time(t)
-        m.set_states(x)
-        return m.get_derivatives()
+        if m._fmu is not None and m._initialised:
+            m.reset()                   # FMI 1.0 model exchange: a new instance
+        if m._fmu is None:
+            m.instantiate()
+        if self._attached_to is not m._fmu:
+            self._attach()
+            self._attached_to = m._fmu
+
+        def set_inputs() -> None:
+            for f in self._cont_writers + self._disc_writers:
+                f(None)
+
+        tol = self.rtol if self.integrator == "cvode" else None
+        info = m.initialize(start_time, set_inputs, tol)
+        self._t = float(start_time)
+        self._next_event = info.next_time_event
+        self._step_event = False
+        self._last_disc = self._discrete_values()
+        self._last_cont = np.ctypeslib.as_array(self.u)[self._cont_idx].copy() if len(self.u) else None
+        if isinstance(self._integ, CVode):
+            self._integ.close()
+        self._integ.restart(start_time)
+        self._write_outputs(start_time)
+
+    def _inputs_at(self, t: float) -> bool:
+        """Set the inputs valid at ``t``: discrete ones in event mode when they changed.
+        Returns whether anything changed (the integrator must restart)."""
+        changed = False
+        if self._disc_idx:
+            now = self._discrete_values()
+            if now != self._last_disc:
+                self._last_disc = now
+                writers = self._disc_writers
+
+                def set_discrete() -> None:
+                    for f in writers:
+                        f(t)
+                self._after_event(self.model.event(t, set_discrete), t)
+                changed = True
+        for f in self._cont_writers:
+            f(t)
+        if self._last_cont is not None and self._cont_idx.size:
+            cur = np.ctypeslib.as_array(self.u)[self._cont_idx]
+            if not np.array_equal(cur, self._last_cont):
+                self._last_cont[...] = cur
+                changed = True
+        return changed
+
+    def _after_event(self, info: EventInfo, t: float) -> None:
+        if info.terminate:
+            self._write_outputs(t)
+            raise SimulationTerminated(self.name, t, "terminateSimulation at an event"
+                                       + (f": {self.model.last_log}" if self.model.last_log else ""),
+                                       path=str(self.path))
+        self._next_event = info.next_time_event
+
+    def _step_done(self, t: float) -> bool:
+        if not self._needs_completed:
+            return False
+        enter, term = self.model.completed_integrator_step()
+        if term:
+            self._write_outputs(t)
+            raise SimulationTerminated(self.name, t, "terminateSimulation after an integrator step",
+                                       path=str(self.path))
+        self._step_event = enter
+        return enter
 
     def step(self, t: float, dt: float) -> None:
-        """Integrate from ``t`` to ``t + dt`` (s) with the inputs held at their values at ``t``."""
+        """Integrate from ``t`` to ``t + dt`` (s) with the inputs held at their values at ``t``,
+        handling every event on the way (see the module doc)."""
         if not (dt > 0.0):
-            raise FMUError(f"{self.path}: step size {dt} s must be positive")
-        self._set_inputs()
+            raise FMUError(f"{self.path}: step size {dt} s must be positive", path=str(self.path), time=t)
+        m = self.model
+        integ = self._integ
+        if self._inputs_at(t):
+            integ.restart(t)
+        t_end = t + dt
+        eps = 1e-10 * max(1.0, abs(t_end))
+        tc = t
+        events = 0
+        while True:
+            te = self._next_event
+            if te is not None and te <= tc + eps:          # a time event now
+                events += 1
+                if events > MAX_EVENTS_PER_STEP:
+                    raise FMUError(f"{self.path}: more than {MAX_EVENTS_PER_STEP} events in the step from "
+                                   f"t = {t:.4f} s (time events that do not advance)", path=str(self.path), time=t)
+                self._after_event(m.event(tc), tc)
+                integ.restart(tc)
+                continue
+            if tc >= t_end - eps:
+                break
+            target = t_end if te is None or te >= t_end - eps else te
+            self._step_event = False
+            tc, state_event = integ.advance(tc, target, dt, self._step_done)
+            if state_event or self._step_event:
+                events += 1
+                if events > MAX_EVENTS_PER_STEP:
+                    raise FMUError(f"{self.path}: more than {MAX_EVENTS_PER_STEP} events in the step from "
+                                   f"t = {t:.4f} s (chattering)", path=str(self.path), time=t)
+                self._after_event(m.event(tc), tc)
+                integ.restart(tc)
         if self.integrator == "rk4":
-            x = self._rk4(t, dt)
-        else:
-            x = self._cvode_step(t, dt)
-        if not np.all(np.isfinite(x)):
-            bad = self.model.state_names[int(np.argmax(~np.isfinite(x)))]
-            raise FMUError(f"{self.path}: state {bad} became non-finite in the step from t = {t:.4f} s")
-        m = self.model
-        m.set_time(t + dt)
-        m.set_states(x)
-        self._t = t + dt
-        self._write_outputs()
+            x = m.get_states()
+            if not np.all(np.isfinite(x)):
+                bad = m.state_names[int(np.argmax(~np.isfinite(x)))]
+                raise FMUError(f"{self.path}: state {bad} became non-finite in the step from t = {t:.4f} s",
+                               path=str(self.path), time=t)
+        self._t = t_end
+        self._write_outputs(t_end)
 
-    def _rk4(self, t: float, dt: float) -> np.ndarray:
-        f = self._rhs
-        x = self.model.get_states()
-        n = self.substeps
-        h = dt / n
-        for i in range(n):
-            ti = t + i * h           # from the sub-step counter, never accumulated
-            k1 = f(ti, x)
-            k2 = f(ti + 0.5 * h, x + 0.5 * h * k1)
-            k3 = f(ti + 0.5 * h, x + 0.5 * h * k2)
-            k4 = f(ti + h, x + h * k3)
-            x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        return x
-
-    def _cvode_step(self, t: float, dt: float) -> np.ndarray:
-        from fmpy.sundials import CVodeSolver
-        m = self.model
-        n = m.n_states
-        as_array = np.ctypeslib.as_array
-
-        def get_x(p, nx):
-            as_array(p, (nx,))[:] = m.get_states()
-
-        def set_x(p, nx):
-            m.set_states(as_array(p, (nx,)).copy())
-
-        def get_dx(p, nx):
-            as_array(p, (nx,))[:] = m.get_derivatives()
-
-        def get_nominals(p, nx):
-            as_array(p, (nx,))[:] = 1.0
-
-        if self._cvode is None:
-            self._cvode = CVodeSolver(nx=n, nz=0, get_x=get_x, set_x=set_x, get_dx=get_dx,
-                                      get_z=lambda p, nz: None, get_nominals=get_nominals,
-                                      set_time=m.set_time, input=None, startTime=t,
-                                      maxStep=dt, relativeTolerance=self.rtol, maxNumSteps=100000)
-        else:
-            # the held inputs changed at t: restart the multistep history there
-            self._cvode.reset(t)
-        try:
-            self._cvode.step(t, t + dt)
-        except RuntimeError as e:
-            raise FMUError(f"{self.path}: CVode failed in the step from t = {t:.4f} s ({e})") from None
-        return m.get_states()
+    def evaluate(self, t: float) -> None:
+        """Set the inputs at ``t`` (discrete ones through an event) and read the outputs."""
+        if self._inputs_at(t):
+            self._integ.restart(t)
+        self._write_outputs(t)
 
     def reset(self) -> None:
         self.model.reset()
-        self._cvode = None
+        self._attached_to = None if self.model.fmi == 1 else self._attached_to
+        if isinstance(self._integ, CVode):
+            self._integ.close()
 
     def terminate(self) -> None:
-        self._cvode = None
+        if isinstance(self._integ, CVode):
+            self._integ.close()
+        if self._access is not None:
+            self._access.close()
+            self._access = None
+        self._attached_to = None
+        self._cont_writers, self._disc_writers, self._readers = [], [], []
         self.model.terminate()
 
     # -- state -------------------------------------------------------------------------------------
     def get_state(self):
-        """(time, continuous states, outputs): enough to continue, since inputs are held."""
-        return (self._t, self.model.get_states(), np.frombuffer(self.y, dtype=np.float64).copy())
+        """(time, continuous states, outputs, next time event): enough to continue a smooth
+        model, since inputs are held (discrete states are the FMU's own)."""
+        return (self._t, self.model.get_states(), np.ctypeslib.as_array(self.y).copy(), self._next_event)
 
     def set_state(self, state) -> None:
-        t, x, y = state
+        t, x, y, nxt = state
         self._t = t
         self.model.set_time(t)
         self.model.set_states(x)
-        np.frombuffer(self.y, dtype=np.float64)[:] = y
-        self._cvode = None
+        if len(self.y):
+            np.ctypeslib.as_array(self.y)[:] = y
+        self._next_event = nxt
+        self._integ.restart(t)
 
     def free_state(self, state) -> None:
         """States are plain arrays: nothing to free (present for the linearisation's interface)."""
 
-    def get_value(self, name: str) -> float:
+    def get_value(self, name: str) -> Any:
         return self.model.get_value(name)
+

@@ -23,8 +23,7 @@ import multiprocessing as mp
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from cosim.core import errors
-from cosim.core.errors import CosimError, FMUError, describe_exit
+from cosim.core.errors import CosimError, FMUError, SimulationTerminated, describe_exit
 from cosim.core.slave import Port, Slave
 
 _STEP = b"S"
@@ -36,15 +35,24 @@ def _worker(conn, factory: Callable[..., Slave], kwargs: dict) -> None:
     """Worker main: build the slave, report its ports, then serve commands until told to stop."""
     import pickle
 
+    import numpy as np
+    out: Any
+    slave: Any          # a Slave; set_parameters, get_value and free_state are optional
     try:
         slave = factory(**kwargs)
         u = (ctypes.c_double * len(slave.inputs))()
         y = (ctypes.c_double * len(slave.outputs))()
+        su = sy = None
+        if slave.has_object_ports:
+            su = np.full(len(slave.inputs), None, dtype=object)
+            sy = np.full(len(slave.outputs), None, dtype=object)
+            slave.bind_objects(su, sy)
         slave.bind(u, y)
         names = slave.variable_names() if hasattr(slave, "variable_names") else []
         conn.send(("ok", dict(inputs=slave.inputs, outputs=slave.outputs,
                               feedthrough={k: tuple(v) for k, v in slave.feedthrough.items()},
-                              variable_names=list(names),
+                              variable_names=list(names), can_evaluate=slave.can_evaluate,
+                              unsupported=list(getattr(slave, "unsupported", [])),
                               parameters=dict(getattr(slave, "parameters", {}) or {}))))
     except Exception as e:  # noqa: BLE001 - everything goes back to the parent as one line
         conn.send(_error_reply(e))
@@ -80,31 +88,45 @@ def _worker(conn, factory: Callable[..., Slave], kwargs: dict) -> None:
                 ctypes.memmove(reply_y_addr, y_addr, 8 * no)
                 conn.send_bytes(reply)
             except Exception as e:  # noqa: BLE001
-                conn.send_bytes(_ERR + pickle.dumps(_error_reply(e)))
+                conn.send_bytes(_ERR + pickle.dumps(_error_reply(e, list(y))))
             continue
         if msg is None:
             msg = bytes(req[:n])
         try:
             cmd, *args = pickle.loads(msg)
             if cmd == "start":
-                t0, inputs = args
+                t0, inputs, objects = args
                 for i, v in enumerate(inputs):
                     u[i] = v
+                if su is not None:
+                    su[:] = objects
                 slave.start(t0)
                 step = slave.step           # an FMU slave builds its step closure on start
-                out = list(y)
+                out = (list(y), None if sy is None else list(sy))
+            elif cmd in ("step_objects", "evaluate"):
+                t, dt, inputs, objects = args
+                for i, v in enumerate(inputs):
+                    u[i] = v
+                if su is not None:
+                    su[:] = objects
+                try:
+                    slave.step(t, dt) if cmd == "step_objects" else slave.evaluate(t)
+                except Exception as e:  # noqa: BLE001
+                    conn.send(_error_reply(e, list(y), None if sy is None else list(sy)))
+                    continue
+                out = (list(y), None if sy is None else list(sy))
             elif cmd == "reset":
                 slave.reset()
                 out = None
             elif cmd == "set_parameters":
                 slave.set_parameters(args[0])
-                out = None
+                out = slave.inputs                  # an input's start value may have changed
             elif cmd == "get_state":
                 states[next_id] = slave.get_state()
                 out, next_id = next_id, next_id + 1
             elif cmd == "set_state":
                 slave.set_state(states[args[0]])
-                out = list(y)
+                out = (list(y), None if sy is None else list(sy))
             elif cmd == "free_state":
                 s = states.pop(args[0], None)
                 if s is not None and hasattr(slave, "free_state"):
@@ -124,11 +146,16 @@ def _worker(conn, factory: Callable[..., Slave], kwargs: dict) -> None:
     conn.close()
 
 
-def _error_reply(e: BaseException) -> tuple:
-    if isinstance(e, CosimError):
-        return ("err", type(e).__name__, str(e))
-    first = (str(e).strip().splitlines() or [""])[0]
-    return ("err", "FMUError", f"{type(e).__name__}: {first}" if first else type(e).__name__)
+def _error_reply(e: BaseException, outputs: list | None = None, objects: list | None = None) -> tuple:
+    """("err", the error as a CosimError, outputs, object outputs): the error keeps its fields."""
+    from cosim.core.errors import DivergenceError
+    if isinstance(e, CosimError) and not isinstance(e, DivergenceError):
+        err: CosimError = e
+    else:
+        first = (str(e).strip().splitlines() or [""])[0]
+        err = FMUError(first if isinstance(e, CosimError) else
+                       (f"{type(e).__name__}: {first}" if first else type(e).__name__))
+    return ("err", err, outputs, objects)
 
 
 class ProcessSlave(Slave):
@@ -173,8 +200,10 @@ class ProcessSlave(Slave):
         self.inputs: tuple[Port, ...] = tuple(info["inputs"])
         self.outputs: tuple[Port, ...] = tuple(info["outputs"])
         self.feedthrough = info["feedthrough"]
+        self.can_evaluate = bool(info["can_evaluate"])
+        self.unsupported = list(info["unsupported"])
         self._variable_names = info["variable_names"]
-        self.parameters: dict[str, float] = dict(info["parameters"])
+        self.parameters: dict[str, Any] = dict(info["parameters"])
         ni = len(self.inputs)
         self._req = bytearray(1 + 8 * (2 + ni))
         self._req[0:1] = _STEP
@@ -182,6 +211,8 @@ class ProcessSlave(Slave):
         self._req_d = memoryview(self._req)[1:].cast("d")
         self._reply = bytearray(1 + 8 * len(self.outputs))
         self._reply_c = (ctypes.c_char * len(self._reply)).from_buffer(self._reply)
+        if self.has_object_ports:
+            self.step = self._step_objects         # type: ignore[method-assign]
 
     # -- plumbing ---------------------------------------------------------------------------------
     def _died(self, what: str, t: float | None) -> None:
@@ -196,7 +227,7 @@ class ProcessSlave(Slave):
         when = f" at t = {t:.4f} s" if t is not None else ""
         self._dead = (f"{self.label}: the FMU's worker process died {what}{when} "
                       f"({describe_exit(code)}); the run was stopped")
-        raise FMUError(self._dead)
+        raise FMUError(self._dead, path=self.label, time=t)
 
     def _wait(self, what: str, t: float | None, timeout: float | None) -> None:
         if timeout is not None and not self._conn.poll(timeout):
@@ -206,11 +237,11 @@ class ProcessSlave(Slave):
                 self._dead = (f"{self.label}: the FMU's worker process did not answer within "
                               f"{timeout:g} s {what}{f' at t = {t:.4f} s' if t is not None else ''}; "
                               "it was killed")
-                raise FMUError(self._dead)
+                raise FMUError(self._dead, path=self.label, time=t)
 
     def _call_raw(self, message, what: str, timeout: float | None = None, t: float | None = None):
         if self._dead:
-            raise FMUError(self._dead)
+            raise FMUError(self._dead, path=self.label, time=t)
         try:
             if message is not None:
                 self._conn.send(message)
@@ -220,15 +251,22 @@ class ProcessSlave(Slave):
             self._died(what, t)
         return self._unwrap(reply)
 
-    @staticmethod
-    def _unwrap(reply):
+    def _unwrap(self, reply):
+        """The reply's value, or raise the worker's error (its fields kept)."""
         if reply[0] == "ok":
             return reply[1]
-        _, cls_name, message = reply
-        cls = getattr(errors, cls_name, FMUError)
-        if not (isinstance(cls, type) and issubclass(cls, CosimError)) or cls is errors.DivergenceError:
-            cls = FMUError
-        raise cls(message)
+        _, err, outputs, objects = reply
+        if isinstance(err, SimulationTerminated):
+            # the FMU ended the run: its outputs at that time are part of the record
+            self._write(outputs, objects)
+        raise err
+
+    def _write(self, outputs, objects) -> None:
+        if outputs is not None and hasattr(self, "y"):
+            for i, v in enumerate(outputs):
+                self.y[i] = v
+        if objects is not None and self.sy is not None:
+            self.sy[:] = objects
 
     def _call(self, what: str, *message, t: float | None = None):
         return self._call_raw(tuple(message), what, t=t)
@@ -240,9 +278,18 @@ class ProcessSlave(Slave):
         self._y_addr = ctypes.addressof(y)
 
     def start(self, start_time: float) -> None:
-        out = self._call("during initialisation", "start", float(start_time), list(self.u), t=start_time)
-        for i, v in enumerate(out):
-            self.y[i] = v
+        objects = None if self.su is None else list(self.su)
+        self._write(*self._call("during initialisation", "start", float(start_time), list(self.u), objects,
+                                t=start_time))
+
+    def _step_objects(self, t: float, dt: float) -> None:
+        """A step of a slave with object-typed ports: one pickled message each way."""
+        self._write(*self._call("during doStep", "step_objects", t, dt, list(self.u),
+                                None if self.su is None else list(self.su), t=t))
+
+    def evaluate(self, t: float) -> None:
+        self._write(*self._call("while evaluating outputs", "evaluate", t, 0.0, list(self.u),
+                                None if self.su is None else list(self.su), t=t))
 
     def step(self, t: float, dt: float) -> None:
         req_d = self._req_d
@@ -254,7 +301,7 @@ class ProcessSlave(Slave):
         conn = self._conn
         try:
             if self._dead:
-                raise FMUError(self._dead)
+                raise FMUError(self._dead, path=self.label, time=t)
             conn.send_bytes(self._req)
             if self.timeout is not None:
                 self._wait("during doStep", t, self.timeout)
@@ -271,7 +318,8 @@ class ProcessSlave(Slave):
         self._call("during reset", "reset")
 
     def terminate(self) -> None:
-        proc, self._proc = getattr(self, "_proc", None), None
+        proc = getattr(self, "_proc", None)
+        self._proc = None                  # type: ignore[assignment]
         if proc is None:
             return
         if proc.is_alive() and not self._dead:
@@ -294,10 +342,17 @@ class ProcessSlave(Slave):
             pass
 
     # -- configuration and state ----------------------------------------------------------------------
-    def set_parameters(self, values: Mapping[str, float]) -> None:
+    def set_parameters(self, values: Mapping[str, Any]) -> None:
         values = dict(values)
-        self._call("while setting parameters", "set_parameters", values)
+        self.inputs = tuple(self._call("while setting parameters", "set_parameters", values))
         self.parameters.update(values)
+        if hasattr(self, "u"):
+            for i, p in enumerate(self.inputs):
+                if p.on_object_bus:
+                    if self.su is not None:
+                        self.su[i] = p.start
+                else:
+                    self.u[i] = p.start
 
     def variable_names(self) -> list[str]:
         return list(self._variable_names)
@@ -307,9 +362,7 @@ class ProcessSlave(Slave):
         return self._call("while saving the FMU state", "get_state")
 
     def set_state(self, state: int) -> None:
-        out = self._call("while restoring the FMU state", "set_state", state)
-        for i, v in enumerate(out):
-            self.y[i] = v
+        self._write(*self._call("while restoring the FMU state", "set_state", state))
 
     def free_state(self, state: int) -> None:
         self._call("while freeing an FMU state", "free_state", state)
@@ -322,4 +375,4 @@ def _loads_error(data: bytes):
     import pickle
     if data[:1] == _ERR:
         return pickle.loads(data[1:])
-    return ("err", "FMUError", f"malformed reply from the worker ({len(data)} bytes)")
+    return ("err", FMUError(f"malformed reply from the worker ({len(data)} bytes)"), None, None)
