@@ -68,3 +68,31 @@ class Clock(Slave):
     def step(self, t, dt):
         t1 = t + dt
         self.y[0] = math.nan if t1 >= self.nan_from - 1e-12 else t1
+
+
+class TwoChannels(Slave):
+    """y1 = g1 * u1 and y2 = g2 * u2 (two independent feedthrough channels); can evaluate.
+
+    ``evaluate`` and ``step`` compute the same outputs, so a master may call either first."""
+
+    can_evaluate = True
+
+    def __init__(self, name: str, g1: float, g2: float):
+        self.name = name
+        self.inputs = (Port("u1"), Port("u2"))
+        self.outputs = (Port("y1"), Port("y2"))
+        self.feedthrough = {"y1": ("u1",), "y2": ("u2",)}
+        self.g1, self.g2 = g1, g2
+        self.evaluations = 0
+
+    def start(self, start_time):
+        self.evaluate(start_time)
+
+    def evaluate(self, t):
+        self.evaluations += 1
+        self.y[0] = self.g1 * self.u[0]
+        self.y[1] = self.g2 * self.u[1]
+
+    def step(self, t, dt):
+        self.y[0] = self.g1 * self.u[0]
+        self.y[1] = self.g2 * self.u[1]

@@ -171,3 +171,54 @@ def test_stop_time_must_be_whole_steps(stop):
 def test_record_selects_columns():
     res = feedback_loop("gauss-seidel").run(0.1, record=["plant.x"])
     assert list(res.data.columns) == ["plant.x"]
+
+
+def _crossed(a_cls, b_cls):
+    # a.y1 -> b.u1 and b.y2 -> a.u2; a.y1 depends on a.u1 only, b.y2 on b.u2 only: no algebraic
+    # loop between ports, though a and b feed each other through feedthrough
+    m = Master(T)
+    m.add(Clock("clk"))
+    m.add(a_cls("a", 2.0, 3.0))
+    m.add(b_cls("b", 5.0, 7.0))
+    m.connect("clk.t", "a.u1")
+    m.connect("a.y1", "b.u1")
+    m.connect("clk.t", "b.u2")
+    m.connect("b.y2", "a.u2")
+    return m
+
+
+def test_feedthrough_both_ways_on_different_ports_runs_under_gauss_seidel():
+    from pyslaves import TwoChannels
+    res = _crossed(TwoChannels, TwoChannels).run(0.1)
+    t = res.time[:-1]             # the last row holds the feedthrough outputs of t_(N-1)
+    # every feedthrough value at t_k is computed from inputs at t_k: no step of delay anywhere
+    np.testing.assert_allclose(res["a.y1"][:-1], 2.0 * t, rtol=1e-14)
+    np.testing.assert_allclose(res["b.y1"][:-1], 5.0 * 2.0 * t, rtol=1e-14)
+    np.testing.assert_allclose(res["b.y2"][:-1], 7.0 * t, rtol=1e-14)
+    np.testing.assert_allclose(res["a.y2"][:-1], 3.0 * 7.0 * t, rtol=1e-14)
+
+
+def test_such_a_cycle_of_slaves_that_cannot_evaluate_is_refused_by_name():
+    from pyslaves import TwoChannels
+
+    class Blind(TwoChannels):
+        can_evaluate = False
+
+    with pytest.raises(AlgebraicLoopError, match=r"a, b .*no algebraic loop between their ports.* a, b cannot evaluate"):
+        _crossed(Blind, Blind).run(0.1)
+
+
+def test_connections_refuse_a_type_mismatch_by_name():
+    from cosim.core.slave import Port
+
+    class Counter(Integrator):
+        def __init__(self, name):
+            super().__init__(name)
+            self.outputs = (Port("n", type="Int32"),)
+
+    m = Master(T)
+    m.add(Counter("c"))
+    m.add(Gain("g", 1.0))
+    m.connect("c.n", "g.u")
+    with pytest.raises(ConnectionError_, match=r"cannot connect c\.n \(Int32\) to g\.u \(Float64\): the types differ"):
+        m.run(0.1)

@@ -273,7 +273,7 @@ class Master:
         bus, obus = plan.bus, plan.obj_bus
         # (dst, src, on the object bus, evaluate) per entry: a copy when evaluate is None
         seq: list[tuple[int, int, bool, Callable[[float], None] | None]] = []
-        for kind, what in g.sequence:
+        for _kind, what in g.sequence:
             if isinstance(what, tuple):
                 s, oi, d, ii = what
                 seq.append((plan.in_off[d.name] + ii, plan.out_off[s.name] + oi, s.outputs[oi].on_object_bus, None))
