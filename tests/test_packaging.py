@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import site
 import subprocess
 import sys
@@ -80,14 +81,28 @@ class Installed:
         return json.loads(p.stdout.strip().splitlines()[-1])
 
 
+def _source_tree(dst: Path) -> Path:
+    """What an sdist holds, copied from the checkout: no build/ leftovers of earlier builds (they
+    would end up in the wheel), nothing written into the checkout."""
+    for name in ("pyproject.toml", "setup.py", "MANIFEST.in", "README.md"):
+        shutil.copy2(ROOT / name, dst / name)
+    for d in ("cosim", "controllers", "scenarios", "fmus/src"):
+        shutil.copytree(ROOT / d, dst / d, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    # the checkout's current FMUs: the build hook reuses them (by token) instead of compiling
+    (dst / "fmus" / "build").mkdir()
+    for fmu in build_fmus():
+        shutil.copy2(fmu, dst / "fmus" / "build" / fmu.name)
+    return dst
+
+
 @pytest.fixture(scope="module")
 def installed(tmp_path_factory) -> Installed:
-    # current FMUs in fmus/build, which the wheel's build hook then reuses (it compiles otherwise)
-    build_fmus()
     base = tmp_path_factory.mktemp("packaging")
+    (base / "src").mkdir()
+    src = _source_tree(base / "src")
     dist = base / "dist"
     p = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-build-isolation", "--no-deps", "--no-index",
-                        "--disable-pip-version-check", "-q", "-w", str(dist), str(ROOT)],
+                        "--disable-pip-version-check", "-q", "-w", str(dist), str(src)],
                        capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stdout + p.stderr
     (wheel,) = dist.glob("vessel_cosim-*.whl")
@@ -104,6 +119,8 @@ def test_wheel_contents(installed):
             for s in ("", "_fmi3")}
     assert fmus <= names
     assert not any(n.startswith(("tests/", "fmus/", "scenarios/")) for n in names)
+    modules = {p.relative_to(ROOT).as_posix() for d in ("cosim", "controllers") for p in (ROOT / d).rglob("*.py")}
+    assert {n for n in names if n.endswith(".py")} == modules
     tag = next(n for n in names if n.endswith(".dist-info/WHEEL"))
     assert "Root-Is-Purelib: false" in zipfile.ZipFile(installed.wheel).read(tag).decode()
 
