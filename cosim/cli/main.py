@@ -18,6 +18,7 @@ COMMANDS = {
     "tune": ("tune", "tune controller gains with a genetic algorithm (FMU in the loop)"),
     "analyze": ("analyze", "linearised analyses with python-control (poles, margins, LMI)"),
     "compare": ("compare", "compare controllers across plant fidelities (and Monte Carlo)"),
+    "identify": ("identify", "identify a plant's design model (M_hat, D_hat) by an experiment on it"),
     "check-fmu": ("check_fmu", "inspect an FMU and a plant mapping: what loads, what is missing"),
     "export-controller": ("export_controller", "export a configured controller as an FMI 2.0 FMU"),
     "build-fmus": ("build_fmus", "(re)build the vessel plant FMUs that are not current (fmus/build or the user cache)"),

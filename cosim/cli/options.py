@@ -32,7 +32,7 @@ __all__ = [
     "TDE_CHOICES", "add_common_options", "add_controller_options", "add_controllers_option",
     "add_executor_options", "add_figures_option", "add_fmi_version_option", "add_mapping_option", "add_out_option",
     "add_plant_options", "add_progress_option", "add_scenarios_option", "apply_common_options", "comma_list",
-    "design_option",
+    "add_points_option", "design_option", "parse_point",
     "positive_float", "positive_int", "split_list",
 ]
 
@@ -165,6 +165,25 @@ def add_controller_options(p: argparse.ArgumentParser, multiple: bool = False) -
                         f"built-in --nominal (default: none{note})")
     p.add_argument("--tde", type=int, choices=TDE_CHOICES, default=None,
                    help=f"TDE order: 0 none, 1 eq. 14, 2 eqs. 15-16 (default: 2{note})")
+
+
+def add_points_option(p: argparse.ArgumentParser, default: str) -> None:
+    """``--at u0,v0,r0`` (repeatable): operating points, m/s, m/s, rad/s (:func:`parse_point`)."""
+    p.add_argument("--at", action="append", metavar="u0,v0,r0", default=None,
+                   help=f"operating point in m/s, m/s, rad/s; repeat for several points (default: {default})")
+
+
+def parse_point(text: str) -> tuple[float, float, float]:
+    """``"u0,v0,r0"`` -> three finite floats; ConfigError naming the bad value."""
+    from cosim.core.errors import ConfigError
+    parts = [s.strip() for s in str(text).split(",")]
+    try:
+        vals = tuple(float(s) for s in parts)
+    except ValueError:
+        vals = ()
+    if len(vals) != 3 or not all(math.isfinite(x) for x in vals):
+        raise ConfigError(f"--at {text!r}: expected three numbers u0,v0,r0 (m/s, m/s, rad/s), e.g. --at 5,0,0")
+    return vals  # type: ignore[return-value]
 
 
 def design_option(args: argparse.Namespace) -> tuple[str | None, Any]:

@@ -27,9 +27,10 @@ from cosim.core.slave import Slave
 from cosim.core.sources import TableSource
 from cosim.vessel.allocation import ThrustAllocation
 from cosim.vessel.metrics import Metrics, compute_metrics
-from cosim.vessel.model import ThrusterLayout, VesselParameters
+from cosim.vessel.model import VesselParameters
 from cosim.vessel.names import ETA, NU, TAU, THRUSTER_INPUTS
 from cosim.vessel.names import INITIAL as INITIAL_PARAMETERS
+from cosim.vessel.plants import layout_from
 from cosim.vessel.scenario import CHANNEL_INPUTS, REFERENCE_NAMES, Scenario, load_scenario
 
 #: Divergence bounds on the plant's body velocities (documented in docs/closed_loop.md): a run
@@ -90,26 +91,15 @@ def make_plant(plant: str | Path, *, fmi_version: int = 2, parameters: Mapping[s
 
     With ``mapping`` (a plant mapping TOML, see docs/plant_mapping.md) an external FMU is wrapped
     so that it shows the project's plant interface (tau_* in, u v r x y psi out).
+    (:func:`cosim.vessel.plants.open_plant`.)
     """
-    if mapping is not None:
-        from cosim.vessel.mapping import MappedPlant
-        return MappedPlant.from_files(plant, mapping, name=name, parameters=parameters)
-    from cosim.fmi.importer import open_fmu_slave
-    from cosim.vessel.plants import plant_fmu
-    # open_fmu_slave picks co-simulation or model exchange, and a worker process for FMUs that
-    # may be instantiated only once per process; our own FMUs take the in-process CS path
-    return open_fmu_slave(plant_fmu(str(plant), fmi_version=fmi_version), name=name, parameters=parameters)
+    from cosim.vessel.plants import open_plant
+    return open_plant(plant, fmi_version=fmi_version, parameters=parameters, mapping=mapping, name=name)
 
 
 def plant_label(plant: str | Path) -> str:
     p = str(plant)
     return Path(p).stem if p.endswith(".fmu") else p
-
-
-def _layout_from(parameters: Mapping[str, float]) -> ThrusterLayout:
-    import dataclasses
-    names = {f.name for f in dataclasses.fields(ThrusterLayout)}
-    return ThrusterLayout(**{k: float(v) for k, v in parameters.items() if k in names})
 
 
 class ClosedLoop:
@@ -157,7 +147,7 @@ class ClosedLoop:
             m.connect_all(controller.name, plant.name, TAU)
         elif set(THRUSTER_INPUTS) <= in_names:
             params = getattr(plant, "parameters", {}) or {}
-            self.allocation = m.add(ThrustAllocation.for_layout(_layout_from(params)))
+            self.allocation = m.add(ThrustAllocation.for_layout(layout_from(params)))
             m.connect_all(controller.name, "alloc", TAU)
             m.connect_all("alloc", plant.name, THRUSTER_INPUTS)
         else:

@@ -6,10 +6,14 @@ another tool as is (it is mapped onto the project's plant interface elsewhere).
 """
 from __future__ import annotations
 
+import dataclasses
 import os
+from collections.abc import Mapping
 from pathlib import Path
 
 from cosim.core.errors import FMUError
+from cosim.core.slave import Slave
+from cosim.vessel.model import ThrusterLayout
 from cosim.vessel.names import FIDELITIES
 
 
@@ -29,3 +33,25 @@ def plant_fmu(plant: str | os.PathLike, fmi_version: int = 2) -> Path:
         raise FMUError(f"plant FMU file {str(plant)!r} does not exist")
     raise FMUError(f"unknown plant {str(plant)!r}: give one of {', '.join(FIDELITIES)} "
                    "or the path of an existing .fmu file")
+
+
+def open_plant(plant: str | os.PathLike, *, fmi_version: int = 2, parameters: Mapping[str, float] | None = None,
+               mapping: str | os.PathLike | None = None, name: str = "plant") -> Slave:
+    """A plant slave: a fidelity name (our FMU, built on demand) or a path to an FMU.
+
+    With ``mapping`` (a plant mapping TOML, see docs/plant_mapping.md) an external FMU is wrapped
+    so that it shows the project's plant interface (tau_* in, u v r x y psi out).
+    """
+    if mapping is not None:
+        from cosim.vessel.mapping import MappedPlant
+        return MappedPlant.from_files(plant, mapping, name=name, parameters=parameters)
+    from cosim.fmi.importer import open_fmu_slave
+    # open_fmu_slave picks co-simulation or model exchange, and a worker process for FMUs that
+    # may be instantiated only once per process; our own FMUs take the in-process CS path
+    return open_fmu_slave(plant_fmu(plant, fmi_version=fmi_version), name=name, parameters=parameters)
+
+
+def layout_from(parameters: Mapping[str, float]) -> ThrusterLayout:
+    """The F3 thruster layout of a plant from its parameter values (the rest at their defaults)."""
+    names = {f.name for f in dataclasses.fields(ThrusterLayout)}
+    return ThrusterLayout(**{k: float(v) for k, v in parameters.items() if k in names})

@@ -18,13 +18,17 @@ import argparse
 import math
 from pathlib import Path
 
+__all__ = ["add_arguments", "parse_point", "run"]
+
 from cosim.cli.options import (
     add_controller_options,
     add_controllers_option,
     add_figures_option,
     add_out_option,
     add_plant_options,
+    add_points_option,
     add_progress_option,
+    parse_point,
     positive_float,
 )
 from cosim.core.errors import ConfigError
@@ -34,9 +38,7 @@ from cosim.vessel.names import FIDELITIES
 def add_arguments(p: argparse.ArgumentParser) -> None:
     add_plant_options(p, default=FIDELITIES, multiple=True)
     add_controllers_option(p)
-    p.add_argument("--at", action="append", metavar="u0,v0,r0", default=None,
-                   help="operating point in m/s, m/s, rad/s; repeat for several points (default: seven "
-                        "points covering the paper's scenarios, listed in summary.md)")
+    add_points_option(p, "seven points covering the paper's scenarios, listed in summary.md")
     add_controller_options(p, multiple=True)
     p.add_argument("--step", type=positive_float, default=0.01, metavar="T",
                    help="sampling time T, s (default: 0.01)")
@@ -47,18 +49,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_figures_option(p)
     add_progress_option(p)
     add_out_option(p)
-
-
-def parse_point(text: str) -> tuple[float, float, float]:
-    """``"u0,v0,r0"`` -> three finite floats; ConfigError naming the bad value."""
-    parts = [s.strip() for s in str(text).split(",")]
-    try:
-        vals = tuple(float(s) for s in parts)
-    except ValueError:
-        vals = ()
-    if len(vals) != 3 or not all(math.isfinite(x) for x in vals):
-        raise ConfigError(f"--at {text!r}: expected three numbers u0,v0,r0 (m/s, m/s, rad/s), e.g. --at 5,0,0")
-    return vals  # type: ignore[return-value]
 
 
 def _parse_triple(text: str, flag: str) -> tuple[float, float, float]:

@@ -1,0 +1,216 @@
+"""The ``identify`` study: a plant's design model, its fit quality, and the files a user keeps.
+
+:func:`run_identification` runs :func:`cosim.vessel.identification.identify_plant` and writes into
+the output folder
+
+* ``design.toml``: the design model at the first operating point (a design file,
+  docs/design_models.md, with a ``[provenance]`` table), and ``design_P<i>.toml`` for the others;
+* ``identification.json``: every number (per point: A, B, c, M_hat, D_hat, f0, the excitation,
+  the fit quality);
+* ``report.md``: the fit quality on held-out data (one-step and free-run prediction error per
+  DOF, the regression's condition number, the linear-range check), with the command line;
+* ``fit.png``: measured against predicted velocities on the held-out record.
+
+A fit that is no vessel model (M_hat not positive definite) is written to the report and then
+refused: no design file, one-line :class:`~cosim.vessel.identification.IdentificationError`.
+"""
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cosim.core.io import atomic_write_text
+from cosim.vessel.identification import (
+    DOF_NAMES,
+    Identification,
+    IdentificationError,
+    IdentificationSettings,
+    identify_plant,
+)
+from cosim.vessel.nominal import NominalModel, save_design
+
+__all__ = ["POOR_ONE_STEP", "POOR_FREE_RUN", "run_identification", "design_file_name", "is_vessel_model"]
+
+#: held-out relative errors above which the report calls the linear model poor
+POOR_ONE_STEP = 0.01
+POOR_FREE_RUN = 0.2
+_UNITS = ("m/s", "m/s", "rad/s")
+
+
+def design_file_name(i: int) -> str:
+    return "design.toml" if i == 0 else f"design_P{i}.toml"
+
+
+def is_vessel_model(M: np.ndarray) -> bool:
+    """A mass matrix a vessel can have: symmetric part positive definite."""
+    return bool(np.all(np.linalg.eigvalsh(0.5 * (M + M.T)) > 0))
+
+
+def run_identification(plant: str, out: str | Path, *, mapping: str | None = None,
+                       points: Sequence[Sequence[float]] = ((0.0, 0.0, 0.0),), fmi_version: int = 2,
+                       settings: IdentificationSettings | None = None, command: str = "vessel-cosim identify",
+                       figures: bool = True) -> Identification:
+    """Identify ``plant`` and write the files of the module doc into ``out``."""
+    ident = identify_plant(plant, mapping=mapping, points=points, fmi_version=fmi_version, settings=settings)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    bad = [i for i, p in enumerate(ident.points) if not is_vessel_model(p.experiment.M)]
+    figs = [fit_figure_file(ident, out)] if figures else []
+    atomic_write_text(json.dumps(_json(ident), indent=1), out / "identification.json")
+    atomic_write_text(report_markdown(ident, command, figs, bad), out / "report.md")
+    if bad:
+        p = ident.points[bad[0]]
+        q = p.quality
+        raise IdentificationError(
+            f"identify {ident.plant} at nu0 = {_point(p.nu0)}: the fitted model is no vessel model (M_hat not "
+            f"positive definite); a linear first-order model predicts one sample with "
+            f"{float(np.mean(q['one_step_rel'])):.2%} error here (held out); see {out / 'report.md'}")
+    for i, p in enumerate(ident.points):
+        save_design(out / design_file_name(i), p.nominal,
+                    comment=f"written by `{command}`\n{p.nominal.description}")
+    return ident
+
+
+def _point(nu0) -> str:
+    return f"({nu0[0]:g} m/s, {nu0[1]:g} m/s, {nu0[2]:g} rad/s)"
+
+
+def poor(quality: dict) -> list[str]:
+    """What makes a fit poor, in words (empty when it is good)."""
+    out = []
+    for j, name in enumerate(DOF_NAMES):
+        if quality["one_step_rel"][j] > POOR_ONE_STEP:
+            out.append(f"{name}: one-step error {quality['one_step_rel'][j]:.1%} of the signal")
+        if quality["free_run_rel"][j] > POOR_FREE_RUN:
+            out.append(f"{name}: free-run error {quality['free_run_rel'][j]:.0%} of the signal")
+    return out
+
+
+def _json(ident: Identification) -> dict[str, Any]:
+    pts = []
+    for p in ident.points:
+        e, q = p.experiment, p.quality
+        pts.append({
+            "nu0": e.nu0.tolist(), "M_hat": e.M.tolist(), "D_hat": e.D.tolist(), "f0": e.f0.tolist(),
+            "A": e.fit.A.tolist(), "B": e.fit.B.tolist(), "c": e.fit.c.tolist(),
+            "actuator_tc": e.fit.actuator_tc, "cond": e.fit.cond,
+            "excitation_rms": e.force_rms.tolist(), "response_rms": e.velocity_rms.tolist(),
+            "hold_force": e.hold_force.tolist(), "linearity": e.linearity, "halvings": e.halvings,
+            "probe": e.probe, "logm_imag": e.logm_imag, "notes": e.notes,
+            "quality": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in q.items()
+                        if k not in ("simulated", "one_step_pred")},
+            "vessel_model": is_vessel_model(e.M),
+        })
+    return {"tool": "vessel-cosim identify", "plant": ident.plant, "mapping": ident.mapping, "T": ident.T,
+            "pose_only": ident.pose_only, "seconds": ident.seconds, "points": pts,
+            "settings": {"target": list(ident.settings.target), "period": ident.settings.design.period,
+                         "band": [ident.settings.design.f_min, ident.settings.design.f_max],
+                         "linearity_tol": ident.settings.linearity_tol,
+                         "hold_time_constant": ident.settings.hold_time_constant}}
+
+
+def _matrix_md(name: str, X: np.ndarray) -> list[str]:
+    rows = [" ".join(f"{x:>11.5g}" for x in row) for row in X]
+    return [f"    {name} = [{rows[0]}", f"    {' ' * len(name)}    {rows[1]}", f"    {' ' * len(name)}    {rows[2]} ]"]
+
+
+def report_markdown(ident: Identification, command: str, figures: Sequence[str], bad: Sequence[int]) -> str:
+    L = [f"# Identification of {ident.plant}", "",
+         f"Command: `{command}`", "",
+         f"{len(ident.points)} operating point{'s' * (len(ident.points) > 1)} in {ident.seconds:.2f} s "
+         f"(sampling time T = {ident.T:g} s). Every number below is computed from the records of this run "
+         "(`identification.json`); the fit quality is measured on a held-out record (another multisine "
+         "realisation) that the fit has not seen.", ""]
+    if ident.mapping:
+        L += [f"The plant was seen through its mapping `{ident.mapping}`"
+              + (" from its pose alone (the mean velocity over each sample, an exact formulation for a held "
+                 "input)." if ident.pose_only else "."), ""]
+    L += ["Model: v(k+1) = A v(k) + B tau(k) + c fitted by least squares, and the design pair of the "
+          "continuous model it is the zero-order-hold discretisation of: M_hat nu_dot + D_hat nu = tau + f0.", ""]
+    for i, p in enumerate(ident.points):
+        e, q = p.experiment, p.quality
+        L += [f"## P{i}: nu0 = {_point(e.nu0)}" + (" — design.toml" if i == 0 else f" — {design_file_name(i)}"), ""]
+        if i in bad:
+            L += ["**No design model: the fitted M_hat is not positive definite, which no vessel has; no design "
+                  "file was written for this point.**", ""]
+        L += ["```", *_matrix_md("M_hat", e.M), *_matrix_md("D_hat", e.D),
+              f"    f0    = [{' '.join(f'{x:.5g}' for x in e.f0)}]  (N, N, N m: the force that holds nu0)", "```", ""]
+        L += ["| DOF | excitation RMS | response RMS | one-step error (held out) | free-run error (held out) |",
+              "|---|---|---|---|---|"]
+        tau_units = ("N", "N", "N m")
+        for j, name in enumerate(DOF_NAMES):
+            L.append(f"| {name} | {e.force_rms[j]:.3g} {tau_units[j]} | {e.velocity_rms[j]:.3g} {_UNITS[j]} | "
+                     f"{q['one_step'][j]:.2e} {_UNITS[j]} ({q['one_step_rel'][j]:.2%}) | "
+                     f"{q['free_run'][j]:.2e} {_UNITS[j]} ({q['free_run_rel'][j]:.2%}) |")
+        window = ("over the whole held-out record" if q["stable"] else
+                  f"restarted from the measurement every {q['window']:g} s (the identified model is unstable, "
+                  "and an unstable model's free run leaves any plant)")
+        L += ["", f"Errors relative to the RMS of each velocity about its mean. Free run {window}. "
+              f"Condition number of the regression (centred, scaled regressors): {e.fit.cond:.3g}. "
+              f"Linear range: (M_hat, D_hat) change by {e.linearity:.2%} when the excitation doubles "
+              f"(amplitudes halved {e.halvings} time{'s' * (e.halvings != 1)} to get there).", ""]
+        verdict = poor(q)
+        if verdict:
+            L += ["**The linear model is poor here**: " + "; ".join(verdict)
+                  + ". A controller designed on it relies on the TDE for the rest.", ""]
+        else:
+            L += [f"The linear model explains the held-out record to {max(q['one_step_rel']):.2%} per sample "
+                  f"and {max(q['free_run_rel']):.2%} in free run.", ""]
+        for n in e.notes:
+            L.append(f"- {n}")
+        if e.notes:
+            L.append("")
+    for f in figures:
+        L += [f"![measured against predicted]({f})", ""]
+    return "\n".join(L)
+
+
+def fit_figure_file(ident: Identification, out: Path) -> str:
+    from cosim.studies import plots
+    fig = fit_figure(ident)
+    plots.save(fig, out / "fit.png")
+    return "fit.png"
+
+
+def fit_figure(ident: Identification):
+    """Measured against one-step and free-run predicted velocities on the held-out record(s)."""
+    import matplotlib.pyplot as plt
+    n = len(ident.points)
+    fig, axes = plt.subplots(3, n, figsize=(5.2 * n, 7.2), squeeze=False, sharex="col")
+    for i, p in enumerate(ident.points):
+        q = p.quality
+        sim, one = q["simulated"], q["one_step_pred"]
+        t = np.arange(sim.shape[0]) * ident.T
+        meas = sim * math.nan
+        if ident.pose_only:
+            from cosim.vessel.identification.fit import velocities_from_pose
+            v = p.experiment.validation
+            meas = velocities_from_pose(p.experiment.fit, v.eta, v.tau, ident.T)[:sim.shape[0]]
+        else:
+            meas = p.experiment.validation.nu[:sim.shape[0]]
+        for j, name in enumerate(DOF_NAMES):
+            ax = axes[j][i]
+            ax.plot(t, meas[:, j], color="0.2", lw=1.4, label="measured")
+            ax.plot(t, one[:, j], color="#0072B2", lw=0.9, ls="--", label="one-step prediction")
+            ax.plot(t, sim[:, j], color="#D55E00", lw=0.9, ls="-.",
+                    label="free run" + ("" if q["stable"] else f" (restarted every {q['window']:g} s)"))
+            ax.set_ylabel(f"{name} {'uvr'[j]} ({_UNITS[j]})")
+            if j == 0:
+                ax.set_title(f"P{i}: nu0 = {_point(p.nu0)}\none-step error "
+                             + ", ".join(f"{x:.1e}" for x in q["one_step_rel"]) + " (rel.)", fontsize=8.5)
+            if j == 2:
+                ax.set_xlabel("time in the held-out record (s)")
+        axes[0][i].legend(loc="upper right", fontsize=7)
+    fig.suptitle(f"Identification of {ident.plant}: held-out record, measured against predicted")
+    fig.tight_layout()
+    return fig
+
+
+def identified_nominal(ident: Identification, label: str = "identified") -> NominalModel:
+    """The design model of the first point under ``label``."""
+    return ident.nominal.relabel(label)
