@@ -2,14 +2,26 @@
 
 Each subcommand lives in ``cosim/cli/commands/<name>.py`` with ``add_arguments(parser)`` and
 ``run(args) -> int``; modules are imported only when their command runs, so ``--help`` and a
-short command stay fast. A :class:`cosim.core.errors.CosimError` (any user mistake) prints one line
-and exits with code 2; Ctrl-C exits with 130.
+short command stay fast.
+
+:func:`main` is the one place where errors become exit codes (docs/robustness.md):
+
+* before the command computes anything, its ``--out`` folder is checked, locked and cleaned
+  (:func:`cosim.core.outdir.claim_output_folder`; a file output: its folder checked), and made
+  absolute, so that nothing an FMU does to the working directory can move it;
+* a user mistake -- :class:`~cosim.core.errors.CosimError`, a file-system error (OSError), not
+  enough memory -- prints one line ``vessel-cosim: error: ...`` and exits with code 2;
+* Ctrl-C prints one line and exits with 130, SIGTERM with 143 (:mod:`cosim.core.interrupt`);
+* anything else is a bug of ours: the traceback is printed with a request to report it, exit 1.
 """
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+import traceback
+from contextlib import contextmanager
 
 #: command name -> (module under cosim.cli.commands, one-line help)
 COMMANDS = {
@@ -48,25 +60,90 @@ def _parser(only: str | None = None) -> argparse.ArgumentParser:
     return p
 
 
+#: commands whose ``--out`` is one file, not a folder of results
+FILE_OUTPUT = {"export-controller"}
+
+BUG_HINT = ("vessel-cosim: internal error: this is a bug in vessel-cosim, not a mistake of yours; "
+            "please report it with the command line and the traceback above")
+
+
+def _one_line(text: object) -> str:
+    return " ".join(str(text).split()) or "(no message)"
+
+
+def _os_error(e: OSError) -> str:
+    """``<file>: <reason>`` for a file-system error (the user's disk, permissions, paths)."""
+    reason = e.strerror or _one_line(e) or type(e).__name__
+    if e.filename is not None:
+        other = f" -> {e.filename2}" if getattr(e, "filename2", None) else ""
+        return f"{e.filename}{other}: {reason}"
+    return reason
+
+
+@contextmanager
+def _claim_output(args):
+    """Check (and for a folder, lock) ``args.out`` before the command runs; make it absolute."""
+    out = getattr(args, "out", None)
+    if out is None:
+        yield
+        return
+    from cosim.core.outdir import check_output_file, claim_output_folder
+    if args.command in FILE_OUTPUT:
+        args.out = check_output_file(out)
+        yield
+        return
+    with claim_output_folder(out, command=f"vessel-cosim {args.command}") as folder:
+        args.out = str(folder) if isinstance(out, str) else folder
+        yield
+
+
 def main(argv: list[str] | None = None) -> int:
+    from cosim.core import interrupt
     from cosim.core.errors import CosimError
     argv = sys.argv[1:] if argv is None else argv
     only = next((a for a in argv if a in COMMANDS), None)
     parser = _parser(only)
     try:
-        args = parser.parse_args(argv)    # a mistake raises ConfigError (one line, below)
-        if not getattr(args, "_run", None):
-            parser.print_help()
-            return 0 if args.command is None else 2
-        from cosim.cli.options import apply_common_options
-        apply_common_options(args)
-        return int(args._run(args) or 0)
+        args = parser.parse_args(argv)    # a mistake raises ConfigError (one line, see options.ArgumentParser)
+    except SystemExit as e:               # --help, --version
+        return int(e.code or 0) if not isinstance(e.code, str) else 2
     except CosimError as e:
-        print(f"vessel-cosim: error: {e}", file=sys.stderr)
+        print(f"vessel-cosim: error: {_one_line(e)}", file=sys.stderr)
         return e.exit_code
-    except KeyboardInterrupt:
-        print("vessel-cosim: interrupted", file=sys.stderr)
-        return 130
+    if not getattr(args, "_run", None):
+        parser.print_help()
+        return 0 if args.command is None else 2
+    from cosim.cli.options import apply_common_options
+    apply_common_options(args)
+    with interrupt.handling():
+        try:
+            with _claim_output(args):
+                return int(args._run(args) or 0)
+        except CosimError as e:
+            print(f"vessel-cosim: error: {_one_line(e)}", file=sys.stderr)
+            return e.exit_code
+        except KeyboardInterrupt as e:
+            print(f"vessel-cosim: {'terminated' if isinstance(e, interrupt.Terminated) else 'interrupted'}",
+                  file=sys.stderr)
+            return interrupt.exit_code(e)
+        except BrokenPipeError:
+            # stdout went away (``vessel-cosim run ... | head``): nothing left to say to anyone
+            try:
+                sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - lives until exit
+            except OSError:
+                pass
+            return 141
+        except OSError as e:
+            print(f"vessel-cosim: error: {_os_error(e)}", file=sys.stderr)
+            return 2
+        except MemoryError:
+            print("vessel-cosim: error: not enough memory for this run (a very long duration, a very small "
+                  "step or a very large population?)", file=sys.stderr)
+            return 2
+        except Exception:
+            traceback.print_exc()
+            print(BUG_HINT, file=sys.stderr)
+            return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

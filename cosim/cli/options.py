@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -32,7 +33,7 @@ __all__ = [
     "TDE_CHOICES", "add_common_options", "add_controller_options", "add_controllers_option",
     "add_executor_options", "add_figures_option", "add_fmi_version_option", "add_mapping_option", "add_out_option",
     "add_plant_options", "add_progress_option", "add_scenarios_option", "apply_common_options", "comma_list",
-    "add_points_option", "design_option", "parse_point",
+    "add_points_option", "design_option", "int_in_range", "parse_point",
     "positive_float", "positive_int", "split_list",
 ]
 
@@ -79,14 +80,32 @@ def comma_list(item: Callable[[str], Any] = str, choices: Sequence[Any] | None =
 
 
 def positive_float(text: str) -> float:
-    """An argparse ``type``: a finite number > 0."""
+    """An argparse ``type``: a finite, normal number > 0 (``0``, ``nan``, ``inf``, ``1e-320`` are refused)."""
     try:
         v = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
     if not (math.isfinite(v) and v > 0):
         raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    if v < sys.float_info.min:
+        raise argparse.ArgumentTypeError(f"{text!r} is subnormal (below {sys.float_info.min:.3g}); "
+                                         "give a normal number")
     return v
+
+
+def int_in_range(low: int, high: int | None = None) -> Callable[[str], int]:
+    """An argparse ``type``: an integer ``low <= n`` (and ``<= high``)."""
+    def parse(text: str) -> int:
+        try:
+            n = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text[:40]!r}") from None
+        if n < low or (high is not None and n > high):
+            within = f">= {low}" if high is None else f"in [{low}, {high}]"
+            raise argparse.ArgumentTypeError(f"expected a whole number {within}, got {text[:40]}")
+        return n
+    parse.__name__ = "whole number"
+    return parse
 
 
 def positive_int(text: str) -> int:

@@ -295,15 +295,19 @@ def run_closed_loop(scenario, plant="nonlinear", controller="ga-dsta", **kw) -> 
 def run_controllers(scenario, plant="nonlinear", controllers=("ga-dsta", "dsta", "dsmr"), *,
                     reference: str | None = None, nominal: str | None = None, tde_order: int | None = None,
                     fmi_version: int = 2, mapping=None, plant_parameters=None,
-                    method: str = "gauss-seidel", design: Any = None) -> list[RunResult]:
+                    method: str = "gauss-seidel", design: Any = None,
+                    labels: list[str] | None = None) -> list[RunResult]:
     """Run several controllers on one plant and scenario, loading the FMU once.
 
     ``controllers`` are preset names, gains-file paths or gains objects; ``design`` a design
-    file or NominalModel for all of them (see :func:`build_loop`).
+    file or NominalModel for all of them (see :func:`build_loop`); ``labels`` (one per
+    controller) name them in the results instead of :func:`controller_label`.
     """
     specs = list(controllers)
     if not specs:
         raise ConfigError("no controller given")
+    if labels is not None and len(labels) != len(specs):
+        raise ConfigError(f"{len(labels)} labels for {len(specs)} controllers")
     if isinstance(design, (str, Path)):
         from cosim.vessel.nominal import load_design
         design = load_design(design)
@@ -315,6 +319,8 @@ def run_controllers(scenario, plant="nonlinear", controllers=("ga-dsta", "dsta",
         for i, spec in enumerate(specs):
             if i:
                 loop.set_controller(make_labelled_controller(spec, loop.scenario.step, **options))
+            if labels is not None:
+                loop.controller.label = labels[i]
             results.append(loop.run(plant=loop.plant_label))
     finally:
         loop.close()

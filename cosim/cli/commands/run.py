@@ -27,14 +27,15 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     from cosim.core.errors import ConfigError
-    from cosim.loop.closed_loop import run_controllers
+    from cosim.loop.closed_loop import controller_label, run_controllers
+    from cosim.studies.run_outputs import unique_labels
     specs = list(args.controllers) + list(args.gains)
     if not specs:
         raise ConfigError("--controllers: give at least one controller")
     nominal, design = design_option(args)
     results = run_controllers(args.scenario, args.plant, specs, reference=args.reference, design=design,
                               nominal=nominal, tde_order=args.tde, fmi_version=args.fmi_version,
-                              mapping=args.mapping)
+                              mapping=args.mapping, labels=unique_labels(specs, controller_label))
     write_run_outputs(results, args.out, figures=not args.no_figures)
     # runs that the plant refused are reported above; the command then fails like any FMU error
     return 2 if any(r.failed for r in results) else 0

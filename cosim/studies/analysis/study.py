@@ -22,7 +22,7 @@ import numpy as np
 
 from controllers import CONTROLLER_NAMES
 from cosim.core.errors import ConfigError
-from cosim.core.io import atomic_write_text
+from cosim.core.io import atomic_write_text, confined, safe_name
 from cosim.loop.closed_loop import plant_label
 from cosim.studies.analysis.closed_loop import analyze_loop
 from cosim.studies.analysis.linearize import format_mismatch, linearize_plant
@@ -87,10 +87,11 @@ class _Controller:
 
 def _resolve_controllers(specs: Sequence[str]) -> list[_Controller]:
     from controllers import make_controller
+    from cosim.studies.run_outputs import unique_labels
+    labels = unique_labels(specs, lambda spec: spec if spec in CONTROLLER_NAMES else Path(spec).stem)
     out = []
-    for spec in specs:
+    for spec, label in zip(specs, labels):
         ctrl = make_controller(spec)              # ConfigError for an unknown one
-        label = spec if spec in CONTROLLER_NAMES else Path(spec).stem
         out.append(_Controller(label, ctrl.gains))
     return out
 
@@ -127,7 +128,8 @@ def run_analysis(settings: AnalysisSettings, out: str | Path,
     out = Path(out)
     T = float(args.step)
     params = VesselParameters()
-    labels = [plant_label(p) for p in plants]
+    from cosim.studies.run_outputs import unique_labels
+    labels = unique_labels(plants, plant_label)
 
     # 1. plant linearisations
     lins: dict[tuple[str, int], Any] = {}
@@ -267,13 +269,13 @@ def _figures(out: Path, lins, analyses, labels, points, controllers, args, param
     files: list[str] = []
     for lab in labels:
         fig = F.linearization_figure([lins[(lab, i)] for i in range(len(points))], params)
-        files.append(F.save(fig, out / f"linearization_{lab}.png").name)
+        files.append(F.save(fig, confined(out, f"linearization_{safe_name(lab)}.png")).name)
     ref0 = args.reference[0]
     for c in controllers:
         rho = {(lab, i, nom, order): analyses[(lab, i, c.label, nom, order, ref0)].spectral_radius
                for lab in labels for i in range(len(points)) for nom in args.nominal for order in args.tde}
         fig = F.stability_map_figure(rho, c.label, labels, points, args.nominal, args.tde)
-        files.append(F.save(fig, out / f"stability_{c.label}.png").name)
+        files.append(F.save(fig, confined(out, f"stability_{safe_name(c.label)}.png")).name)
     # pole-zero and Bode figures at one representative point: u0 = 5 m/s if analysed, else the first
     ip = next((i for i, p in enumerate(points) if tuple(p) == (5.0, 0.0, 0.0)), 0)
     for lab in labels:
@@ -282,7 +284,7 @@ def _figures(out: Path, lins, analyses, labels, points, controllers, args, param
                    for nom in args.nominal for order in args.tde}
             where = f"{lab}, {c.label}, nu0 = {F.point_label(points[ip])}"
             files.append(F.save(F.pzmap_figure(sel, f"Closed-loop poles: {where}"),
-                                out / f"pzmap_{lab}_{c.label}.png").name)
+                                confined(out, f"pzmap_{safe_name(lab)}_{safe_name(c.label)}.png")).name)
             files.append(F.save(F.bode_figure(sel, f"Disturbance sensitivity (stable loops): {where}"),
-                                out / f"bode_{lab}_{c.label}.png").name)
+                                confined(out, f"bode_{safe_name(lab)}_{safe_name(c.label)}.png")).name)
     return files
