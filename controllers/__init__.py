@@ -100,4 +100,9 @@ def make_controller(spec: str | Path | Gains, *, params: VesselParameters | None
         if tde_order is None and not file_tde and design.tde_order is not None:
             options["tde_order"] = design.tde_order
         options["nominal"] = design.label
-    return CONTROLLERS[gains.law](gains, params=params, T=T, name=name, design=design, **options)
+    try:
+        return CONTROLLERS[gains.law](gains, params=params, T=T, name=name, design=design, **options)
+    except ConfigError as e:
+        if isinstance(spec, (str, Path)) and spec not in PRESETS:
+            raise ConfigError(f"{spec}: {e}") from None      # name the gains file
+        raise

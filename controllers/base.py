@@ -140,7 +140,15 @@ class SlidingModeController(Slave):
 
         Kp = np.diag(gains.K_p)
         KpA = Kp @ self.model.A
-        KpB_inv = np.linalg.inv(Kp @ self.model.B)  # exists: K_p > 0 and M_hat regular
+        # exists in exact arithmetic (K_p > 0, M_hat regular); in floating point a K_p near the
+        # underflow makes K_p B singular or its inverse overflow: refuse such gains by name
+        try:
+            KpB_inv = np.linalg.inv(Kp @ self.model.B)
+        except np.linalg.LinAlgError:
+            KpB_inv = np.full((3, 3), np.inf)
+        if not np.all(np.isfinite(KpB_inv)) or not np.all(np.isfinite(KpA)):
+            raise ConfigError(f"K_p = {tuple(gains.K_p)} is too small or too large for the design model "
+                              "(K_p B cannot be inverted in floating point)")
         preview = reference == "preview"
         # Two float-only kernels: the ``paper`` and ``diagonal`` nominal models give diagonal A
         # and B, and skipping their zero entries saves a third of the step time in the GA.

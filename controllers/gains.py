@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,11 +37,11 @@ from typing import Any, ClassVar
 
 import numpy as np
 import tomli_w
-import tomllib
 
 from controllers.base import REFERENCE_OPTIONS
 from controllers.tde import TDE_ORDERS
 from cosim.core.errors import ConfigError
+from cosim.core.values import describe, read_toml
 from cosim.vessel.names import NOMINAL_OPTIONS
 from cosim.vessel.nominal import NominalModel, design_document, parse_design
 
@@ -54,22 +55,38 @@ Diag3 = tuple[float, float, float]
 
 
 def _diag3(value: Any, where: str, positive: bool = False) -> Diag3:
-    """Validate one diagonal gain: 3 finite real numbers (> 0 if ``positive``)."""
+    """Validate one diagonal gain: 3 finite, normal real numbers (> 0 if ``positive``).
+
+    Subnormal entries (nonzero, below 2.2e-308 in magnitude) are refused: a subnormal K_p makes
+    K_p B singular, and no control law means anything at that scale.
+    """
     if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)):
-        raise ConfigError(f"{where}: expected 3 numbers (diagonal for u, v, r), got {value!r}")
+        raise ConfigError(f"{where}: expected 3 numbers (diagonal for u, v, r), got {describe(value)}")
     if len(value) != 3:
         raise ConfigError(f"{where}: expected 3 numbers (diagonal for u, v, r), got {len(value)}")
     out = []
     for dof, x in zip(DOF, value):
         if isinstance(x, bool) or not isinstance(x, numbers.Real):
-            raise ConfigError(f"{where}: entry {dof} must be a number, got {x!r}")
-        x = float(x)
+            raise ConfigError(f"{where}: entry {dof} must be a number, got {describe(x)}")
+        try:
+            x = float(x)
+        except OverflowError:
+            raise ConfigError(f"{where}: entry {dof} is out of range, got {describe(x)}") from None
         if not math.isfinite(x):
             raise ConfigError(f"{where}: entry {dof} must be finite, got {x}")
+        if x != 0.0 and abs(x) < sys.float_info.min:
+            raise ConfigError(f"{where}: entry {dof} = {x!r} is subnormal; give 0 or a normal number")
         if positive and not x > 0.0:
             raise ConfigError(f"{where}: entry {dof} must be > 0, got {x}")
         out.append(x)
     return (out[0], out[1], out[2])
+
+
+def _shown(value: Any) -> str:
+    """``'pid'``, ``3``, ``True`` as written; anything else by kind (``array ['dsta']``)."""
+    if isinstance(value, (str, bool, float)) or (isinstance(value, int) and abs(value) < 10**30):
+        return repr(value) if not isinstance(value, str) or len(value) <= 40 else repr(value[:37] + "...")
+    return describe(value)
 
 
 class _DiagonalGains:
@@ -185,9 +202,9 @@ def check_options(options: Mapping[str, Any], where: str = "options") -> dict[st
             raise ConfigError(f"{where}: unknown option {key!r}; valid options: "
                               f"{', '.join(OPTION_CHOICES)}")
         choices = OPTION_CHOICES[key]
-        # bool is an int in Python; `tde_order = true` must not pass as 1
-        if isinstance(value, bool) or value not in choices:
-            raise ConfigError(f"{where}: {key} = {value!r} is not valid; choose one of "
+        # bool is an int in Python; `tde_order = true` must not pass as 1; a list is unhashable
+        if isinstance(value, bool) or not isinstance(value, (str, int)) or value not in choices:
+            raise ConfigError(f"{where}: {key} = {_shown(value)} is not valid; choose one of "
                               f"{', '.join(map(str, choices))}")
         out[key] = value
     return out
@@ -203,14 +220,7 @@ def load_gains(path: str | Path) -> tuple[str, Gains, dict[str, Any]]:
     non-positive K_p, bad option) raises :class:`~cosim.core.errors.ConfigError` naming file and field.
     """
     path = Path(path)
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: gains file not found") from None
-    except OSError as e:
-        raise ConfigError(f"{path}: cannot read gains file: {e.strerror or e}") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise ConfigError(f"{path}: invalid TOML: {e}") from None
+    doc = read_toml(path, "gains file")
 
     unknown = set(doc) - {"law", "gains", "options", "design"}
     if unknown:
@@ -219,13 +229,16 @@ def load_gains(path: str | Path) -> tuple[str, Gains, dict[str, Any]]:
     law = doc.get("law")
     if law is None:
         raise ConfigError(f"{path}: missing field 'law'; choose one of {', '.join(GAINS_TYPES)}")
-    if law not in GAINS_TYPES:
-        raise ConfigError(f"{path}: law = {law!r} is not valid; choose one of {', '.join(GAINS_TYPES)}")
+    if not isinstance(law, str) or law not in GAINS_TYPES:
+        raise ConfigError(f"{path}: law = {_shown(law)} is not valid; choose one of {', '.join(GAINS_TYPES)}")
     cls = GAINS_TYPES[law]
 
     table = doc.get("gains")
-    if not isinstance(table, dict):
+    if table is None:
         raise ConfigError(f"{path}: missing table [gains] with {', '.join(cls.FIELDS)}")
+    if not isinstance(table, dict):
+        raise ConfigError(f"{path}: gains must be a table [gains] with {', '.join(cls.FIELDS)}, "
+                          f"got {describe(table)}")
     for key in table:
         if key not in cls.FIELDS:
             raise ConfigError(f"{path}: [gains] unknown field {key!r} for law {law!r}; "
@@ -240,7 +253,7 @@ def load_gains(path: str | Path) -> tuple[str, Gains, dict[str, Any]]:
 
     options = doc.get("options", {})
     if not isinstance(options, dict):
-        raise ConfigError(f"{path}: 'options' must be a table [options]")
+        raise ConfigError(f"{path}: 'options' must be a table [options], got {describe(options)}")
     options = check_options(options, f"{path}: [options]")
     if "design" in doc:
         if "nominal" in options:

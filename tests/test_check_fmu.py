@@ -136,4 +136,4 @@ def test_unreadable_fmu_and_mapping(capsys, tmp_path, sea_vessel_fmu):
     assert "not a readable FMU" in one_error(capsys, "check-fmu", bad)
     m = tmp_path / "m.toml"
     m.write_text("[outputs\n")
-    assert "not valid TOML" in one_error(capsys, "check-fmu", sea_vessel_fmu, "--mapping", m)
+    assert "invalid TOML" in one_error(capsys, "check-fmu", sea_vessel_fmu, "--mapping", m)

@@ -103,6 +103,9 @@ FUNCTIONS: tuple[str, ...] = tuple(_FUNCTION_TABLE)
 MAX_LENGTH = 2000
 """Longest accepted expression, characters (a guard against pathological input)."""
 
+MAX_DEPTH = 200
+"""Deepest accepted nesting of operations and calls (the closures recurse once per level)."""
+
 _BINOPS: dict[type, tuple[str, Callable]] = {
     ast.Add: ("+", np.add),
     ast.Sub: ("-", np.subtract),
@@ -167,7 +170,7 @@ class _Compiler:
 
     def fail(self, what: str) -> ConfigError:
         # repr() keeps the message on one line even if the TOML string held a newline.
-        return ConfigError(f"{self.where}: {what} in expression {self.text!r}; {_allowed_summary()}")
+        return ConfigError(f"{self.where}: {what} in expression {_short(self.text)!r}; {_allowed_summary()}")
 
     def compile(self, node: ast.AST) -> Evaluator:
         if isinstance(node, ast.Constant):
@@ -191,7 +194,10 @@ class _Compiler:
             raise self.fail(f"{kind} constant {_snippet(node)!r} is not allowed")
         # Floats, never Python ints: 9**9**9 on ints would compute a gigantic integer; on
         # float64 it overflows harmlessly to inf (which the scenario loader then reports).
-        c = np.float64(value)
+        try:
+            c = np.float64(float(value))
+        except OverflowError:
+            raise self.fail(f"number {_snippet(node)[:20]}... is out of the float range") from None
         return lambda t: c
 
     def _name(self, node: ast.Name) -> Evaluator:
@@ -250,6 +256,21 @@ class _Compiler:
         return lambda t: fn(a(t), b(t))
 
 
+def _depth(node: ast.AST) -> int:
+    """Nesting depth of an expression tree, without recursion (a hostile tree may be deep)."""
+    deepest, stack = 0, [(node, 1)]
+    while stack:
+        n, d = stack.pop()
+        deepest = max(deepest, d)
+        if d <= MAX_DEPTH:
+            stack.extend((c, d + 1) for c in ast.iter_child_nodes(n))
+    return deepest
+
+
+def _short(text: str) -> str:
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 def compile_expression(text: str, where: str) -> Evaluator:
     """Compile an expression of time ``t`` into a vectorised function, safely.
 
@@ -286,13 +307,15 @@ def compile_expression(text: str, where: str) -> Evaluator:
     try:
         tree = ast.parse(text.strip(), mode="eval")
     except SyntaxError as err:
-        raise ConfigError(f"{where}: invalid expression {text!r}: {err.msg}") from None
+        raise ConfigError(f"{where}: invalid expression {_short(text)!r}: {err.msg}") from None
     except (RecursionError, MemoryError, ValueError):
-        raise ConfigError(f"{where}: expression {text!r} cannot be parsed (too deeply nested?)") from None
+        raise ConfigError(f"{where}: expression {_short(text)!r} cannot be parsed (nested too deeply?)") from None
+    if _depth(tree.body) > MAX_DEPTH:
+        raise ConfigError(f"{where}: expression {_short(text)!r} is nested too deeply (more than {MAX_DEPTH} levels)")
     try:
         body = _Compiler(text, where).compile(tree.body)
     except RecursionError:
-        raise ConfigError(f"{where}: expression {text!r} is too deeply nested") from None
+        raise ConfigError(f"{where}: expression {_short(text)!r} is nested too deeply") from None
 
     def evaluate(t) -> np.ndarray:
         t_arr = np.asarray(t, dtype=float)

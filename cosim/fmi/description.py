@@ -19,6 +19,7 @@ from fmpy import read_model_description
 from fmpy.model_description import ModelDescription
 
 from cosim.core.errors import FMUError
+from cosim.fmi.archive import check_archive
 
 __all__ = ["read_description", "read_xml_root", "binary_platforms", "platform_here", "has_binary_here",
            "check_platform", "model_identifier", "feedthrough_of", "interface"]
@@ -33,6 +34,7 @@ def read_description(path: str | Path) -> ModelDescription:
         raise FMUError(f"{path}: no such FMU file", path=str(path))
     if path.is_dir() and not (path / "modelDescription.xml").exists():
         raise FMUError(f"{path}: a directory without modelDescription.xml is not an FMU", path=str(path))
+    check_archive(path)          # members, sizes, names: before anything is read from it
     try:
         return read_model_description(str(path), validate=False)
     except Exception as e:  # fmpy raises zipfile/lxml/plain exceptions for corrupt files

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import logging as _logging
 import os
-import shutil
 from collections import deque
 from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass
@@ -33,6 +32,7 @@ import fmpy
 from fmpy.model_description import ModelDescription, ModelVariable
 
 from cosim.core.errors import FMUError, status_name
+from cosim.fmi import archive
 from cosim.fmi.description import check_platform, interface, read_description
 from cosim.fmi.variables import check_settable, convert_value, element_values, port_type
 
@@ -93,15 +93,13 @@ def default_logging() -> FMILogging:
 def extract_fmu(path: Path) -> tuple[str, bool]:
     """Unpack an FMU for loading: ``(directory, whether it is ours to delete)``.
 
-    An unpacked FMU directory is used as it is. The one place that extracts an FMU, so that a
-    safer extraction can replace it without touching the slaves.
+    An unpacked FMU directory is used as it is. The one place that extracts an FMU: within the
+    limits of :mod:`cosim.fmi.archive` (size, members, member names), into a folder that a later
+    process removes if this one is killed.
     """
     if path.is_dir():
         return str(path), False
-    try:
-        return fmpy.extract(str(path)), True
-    except Exception as e:  # zipfile / OS errors: one line naming the file
-        raise FMUError(f"{path}: cannot extract the FMU ({type(e).__name__}: {e})", path=str(path)) from None
+    return archive.extract_fmu(path), True
 
 
 def _fmi1_callbacks(logger: Callable) -> Any:
@@ -338,7 +336,8 @@ class FMUInstance:
         kw = dict(guid=self.model_description.guid, unzipDirectory=self._unzipdir,
                   modelIdentifier=self.model_identifier, instanceName=self.name)
         try:
-            fmu = self._life.fmpy_class(**kw)
+            with archive.restore_cwd():     # fmpy stays in the binary's folder when loading fails
+                fmu = self._life.fmpy_class(**kw)
         except Exception as e:  # fmpy: "Cannot find shared library", "Failed to load"
             raise FMUError(f"{self.path}: cannot load the FMU's binary ({e})", path=str(self.path)) from None
         try:
@@ -452,7 +451,7 @@ class FMUInstance:
         """Terminate and free the instance and its extracted files. Idempotent."""
         self._free()
         if self._unzipdir is not None and self._owns_dir:
-            shutil.rmtree(self._unzipdir, ignore_errors=True)
+            archive.remove_extracted(self._unzipdir)
         self._unzipdir = None
 
     def __del__(self) -> None:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import re
+import sys
 from dataclasses import dataclass
 
 from cosim.core.errors import ConfigError
@@ -85,14 +86,24 @@ _SYMBOLS: dict[str, tuple[tuple[int, ...], float]] = {
 
 _TOKEN = re.compile(r"^([A-Za-z%°\-]+|1)(?:\^?(-?\d+))?$")
 
+#: largest exponent of one symbol (``m4``, ``s^-3``); units of physics need at most 4
+MAX_EXPONENT = 10
+
+#: longest unit string accepted
+MAX_LENGTH = 100
+
 
 def parse_unit(text: str) -> Unit:
     """A unit from a string such as ``"kn"``, ``"deg/s"``, ``"kN.m"``, ``"N*m"``, ``"m/s^2"``.
 
     Products are written with ``.`` or ``*``, one or more ``/`` divide, an exponent follows a
-    symbol directly or after ``^`` (``m2``, ``s^-1``). Raises ConfigError for an unknown symbol.
+    symbol directly or after ``^`` (``m2``, ``s^-1``), at most :data:`MAX_EXPONENT` in magnitude.
+    Raises ConfigError (one line naming the unit) for an unknown symbol, an exponent out of
+    range, or a unit whose factor to SI is not a normal finite number (``km.km.km...``).
     """
     s = str(text).strip().replace(" ", "")
+    if len(s) > MAX_LENGTH:
+        raise ConfigError(f"unit {s[:20]!r}...: longer than {MAX_LENGTH} characters")
     if s in ("", "1", "-"):
         return Unit(s, _dims(), 1.0)
     parts = s.split("/")
@@ -109,6 +120,8 @@ def parse_unit(text: str) -> Unit:
             for k in range(len(BASE)):
                 dims[k] += d[k] * n
             factor *= f ** n
+    if not (math.isfinite(factor) and factor >= sys.float_info.min) or any(abs(d) > 4 * MAX_EXPONENT for d in dims):
+        raise ConfigError(f"unit {text!r}: out of range (factor to SI {factor:g}, exponents {tuple(dims)})")
     return Unit(str(text).strip(), tuple(dims), factor)
 
 
@@ -117,6 +130,10 @@ def _split_exponent(tok: str, text: str) -> tuple[str, int]:
         return tok, 1
     m = _TOKEN.match(tok)
     if m and m.group(1) in _SYMBOLS and m.group(2) is not None:
+        digits = m.group(2).lstrip("-").lstrip("0")
+        if len(digits) > 3 or int(m.group(2)) < -MAX_EXPONENT or int(m.group(2)) > MAX_EXPONENT:
+            raise ConfigError(f"unit {text!r}: exponent {m.group(2)[:12]} of {m.group(1)!r} is out of range "
+                              f"(at most {MAX_EXPONENT} in magnitude)")
         return m.group(1), int(m.group(2))
     raise ConfigError(f"unknown unit {text!r} (symbol {tok!r}); known symbols: "
                       f"{' '.join(k for k in _SYMBOLS if k not in ('-', '°'))}")

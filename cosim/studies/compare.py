@@ -22,7 +22,6 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-import tomllib
 
 from cosim.core.errors import ConfigError
 from cosim.loop.closed_loop import controller_label, plant_label
@@ -96,47 +95,40 @@ class Perturbation:
 
     @classmethod
     def load(cls, path: str | Path) -> Perturbation:
+        from cosim.core import values
         path = Path(path)
         if not path.exists():
             raise ConfigError(f"{path}: perturbation file not found")
-        try:
-            data = tomllib.loads(path.read_text())
-        except tomllib.TOMLDecodeError as e:
-            raise ConfigError(f"{path}: not valid TOML ({e})") from None
+        data = values.read_toml(path, "perturbation file")
         allowed = {"seed", "parameters", "disturbance"}
         for k in data:
             if k not in allowed:
                 raise ConfigError(f"{path}: unknown field {k!r} (allowed: {', '.join(sorted(allowed))})")
         spreads = []
-        for name, spec in (data.get("parameters") or {}).items():
+        for name, spec in values.table(data.get("parameters", {}), f"{path}: parameters").items():
             where = f"{path}: parameters.{name}"
             if name not in PARAMETER_NAMES:
                 raise ConfigError(f"{where}: not a plant parameter (one of {', '.join(PARAMETER_NAMES)})")
-            if isinstance(spec, (int, float)):
+            if isinstance(spec, (int, float)) and not isinstance(spec, bool):
                 spec = {"rel": spec}
             if not isinstance(spec, dict) or set(spec) - {"rel", "distribution"} or "rel" not in spec:
                 raise ConfigError(f"{where}: expected a number or {{rel = 0.2, distribution = \"uniform\"}}")
-            dist = spec.get("distribution", "uniform")
-            if dist not in DISTRIBUTIONS:
-                raise ConfigError(f"{where}.distribution: {dist!r} is not one of {', '.join(DISTRIBUTIONS)}")
-            rel = spec["rel"]
-            if not isinstance(rel, (int, float)) or not 0 <= rel < 1:
+            dist = values.choice(spec.get("distribution", "uniform"), f"{where}.distribution", DISTRIBUTIONS)
+            rel = values.real(spec["rel"], f"{where}.rel", nonnegative=True)
+            if not rel < 1:
                 raise ConfigError(f"{where}.rel: expected a fraction in [0, 1), got {rel!r}")
             spreads.append(ParameterSpread(name, float(rel), dist))
-        dist = data.get("disturbance") or {}
+        dist = values.table(data.get("disturbance", {}), f"{path}: disturbance")
         for k in dist:
             if k not in ("sigma", "tau"):
                 raise ConfigError(f"{path}: disturbance.{k}: unknown field (allowed: sigma, tau)")
         sigma = dist.get("sigma", [0.0, 0.0, 0.0])
-        if (not isinstance(sigma, list) or len(sigma) != 3
-                or not all(isinstance(x, (int, float)) and x >= 0 for x in sigma)):
+        if not isinstance(sigma, list) or len(sigma) != 3:
             raise ConfigError(f"{path}: disturbance.sigma: expected three non-negative numbers (u, v, r)")
-        tau = dist.get("tau", 2.0)
-        if not isinstance(tau, (int, float)) or tau <= 0:
-            raise ConfigError(f"{path}: disturbance.tau: expected a positive correlation time in s")
-        seed = data.get("seed", 0)
-        if not isinstance(seed, int):
-            raise ConfigError(f"{path}: seed: expected an integer")
+        sigma = [values.real(x, f"{path}: disturbance.sigma", nonnegative=True) for x in sigma]
+        tau = values.real(dist.get("tau", 2.0), f"{path}: disturbance.tau", positive=True)
+        # numpy seeds are non-negative; 2**63 keeps [seed, sample] an ordinary integer pair
+        seed = values.integer(data.get("seed", 0), f"{path}: seed", low=0, high=2**63 - 1)
         return cls(tuple(spreads), tuple(float(x) for x in sigma), float(tau), seed, str(path))
 
 
@@ -217,8 +209,20 @@ class CompareSettings:
 def run_matrix(settings: CompareSettings, executor=None, progress: bool = True) -> pd.DataFrame:
     """Run every cell; return the compare.csv frame (one row per run)."""
     from tqdm import tqdm
+
+    from cosim.studies.run_outputs import unique_labels
+    from cosim.vessel.scenario import load_scenario
     if settings.samples and settings.perturbation is None:
         raise ConfigError("--samples needs --perturb FILE (what a Monte Carlo sample changes)")
+    for option, items in (("--plants", settings.plants), ("--controllers", settings.controllers),
+                          ("--scenarios", settings.scenarios)):
+        if not list(items):
+            raise ConfigError(f"{option}: give at least one")
+    # labels name the rows of compare.csv: two gains files g.toml in different folders, two
+    # scenarios with one name, two FMUs with one stem must not share a label
+    ctrl_labels = unique_labels(settings.controllers, controller_label)
+    plant_labels = unique_labels(settings.plants, plant_label)
+    sc_labels = unique_labels(settings.scenarios, lambda sc: load_scenario(sc).name)
     pert = settings.perturbation or Perturbation()
     own = executor is None
     executor = executor or make_executor()
@@ -227,20 +231,20 @@ def run_matrix(settings: CompareSettings, executor=None, progress: bool = True) 
     for i in range(n_samples):
         params, seed = pert.sample(i)
         labels = {"sample": i, "disturbance_seed": -1 if seed is None else seed}
-        for c in settings.controllers:
+        for c, c_label in zip(settings.controllers, ctrl_labels):
             tasks.append(LoopTask(c, tuple(sorted(params.items())),
-                                  tuple(sorted({**labels, "controller": controller_label(c)}.items()))))
+                                  tuple(sorted({**labels, "controller": c_label}.items()))))
     jobs = []
-    for sc in settings.scenarios:
-        for pl in settings.plants:
+    for sc, sc_label in zip(settings.scenarios, sc_labels):
+        for pl, pl_label in zip(settings.plants, plant_labels):
             spec = LoopSpec.create(sc, pl, mapping=settings.mapping if str(pl).endswith(".fmu") else None,
                                    nominal=settings.nominal, tde_order=settings.tde_order,
                                    reference=settings.reference, fmi_version=settings.fmi_version,
                                    design=settings.design).resolved()
             # the label the user gave (a fidelity name or the FMU's stem), not the resolved path
-            jobs.append((plant_label(pl), MonteCarloJob(spec, keep_series=False,
-                                                        disturbance_sigma=pert.disturbance_sigma,
-                                                        disturbance_tau=pert.disturbance_tau)))
+            jobs.append(((sc_label, pl_label), MonteCarloJob(spec, keep_series=False,
+                                                             disturbance_sigma=pert.disturbance_sigma,
+                                                             disturbance_tau=pert.disturbance_tau)))
     total = len(jobs) * len(tasks)
     bar = tqdm(total=total, desc="compare", unit="run", disable=not progress)
     rows = []
@@ -260,17 +264,19 @@ def run_matrix(settings: CompareSettings, executor=None, progress: bool = True) 
     return _frame(rows)
 
 
-def _row(job, plant: str, task, r) -> dict[str, Any]:
+def _row(job, label: tuple[str, str], task, r) -> dict[str, Any]:
     from cosim.vessel.metrics import METRIC_COLUMNS
+    scenario, plant = label
     labels = dict(task.labels)
     if isinstance(r, TaskFailure):          # the worker died twice on this task
-        base = {"scenario": Path(job.spec.scenario).stem, "controller": labels["controller"],
+        base = {"scenario": scenario, "controller": labels["controller"],
                 **{c: math.nan for c in METRIC_COLUMNS}, "diverged": False, "diverged_at": math.nan,
                 "failed": True, "message": str(getattr(r, "message", r))}
     else:
         base = r.row()
         base["message"] = r.message
         base["controller"] = labels["controller"]
+    base["scenario"] = scenario
     base["plant"] = plant
     base["sample"] = labels["sample"]
     base["disturbance_seed"] = labels["disturbance_seed"]
@@ -414,11 +420,12 @@ def _num(x) -> str:
 
 
 def compare_figures(df: pd.DataFrame, out: Path) -> list[Path]:
+    from cosim.core.io import confined
     from cosim.studies import plots
     specs = []
     for metric in ("u_rmse", "v_rmse", "r_rmse", "energy_fro", "cost_J", "chattering"):
-        specs.append(("heatmap_figure", (df, metric), Path(out) / f"heatmap_{metric}.png"))
-        specs.append(("grouped_bar_figure", (df, metric), Path(out) / f"bars_{metric}.png"))
+        specs.append(("heatmap_figure", (df, metric), confined(out, f"heatmap_{metric}.png")))
+        specs.append(("grouped_bar_figure", (df, metric), confined(out, f"bars_{metric}.png")))
     return plots.render_all(specs)
 
 
@@ -427,12 +434,12 @@ def compare(out: str | Path, settings: CompareSettings, executor=None, progress:
     """Run the matrix and write compare.csv, figures and summary.md into ``out``."""
     import time
 
-    from cosim.core.io import atomic_write_csv
+    from cosim.core.io import atomic_write_csv, confined
     t0 = time.perf_counter()
     df = run_matrix(settings, executor, progress)
     seconds = time.perf_counter() - t0
     out = Path(out)
-    atomic_write_csv(df, out / "compare.csv", index=False)
+    atomic_write_csv(df, confined(out, "compare.csv"), index=False)
     if figures:
         compare_figures(df, out)
     return df, write_summary(df, out, settings, seconds)

@@ -22,8 +22,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import tomllib
 
+from cosim.core import values
 from cosim.core.errors import ConfigError
 from cosim.core.expr import compile_expression
 from cosim.vessel import resources
@@ -55,6 +55,13 @@ CHANNEL_INPUTS: dict[str, tuple[str, str, str]] = {
 """Plant FMU inputs fed by the disturbances ``u v r``, by channel."""
 
 DEFAULT_CHANNEL = "acceleration"
+
+MAX_STEPS = 10_000_000
+"""Most macro steps N = duration / step a scenario may have (a day at T = 0.01 s is 8.6e6); the
+record of a run holds every signal at every step, so more would not fit in memory anyway."""
+
+MAX_PIECES = 10_000
+"""Most pieces one signal may have."""
 
 # Boundaries are compared with this slack (s) so that k*T rounding (e.g. 0.1*3 =
 # 0.30000000000000004) never makes a sample at a boundary pick the previous piece.
@@ -257,19 +264,13 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
         time grid. The message names the file and the field.
     """
     path = _resolve(path_or_name)
-    if not path.is_file():
+    if not path.exists():
         hint = ""
         if path.parent == scenarios_dir():
             names = available_scenarios()
             hint = f" (available: {', '.join(names)})" if names else ""
         raise ConfigError(f"{path}: scenario file not found{hint}")
-    try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{path}: invalid TOML: {err}") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise ConfigError(f"{path}: cannot read scenario file: {err}") from None
+    data = values.read_toml(path, "scenario file")
     return _Loader(path).scenario(data)
 
 
@@ -290,23 +291,14 @@ class _Loader:
                 raise self.error(full, f"unknown field; allowed: {', '.join(allowed)}")
 
     def table(self, value: Any, fieldname: str) -> dict:
-        if not isinstance(value, dict):
-            raise self.error(fieldname, f"must be a table, got {_describe(value)}")
-        return value
+        return values.table(value, f"{self.path}: {fieldname}")
 
-    def number(self, value: Any, fieldname: str) -> float:
-        # bool is an int subclass: `duration = true` must not read as 1 s.
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.error(fieldname, f"must be a number, got {_describe(value)}")
-        x = float(value)
-        if not math.isfinite(x):
-            raise self.error(fieldname, f"must be finite, got {x}")
-        return x
+    def number(self, value: Any, fieldname: str, **bounds) -> float:
+        # finite, not subnormal, not a bool (`duration = true` must not read as 1 s), in range
+        return values.real(value, f"{self.path}: {fieldname}", **bounds)
 
-    def string(self, value: Any, fieldname: str) -> str:
-        if not isinstance(value, str):
-            raise self.error(fieldname, f"must be a string, got {_describe(value)}")
-        return value
+    def string(self, value: Any, fieldname: str, max_length: int = 4096) -> str:
+        return values.text(value, f"{self.path}: {fieldname}", max_length=max_length)
 
     def required(self, table: dict, key: str, prefix: str) -> Any:
         if key not in table:
@@ -317,15 +309,17 @@ class _Loader:
     # -- the scenario -----------------------------------------------------------------
     def scenario(self, data: dict) -> Scenario:
         self.check_fields(data, _TOP_FIELDS, "")
-        name = self.string(data.get("name", self.path.stem), "name")
+        # the name labels results (file names are made from it by cosim.core.io.safe_name)
+        name = self.string(data.get("name", self.path.stem), "name", max_length=200)
+        if any(ord(c) < 32 for c in name):
+            raise self.error("name", "must not contain control characters (newlines, tabs)")
         description = self.string(data.get("description", ""), "description")
-        duration = self.number(self.required(data, "duration", ""), "duration")
-        step = self.number(self.required(data, "step", ""), "step")
-        if duration <= 0:
-            raise self.error("duration", f"must be > 0 s, got {duration}")
-        if step <= 0:
-            raise self.error("step", f"must be > 0 s, got {step}")
+        duration = self.number(self.required(data, "duration", ""), "duration", positive=True)
+        step = self.number(self.required(data, "step", ""), "step", positive=True)
         n = duration / step
+        if not n <= MAX_STEPS:
+            raise self.error("duration", f"{duration:g} s at a step of {step:g} s is {n:.3g} steps; "
+                                         f"at most {MAX_STEPS:.0e} steps are allowed")
         if abs(n - round(n)) > 1e-6 * max(1.0, n) or round(n) < 1:
             raise self.error("step", f"duration {duration} s is not a whole number of steps of {step} s")
 
@@ -371,6 +365,8 @@ class _Loader:
         raw = self.required(tbl, "pieces", prefix)
         if not isinstance(raw, list) or not raw:
             raise self.error(f"{prefix}.pieces", f"must be a non-empty array of tables, got {_describe(raw)}")
+        if len(raw) > MAX_PIECES:
+            raise self.error(f"{prefix}.pieces", f"{len(raw)} pieces; at most {MAX_PIECES} are allowed")
         pieces = []
         for i, item in enumerate(raw):
             where = f"{prefix}.pieces[{i}]"
@@ -419,10 +415,4 @@ class _Loader:
                              f"{sig.pieces[i].expr_text!r} is {values[k]} at t = {grid[k]:g} s")
 
 
-def _describe(value: Any) -> str:
-    kind = {str: "string", bool: "boolean", int: "integer", float: "float", list: "array",
-            dict: "table"}.get(type(value), type(value).__name__)
-    text = repr(value)
-    if len(text) > 40:
-        text = text[:37] + "..."
-    return f"{kind} {text}"
+_describe = values.describe

@@ -89,9 +89,11 @@ def describe_resolution(res, out: list[str]) -> None:
 def open_loop(path: Path, mapping, duration: float, step: float, in_process: bool, out: list[str]) -> None:
     """Run the plant open loop with zero input; raises CosimError with the reason on failure."""
     from cosim.fmi.importer import open_fmu_slave
+    from cosim.vessel.scenario import MAX_STEPS
+    if not (step > 0 and math.isfinite(duration) and 1 <= duration / step <= MAX_STEPS):
+        raise CosimError(f"--duration {duration:g} and --step {step:g}: need at least one step and at most "
+                         f"{MAX_STEPS:.0e} steps, got {duration / step:.3g}")
     n = int(round(duration / step))
-    if not (step > 0 and n >= 1):
-        raise CosimError(f"--duration {duration} and --step {step}: need a positive step and at least one step")
     t0 = time.perf_counter()
     if mapping is not None:
         from cosim.fmi.cs_slave import read_description

@@ -13,6 +13,7 @@ from cosim.cli.options import (
     add_progress_option,
     add_scenarios_option,
     design_option,
+    int_in_range,
 )
 from cosim.vessel.names import FIDELITIES
 
@@ -22,7 +23,7 @@ def add_arguments(p) -> None:
     add_controllers_option(p)
     add_scenarios_option(p)
     add_controller_options(p)
-    p.add_argument("--samples", type=int, default=0, metavar="N",
+    p.add_argument("--samples", type=int_in_range(0, 100_000), default=0, metavar="N",
                    help="Monte Carlo: N perturbed samples per cell, drawn from --perturb; the nominal plant "
                         "(sample 0) is run as well, so a cell has N + 1 runs (default: 0, the nominal plant only)")
     p.add_argument("--perturb", type=Path, default=None, metavar="FILE",

@@ -19,6 +19,7 @@ from cosim.cli.options import (
     add_plant_options,
     add_progress_option,
     design_option,
+    int_in_range,
     positive_int,
 )
 
@@ -40,7 +41,7 @@ def add_arguments(p) -> None:
                    help="roulette weights: MATLAB's rank scaling or 1/J (default: rank)")
     p.add_argument("--budget", type=positive_int, default=None,
                    help="de/cma: candidate evaluations (default: the GA's population x (generations + 1))")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0): same seed, same gains")
+    p.add_argument("--seed", type=int_in_range(0, 2**32 - 1), default=0, help="random seed (default 0): same seed, same gains")
     p.add_argument("--with-disturbance", action="store_true",
                    help="keep the scenario's disturbances (the paper tunes without them)")
     add_executor_options(p)

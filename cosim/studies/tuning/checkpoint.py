@@ -42,13 +42,74 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ConfigError(f"{path}: no checkpoint to resume from") from None
-    except (OSError, ValueError) as e:
-        raise ConfigError(f"{path}: not a readable tuning checkpoint ({e})") from None
+    except (OSError, ValueError, RecursionError) as e:
+        raise ConfigError(f"{path}: not a readable tuning checkpoint ({str(e)[:200]})") from None
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise ConfigError(f"{path}: not a vessel-cosim tuning checkpoint")
     if doc.get("version") != VERSION:
-        raise ConfigError(f"{path}: checkpoint version {doc.get('version')} is not supported (expected {VERSION})")
+        raise ConfigError(f"{path}: checkpoint version {doc.get('version')!r} is not supported (expected {VERSION})")
+    check_document(path, doc)
     return doc
+
+
+# what every checkpoint holds (Optimizer._save), checked before a single value is used: a damaged or
+# hand-edited checkpoint is one line naming the key, never a KeyError deep in the replay
+def _is_int(x: Any, low: int = 0) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool) and x >= low
+
+
+def _is_num(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and not math.isnan(x)
+
+
+def _is_vector(x: Any, finite: bool = True) -> bool:
+    return isinstance(x, list) and all(_is_num(v) and (not finite or math.isfinite(v)) for v in x)
+
+
+def _is_matrix(x: Any) -> bool:
+    return isinstance(x, list) and all(_is_vector(r) for r in x) and len({len(r) for r in x}) <= 1
+
+
+_HISTORY_KEYS = ("generation", "best_J", "gen_best_J", "mean_J", "diverged", "mean_distance", "evaluations",
+                 "runs", "wall_time")
+
+_SCHEMA: dict[str, tuple[str, Any]] = {
+    "optimizer": ("a string", lambda x: isinstance(x, str)),
+    "fingerprint": ("a table", lambda x: isinstance(x, dict)),
+    "done": ("true or false", lambda x: isinstance(x, bool)),
+    "stop_reason": ("a string", lambda x: isinstance(x, str)),
+    "generation": ("an integer >= 0", _is_int),
+    "population": ("a matrix of finite numbers", lambda x: _is_matrix(x) and len(x) > 0),
+    "costs": ("a list of numbers", lambda x: _is_vector(x, finite=False)),
+    "best_J": ("a number", _is_num),
+    "best_unit": ("a list of finite numbers or null", lambda x: x is None or _is_vector(x)),
+    "history": ("a list of generation records", lambda x: isinstance(x, list) and len(x) > 0 and all(
+        isinstance(h, dict) and set(h) == set(_HISTORY_KEYS)
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in h.values()) for h in x)),
+    "requested": ("an integer >= 0", _is_int),
+    "runs": ("an integer >= 0", _is_int),
+    "wall_time": ("a number >= 0", lambda x: _is_num(x) and x >= 0),
+    "failures": ("a list of {kind, genes, message}", lambda x: isinstance(x, list) and all(
+        isinstance(f, dict) and isinstance(f.get("kind"), str) and _is_vector(f.get("genes"), finite=False)
+        and isinstance(f.get("message"), str) for f in x)),
+    "cache_units": ("a matrix of finite numbers", _is_matrix),
+    "cache_costs": ("a list of numbers", lambda x: _is_vector(x, finite=False)),
+}
+
+
+def check_document(path: str | Path, doc: dict[str, Any]) -> None:
+    """ConfigError naming the first missing or malformed key of a checkpoint document."""
+    for key, (what, ok) in _SCHEMA.items():
+        if key not in doc:
+            raise ConfigError(f"{path}: damaged checkpoint: key {key!r} is missing; start without --resume")
+        if not ok(doc[key]):
+            raise ConfigError(f"{path}: damaged checkpoint: {key!r} must be {what}; start without --resume")
+    if len(doc["cache_units"]) != len(doc["cache_costs"]):
+        raise ConfigError(f"{path}: damaged checkpoint: 'cache_units' and 'cache_costs' differ in length; "
+                          "start without --resume")
+    if len(doc["population"]) != len(doc["costs"]):
+        raise ConfigError(f"{path}: damaged checkpoint: 'population' and 'costs' differ in length; "
+                          "start without --resume")
 
 
 def check_compatible(path: str | Path, saved: dict[str, Any], current: dict[str, Any],

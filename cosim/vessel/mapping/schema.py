@@ -12,8 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import tomllib
-
+from cosim.core import values
 from cosim.core.errors import ConfigError
 from cosim.fmi.units import parse_unit
 from cosim.vessel.names import A_EXT, ETA, NU, TAU, TAU_EXT
@@ -145,19 +144,35 @@ def _unknown(where: str, key: str, known) -> ConfigError:
     return ConfigError(f"{where}: unknown key {key!r}{hint}")
 
 
+#: most sub-steps per macro step of a model-exchange integrator
+MAX_SUBSTEPS = 10_000
+
+#: most thrusters in one mapping
+MAX_THRUSTERS = 64
+
+
 def _number(src: str, where: str, value, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ConfigError(f"{src}: {where} must be a finite number, got {value!r}")
-    if positive and value <= 0:
-        raise ConfigError(f"{src}: {where} must be positive, got {value!r}")
-    return float(value)
+    # finite, not subnormal, in the float range (a 400-digit TOML integer is refused here)
+    return values.real(value, f"{src}: {where}", positive=positive)
+
+
+def _section(src: str, data: Mapping[str, Any], name: str, default):
+    """``data[name]`` when it is a table (``[name]``), else a one-line ConfigError."""
+    value = data.get(name, default)
+    if value is not default and not isinstance(value, dict):
+        raise ConfigError(f"{src}: [{name}] must be a table, got {values.describe(value)}")
+    return value
+
+
+def _variable(src: str, where: str, value) -> str:
+    return values.text(value, f"{src}: {where}", max_length=1000, nonempty=True)
 
 
 def _signal(src: str, where: str, key: str, value) -> SignalSpec:
     if isinstance(value, str):
         if not value:
             raise ConfigError(f"{src}: {where}: empty variable name")
-        return SignalSpec(where, key, value)
+        return SignalSpec(where, key, _variable(src, where, value))
     if not isinstance(value, dict):
         raise ConfigError(f"{src}: {where} must be a variable name or a table "
                           f"{{ var = \"...\", unit = \"...\" }}, got {value!r}")
@@ -167,6 +182,7 @@ def _signal(src: str, where: str, key: str, value) -> SignalSpec:
     var = value.get("var")
     if not isinstance(var, str) or not var:
         raise ConfigError(f"{src}: {where}: give the FMU variable as var = \"name\"")
+    _variable(src, where, var)
     unit = value.get("unit")
     if unit is not None:
         if not isinstance(unit, str):
@@ -192,7 +208,7 @@ def _signals(src: str, section: str, table, allowed: Sequence[str]) -> tuple[Sig
     if table is None:
         return ()
     if not isinstance(table, dict):
-        raise ConfigError(f"{src}: [{section}] must be a table")
+        raise ConfigError(f"{src}: [{section}] must be a table, got {values.describe(table)}")
     out = []
     for key, value in table.items():
         if key not in allowed:
@@ -208,10 +224,10 @@ def _thruster(src: str, i: int, t) -> ThrusterSpec:
     for k in t:
         if k not in _THRUSTER_KEYS:
             raise _unknown(f"{src}: {where}", k, _THRUSTER_KEYS)
-    name = str(t.get("name", f"thruster{i + 1}"))
+    name = values.text(t.get("name", f"thruster{i + 1}"), f"{src}: {where} name", max_length=100, nonempty=True)
     where = f"[[thrusters]] {name}"
     kind = t.get("type", "fixed")
-    if kind not in ("azimuth", "fixed"):
+    if not isinstance(kind, str) or kind not in ("azimuth", "fixed"):
         raise ConfigError(f"{src}: {where}: type must be \"azimuth\" or \"fixed\", got {kind!r}")
     for k in ("x", "y"):
         if k not in t:
@@ -250,16 +266,9 @@ def _thruster(src: str, i: int, t) -> ThrusterSpec:
 def load_mapping(path: str | Path) -> PlantMapping:
     """Read and check a plant mapping TOML file (ConfigError naming the file and the key)."""
     p = Path(path)
-    src = str(p)
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(f"{src}: no such mapping file") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{src}: not valid TOML ({e})") from None
-    except OSError as e:
-        raise ConfigError(f"{src}: cannot read the mapping ({e.strerror})") from None
-    return parse_mapping(data, src)
+    if not p.exists():
+        raise ConfigError(f"{p}: no such mapping file")
+    return parse_mapping(values.read_toml(p, "mapping file"), str(p))
 
 
 def parse_mapping(data: Mapping[str, Any], source: str = "<mapping>") -> PlantMapping:
@@ -268,36 +277,38 @@ def parse_mapping(data: Mapping[str, Any], source: str = "<mapping>") -> PlantMa
     for k in data:
         if k not in _SECTIONS:
             raise _unknown(src, k, _SECTIONS)
-    fmu = data.get("fmu", {})
+    fmu = _section(src, data, "fmu", {})
     for k in fmu:
         if k not in _FMU_KEYS:
             raise _unknown(f"{src}: [fmu]", k, _FMU_KEYS)
     kind = fmu.get("kind", "auto")
-    if kind not in ("auto", "cs", "me"):
-        raise ConfigError(f"{src}: [fmu] kind must be \"auto\", \"cs\" or \"me\", got {kind!r}")
+    if not isinstance(kind, str) or kind not in ("auto", "cs", "me"):
+        raise ConfigError(f"{src}: [fmu] kind must be \"auto\", \"cs\" or \"me\", got {values.describe(kind)}")
     oop = fmu.get("out_of_process", "auto")
-    if oop not in ("auto", True, False):
-        raise ConfigError(f"{src}: [fmu] out_of_process must be \"auto\", true or false, got {oop!r}")
+    if not (isinstance(oop, bool) or oop == "auto"):
+        raise ConfigError(f"{src}: [fmu] out_of_process must be \"auto\", true or false, got {values.describe(oop)}")
     integrator = fmu.get("integrator", "rk4")
-    if integrator not in ("rk4", "cvode"):
-        raise ConfigError(f"{src}: [fmu] integrator must be \"rk4\" or \"cvode\", got {integrator!r}")
+    if not isinstance(integrator, str) or integrator not in ("rk4", "cvode"):
+        raise ConfigError(f"{src}: [fmu] integrator must be \"rk4\" or \"cvode\", got {values.describe(integrator)}")
     substeps = fmu.get("substeps", 4)
     if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
-        raise ConfigError(f"{src}: [fmu] substeps must be a positive integer, got {substeps!r}")
-    rtol = _number(src, "[fmu] rtol", fmu.get("rtol", 1e-8), positive=True)
+        raise ConfigError(f"{src}: [fmu] substeps must be a positive integer, got {values.describe(substeps)}")
+    if substeps > MAX_SUBSTEPS:
+        raise ConfigError(f"{src}: [fmu] substeps must be at most {MAX_SUBSTEPS}, got {values.describe(substeps)}")
+    rtol = values.real(fmu.get("rtol", 1e-8), f"{src}: [fmu] rtol", positive=True, high=0.5)
     timeout = fmu.get("timeout")
     if timeout is not None:
-        timeout = _number(src, "[fmu] timeout", timeout, positive=True)
-    frames = data.get("frames", {})
+        timeout = values.real(timeout, f"{src}: [fmu] timeout", positive=True, high=1e6)
+    frames = _section(src, data, "frames", {})
     for k in frames:
         if k not in ("body", "earth"):
             raise _unknown(f"{src}: [frames]", k, ("body", "earth"))
     body = frames.get("body", "FRD")
+    if not isinstance(body, str) or body not in BODY_FRAMES:
+        raise ConfigError(f"{src}: [frames] body must be one of {', '.join(BODY_FRAMES)}, got {values.describe(body)}")
     earth = frames.get("earth", "NED" if body == "FRD" else "NWU")
-    if body not in BODY_FRAMES:
-        raise ConfigError(f"{src}: [frames] body must be one of {', '.join(BODY_FRAMES)}, got {body!r}")
-    if earth not in EARTH_FRAMES:
-        raise ConfigError(f"{src}: [frames] earth must be one of {', '.join(EARTH_FRAMES)}, got {earth!r}")
+    if not isinstance(earth, str) or earth not in EARTH_FRAMES:
+        raise ConfigError(f"{src}: [frames] earth must be one of {', '.join(EARTH_FRAMES)}, got {values.describe(earth)}")
     if _Z_UP[body] != _Z_UP[earth]:
         raise ConfigError(f"{src}: [frames] body {body} has z {'up' if _Z_UP[body] else 'down'} but earth "
                           f"{earth} has z {'up' if _Z_UP[earth] else 'down'}: a heading and a yaw rate "
@@ -311,26 +322,37 @@ def parse_mapping(data: Mapping[str, Any], source: str = "<mapping>") -> PlantMa
     for k, v in params.items():
         if isinstance(v, (dict, list)):
             raise ConfigError(f"{src}: [parameters] {k}: give a plain value (in the FMU's units)")
-    vel = data.get("velocity")
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            # integers go to Integer variables (32 bit in FMI 2.0): within 64 bits at least
+            if isinstance(v, int):
+                values.integer(v, f"{src}: [parameters] {k}", low=-2**63, high=2**63 - 1)
+            else:
+                values.real(v, f"{src}: [parameters] {k}")
+        elif isinstance(v, str):
+            values.text(v, f"{src}: [parameters] {k}")
+    vel = _section(src, data, "velocity", None)
     method, tc = None, 0.05
     if vel is not None:
         for k in vel:
             if k not in ("method", "time_constant"):
                 raise _unknown(f"{src}: [velocity]", k, ("method", "time_constant"))
         method = vel.get("method", "backward")
-        if method not in VELOCITY_METHODS:
+        if not isinstance(method, str) or method not in VELOCITY_METHODS:
             raise ConfigError(f"{src}: [velocity] method must be one of {', '.join(VELOCITY_METHODS)}, "
                               f"got {method!r}")
         tc = _number(src, "[velocity] time_constant", vel.get("time_constant", 0.05), positive=True)
     thr = data.get("thrusters", [])
     if not isinstance(thr, list):
-        raise ConfigError(f"{src}: thrusters must be an array of tables, [[thrusters]]")
+        raise ConfigError(f"{src}: thrusters must be an array of tables, [[thrusters]], got {values.describe(thr)}")
+    if len(thr) > MAX_THRUSTERS:
+        raise ConfigError(f"{src}: [[thrusters]]: {len(thr)} thrusters; at most {MAX_THRUSTERS} are allowed")
     thrusters = tuple(_thruster(src, i, t) for i, t in enumerate(thr))
     if len({t.name for t in thrusters}) != len(thrusters):
         raise ConfigError(f"{src}: [[thrusters]] names must be unique")
     return PlantMapping(source=src, kind=kind, out_of_process=oop, integrator=integrator, substeps=substeps,
                         rtol=rtol, timeout=timeout, body=body, earth=earth, outputs=outputs, inputs=inputs,
                         initial=initial, parameters=dict(params), velocity=method, time_constant=tc,
-                        thrusters=thrusters, description=str(data.get("description", "")))
+                        thrusters=thrusters,
+                        description=values.text(data.get("description", ""), f"{src}: description"))
 
 
