@@ -146,7 +146,7 @@ _swept = False
 def clean_stale_extractions(tmp: str | None = None) -> list[str]:
     """Remove extraction folders of this user's processes that no longer exist; returns them."""
     base = tmp or tempfile.gettempdir()
-    removed = []
+    removed: list[str] = []
     try:
         entries = list(os.scandir(base))
     except OSError:
