@@ -32,6 +32,11 @@ def copy_with(src: Path, dst: Path, extra: list[tuple[zipfile.ZipInfo | str, byt
     return dst
 
 
+def ours() -> set[str]:
+    """This process's extraction folders (the temporary folder is shared with other processes)."""
+    return {n for n in os.listdir(tempfile.gettempdir()) if n.startswith(f"{EXTRACT_PREFIX}{os.getpid()}-")}
+
+
 def one_error(capsys, *args) -> str:
     code = main([str(a) for a in args])
     err = capsys.readouterr().err
@@ -71,11 +76,11 @@ def _symlink(name: str, target: str) -> zipfile.ZipInfo:
 ])
 def test_hostile_member_is_refused_before_anything_is_written(capsys, own_fmu, tmp_path, member, why):
     bad = copy_with(own_fmu, tmp_path / "bad.fmu", [(member, b"/etc/passwd")])
-    before = set(os.listdir(tempfile.gettempdir()))
+    before = ours()
     with pytest.raises(FMUError, match=why) as info:
         extract_fmu(bad)
     assert str(bad) in str(info.value)
-    assert set(os.listdir(tempfile.gettempdir())) - before == set()     # no extraction folder left
+    assert ours() == before                     # no extraction folder left
     # through the command line: one line naming the FMU and the member
     line = one_error(capsys, "check-fmu", bad)
     assert str(bad) in line and why in line
@@ -123,10 +128,10 @@ def test_header_that_lies_about_sizes_is_caught_while_writing(own_fmu, tmp_path)
     data = data.replace(size, (10).to_bytes(4, "little"))
     liar.write_bytes(bytes(data))
     assert info.file_size == 1024 * 1024
-    before = set(os.listdir(tempfile.gettempdir()))
+    before = ours()
     with pytest.raises(FMUError, match="cannot extract the FMU"):
         extract_fmu(liar)
-    assert set(os.listdir(tempfile.gettempdir())) - before == set()
+    assert ours() == before
 
 
 def test_member_count_limit(capsys, own_fmu, tmp_path, monkeypatch):

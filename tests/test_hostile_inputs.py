@@ -175,7 +175,7 @@ def test_bad_perturbation_file(capsys, tmp_path, text, words):
 
 # -- command-line numbers ---------------------------------------------------------------------------
 @pytest.mark.parametrize("args,words", [
-    (["--step", "0"], ["--step", "> 0"]),
+    (["--step", "0"], ["--step", "positive"]),
     (["--step", "nan"], ["--step"]),
     (["--step", "-0.01"], ["--step"]),
     (["--step", "1e-320"], ["--step", "subnormal"]),

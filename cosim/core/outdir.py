@@ -15,7 +15,8 @@
    killed process left in ``DIR`` are removed: while the lock is held, no other command of ours
    can be writing them.
 
-The lock is released (and its file removed) when the command ends, whatever the way it ends.
+The lock is released (and its file removed) when the command ends, whatever the way it ends;
+folders it created and left empty (a command that failed before writing) are removed too.
 Locks are per folder: ``DIR`` and ``DIR/sub`` are different folders. ``flock`` locks are
 advisory and local to the machine (a network file system may not honour them).
 """
@@ -51,18 +52,22 @@ def _describe(path: Path, e: OSError) -> str:
     return e.strerror or type(e).__name__
 
 
-def check_output_folder(path: str | os.PathLike, option: str = "--out") -> Path:
+def check_output_folder(path: str | os.PathLike, option: str = "--out", created: list[Path] | None = None) -> Path:
     """Create ``path`` if needed and prove that files can be written in it; returns it absolute.
 
-    Raises OutputError (one line naming the option and the path) otherwise.
+    Raises OutputError (one line naming the option and the path) otherwise. The folders it had to
+    create are appended to ``created`` (outermost first).
     """
     p = Path(os.path.abspath(path))
     if p.exists() and not p.is_dir():
         raise OutputError(f"{option} {p}: exists and is not a folder; give a folder for the results")
+    missing = [d for d in (p, *p.parents) if not d.exists()][::-1]
     try:
         p.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise OutputError(f"{option} {p}: cannot create the folder ({_describe(p, e)})") from None
+    if created is not None:
+        created.extend(missing)
     probe = p / f".write-probe-{os.getpid()}{TEMP_MARKER}"
     try:
         fd = os.open(probe, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o600)
@@ -191,7 +196,8 @@ def claim_output_folder(path: str | os.PathLike, command: str | None = None,
     another live process) before the block runs. ``command`` is what the lock records (default:
     this process's command line).
     """
-    folder = check_output_folder(path, option)
+    created: list[Path] = []
+    folder = check_output_folder(path, option, created)
     key = os.path.realpath(folder)
     held = _HELD.get(key)
     if held is not None:
@@ -209,3 +215,9 @@ def claim_output_folder(path: str | os.PathLike, command: str | None = None,
     finally:
         del _HELD[key]
         _release(folder, fd)
+        # a command that failed before writing anything leaves no empty folders behind
+        for d in reversed(created):
+            try:
+                d.rmdir()
+            except OSError:
+                break
