@@ -26,7 +26,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from cosim.vessel.names import FIDELITIES, NOMINAL_OPTIONS
+from cosim.vessel.names import FIDELITIES, NOMINAL_CHOICES, NOMINAL_OPTIONS
 
 __all__ = [
     "ArgumentParser", "CONTROLLER_CHOICES", "FMI_VERSIONS", "HelpFormatter", "LOG_LEVELS", "PLANT_HELP", "REFERENCE_CHOICES",
@@ -164,9 +164,10 @@ def add_controller_options(p: argparse.ArgumentParser, multiple: bool = False) -
         p.add_argument("--reference", type=comma_list(str, REFERENCE_CHOICES), default=list(REFERENCE_CHOICES),
                        metavar="R1,R2", help="comma list of reference options (preview: v_d(k+1) as in eq. 17; "
                                              f"causal: v_d(k)) (default: {_joined(REFERENCE_CHOICES)})")
-        p.add_argument("--nominal", type=comma_list(str, NOMINAL_OPTIONS), default=list(NOMINAL_OPTIONS),
-                       metavar="N1,N2", help="comma list of nominal models (M_hat, D_hat) of the controllers "
-                                             f"(default: {_joined(NOMINAL_OPTIONS)})")
+        p.add_argument("--nominal", type=comma_list(str, NOMINAL_CHOICES), default=list(NOMINAL_OPTIONS),
+                       metavar="N1,N2", help="comma list of nominal models (M_hat, D_hat) of the controllers: the "
+                                             "paper's built-in ones, identified (each plant's, identified on first use), "
+                                             f"robust (docs/design_models.md) (default: {_joined(NOMINAL_OPTIONS)})")
         p.add_argument("--design", type=comma_list(Path, allow_empty=True), default=[], metavar="F1,F2",
                        help="comma list of design model files (M_hat, D_hat; docs/design_models.md) analysed beside "
                             "the --nominal options (default: none)")
@@ -176,9 +177,10 @@ def add_controller_options(p: argparse.ArgumentParser, multiple: bool = False) -
     note = "; a gains file's [options] apply when this is not given"
     p.add_argument("--reference", choices=REFERENCE_CHOICES, default=None,
                    help=f"v_d+ in the control law: v_d(k+1) (preview, eq. 17) or v_d(k) (causal) (default: preview{note})")
-    p.add_argument("--nominal", choices=NOMINAL_OPTIONS, default=None,
-                   help=f"built-in nominal model (M_hat, D_hat) of the paper's vessel for the controllers "
-                        f"(default: paper{note})")
+    p.add_argument("--nominal", choices=NOMINAL_CHOICES, default=None,
+                   help="nominal model (M_hat, D_hat) of the controllers: paper, diagonal, full (the paper's vessel), "
+                        "identified (the plant's, identified on first use and kept in the output folder), robust "
+                        f"(one model for a set of plants; docs/design_models.md) (default: paper{note})")
     p.add_argument("--design", type=Path, default=None, metavar="FILE",
                    help="design model file (M_hat, D_hat; docs/design_models.md) for the controllers instead of a "
                         f"built-in --nominal (default: none{note})")
@@ -205,16 +207,14 @@ def parse_point(text: str) -> tuple[float, float, float]:
     return vals  # type: ignore[return-value]
 
 
-def design_option(args: argparse.Namespace) -> tuple[str | None, Any]:
-    """``(nominal, design)`` from ``--nominal`` and ``--design``: a built-in name or a loaded design file."""
-    from cosim.core.errors import ConfigError
-    from cosim.vessel.nominal import load_design
-    design = getattr(args, "design", None)
-    if design is None:
-        return args.nominal, None
-    if args.nominal is not None:
-        raise ConfigError(f"--nominal {args.nominal} and --design {design}: give the design model once")
-    return None, load_design(design)
+def design_option(args: argparse.Namespace, plant: Any = None, out: Any = None, T: float = 0.01,
+                  mapping: Any = None) -> tuple[str | None, Any]:
+    """``(nominal, design)`` from ``--nominal`` and ``--design``: a built-in name, a loaded design file,
+    or (``--nominal identified``) the plant's identified model (kept in ``out``)."""
+    from cosim.studies.designs import resolve_nominal
+    return resolve_nominal(args.nominal, getattr(args, "design", None), plant=plant,
+                           mapping=mapping if mapping is not None else getattr(args, "mapping", None), out=out,
+                           fmi_version=getattr(args, "fmi_version", 2), T=T, progress=print)
 
 
 def add_controllers_option(p: argparse.ArgumentParser, default: Sequence[str] = CONTROLLER_CHOICES,

@@ -204,6 +204,7 @@ class CompareSettings:
     tde_order: int | None = None
     fmi_version: int = 2
     design: Any = None          #: a NominalModel for every plant (docs/design_models.md)
+    out: str | None = None      #: where ``nominal = "identified"`` keeps each plant's identification
 
 
 def run_matrix(settings: CompareSettings, executor=None, progress: bool = True) -> pd.DataFrame:
@@ -237,10 +238,18 @@ def run_matrix(settings: CompareSettings, executor=None, progress: bool = True) 
     jobs = []
     for sc, sc_label in zip(settings.scenarios, sc_labels):
         for pl, pl_label in zip(settings.plants, plant_labels):
-            spec = LoopSpec.create(sc, pl, mapping=settings.mapping if str(pl).endswith(".fmu") else None,
-                                   nominal=settings.nominal, tde_order=settings.tde_order,
+            mapping = settings.mapping if str(pl).endswith(".fmu") else None
+            nominal, design = settings.nominal, settings.design
+            if nominal == "identified":
+                from cosim.studies.designs import identified_design
+                from cosim.vessel.scenario import load_scenario
+                design = identified_design(pl, settings.out or ".", mapping=mapping, fmi_version=settings.fmi_version,
+                                           T=load_scenario(sc).step)
+                nominal = None
+            spec = LoopSpec.create(sc, pl, mapping=mapping,
+                                   nominal=nominal, tde_order=settings.tde_order,
                                    reference=settings.reference, fmi_version=settings.fmi_version,
-                                   design=settings.design).resolved()
+                                   design=design).resolved()
             # the label the user gave (a fidelity name or the FMU's stem), not the resolved path
             jobs.append(((sc_label, pl_label), MonteCarloJob(spec, keep_series=False,
                                                              disturbance_sigma=pert.disturbance_sigma,
@@ -410,6 +419,9 @@ def write_summary(df: pd.DataFrame, out: Path, settings: CompareSettings, second
 def _nominal_text(settings: CompareSettings) -> str:
     if settings.design is not None:
         return f"{settings.design.label} (design file {settings.design.source})"
+    if settings.nominal == "identified":
+        return ("identified (each plant's own, identified at rest on first use; the reports are in "
+                f"`{settings.out}/identified/`)")
     return settings.nominal or "paper (default)"
 
 
@@ -436,6 +448,9 @@ def compare(out: str | Path, settings: CompareSettings, executor=None, progress:
 
     from cosim.core.io import atomic_write_csv, confined
     t0 = time.perf_counter()
+    if settings.out is None:
+        import dataclasses
+        settings = dataclasses.replace(settings, out=str(out))
     df = run_matrix(settings, executor, progress)
     seconds = time.perf_counter() - t0
     out = Path(out)

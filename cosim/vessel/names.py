@@ -34,3 +34,8 @@ FIDELITY_IDS: dict[str, str] = {name: f"F{i}" for i, name in enumerate(FIDELITIE
 
 #: the built-in design models (M_hat, D_hat) of the paper's vessel (see docs/model.md)
 NOMINAL_OPTIONS: tuple[str, str, str] = ("paper", "diagonal", "full")
+#: design models derived from the plant itself (docs/design_models.md): identified on first use,
+#: or chosen robust over a set of plants
+DERIVED_NOMINALS: tuple[str, str] = ("identified", "robust")
+#: every value of the ``--nominal`` option
+NOMINAL_CHOICES: tuple[str, ...] = NOMINAL_OPTIONS + DERIVED_NOMINALS

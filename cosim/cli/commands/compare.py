@@ -46,7 +46,9 @@ def run(args) -> int:
     pert = Perturbation.load(args.perturb) if args.perturb else None
     if args.samples and pert is None:
         raise ConfigError("--samples needs --perturb FILE (what a Monte Carlo sample changes)")
-    nominal, design = design_option(args)
+    from cosim.vessel.names import DERIVED_NOMINALS
+    # identified and robust are per matrix: each plant's own model, or one model for all of them
+    nominal, design = (args.nominal, None) if args.nominal in DERIVED_NOMINALS else design_option(args)
     settings = CompareSettings(
         plants=list(args.plants), controllers=list(args.controllers), scenarios=list(args.scenarios),
         samples=args.samples, perturbation=pert,

@@ -32,7 +32,9 @@ def run(args) -> int:
     specs = list(args.controllers) + list(args.gains)
     if not specs:
         raise ConfigError("--controllers: give at least one controller")
-    nominal, design = design_option(args)
+    from cosim.vessel.scenario import load_scenario
+    T = load_scenario(args.scenario).step
+    nominal, design = design_option(args, plant=args.plant, out=args.out, T=T)
     results = run_controllers(args.scenario, args.plant, specs, reference=args.reference, design=design,
                               nominal=nominal, tde_order=args.tde, fmi_version=args.fmi_version,
                               mapping=args.mapping, labels=unique_labels(specs, controller_label))

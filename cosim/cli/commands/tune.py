@@ -88,7 +88,9 @@ def run(args) -> int:
                           "it, --force to replace it, or another --out")
     settings = _settings(args)
     require_optimizer(args.optimizer)
-    nominal, design = design_option(args)
+    from cosim.vessel.scenario import load_scenario
+    T = load_scenario(args.scenario).step
+    nominal, design = design_option(args, plant=args.plant, out=args.out, T=T)
     spec = LoopSpec.create(args.scenario, args.plant, mapping=args.mapping, disturbance=args.with_disturbance,
                            nominal=nominal, tde_order=args.tde, reference=args.reference, design=design,
                            fmi_version=args.fmi_version)

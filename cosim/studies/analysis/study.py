@@ -29,7 +29,7 @@ from cosim.studies.analysis.linearize import format_mismatch, linearize_plant
 from cosim.studies.analysis.lmi import require_cvxpy
 from cosim.studies.analysis.report import summary_markdown
 from cosim.vessel.model import VesselParameters
-from cosim.vessel.names import FIDELITIES, NOMINAL_OPTIONS
+from cosim.vessel.names import DERIVED_NOMINALS, FIDELITIES, NOMINAL_OPTIONS
 
 __all__ = ["DEFAULT_POINTS", "AnalysisSettings", "run_analysis"]
 
@@ -109,7 +109,7 @@ def run_analysis(settings: AnalysisSettings, out: str | Path,
 
     Returns the JSON document (plants' linearisations, closed-loop cases, Theorem 1)."""
     designs = {d.label: d for d in settings.designs}
-    clash = [lab for lab in designs if lab in settings.nominal]
+    clash = [lab for lab in designs if lab in settings.nominal or lab in DERIVED_NOMINALS]
     if clash:
         raise ConfigError(f"design {clash[0]!r}: its label is also a --nominal option; relabel the design file")
     # from here on the design files are analysed as further nominal options, by label
@@ -130,6 +130,16 @@ def run_analysis(settings: AnalysisSettings, out: str | Path,
     params = VesselParameters()
     from cosim.studies.run_outputs import unique_labels
     labels = unique_labels(plants, plant_label)
+    # the design models per plant: the design files, and each plant's own identified model
+    plant_designs: dict[str, dict[str, Any]] = {lab: dict(designs) for lab in labels}
+    if "identified" in args.nominal:
+        from cosim.studies.designs import identified_design
+        for plant, lab in zip(plants, labels):
+            plant_designs[lab]["identified"] = identified_design(plant, out, mapping=args.mapping,
+                                                                 fmi_version=args.fmi_version, T=T, progress=progress)
+    if "robust" in args.nominal:
+        raise ConfigError("--nominal robust: give the robust design to analyze as a design file (--design), "
+                          "as `compare --nominal robust` writes it")
 
     # 1. plant linearisations
     lins: dict[tuple[str, int], Any] = {}
@@ -138,7 +148,7 @@ def run_analysis(settings: AnalysisSettings, out: str | Path,
             lin = linearize_plant(plant, nu0, T=T, fmi_version=args.fmi_version, mapping=args.mapping)
             lins[(lab, i)] = lin
             if progress is not None:
-                progress(format_mismatch(lin, params, list(designs.values())))
+                progress(format_mismatch(lin, params, list(plant_designs[lab].values())))
 
     # 2. closed-loop analyses
     cases: list[dict[str, Any]] = []
@@ -152,7 +162,7 @@ def run_analysis(settings: AnalysisSettings, out: str | Path,
                         freq_done = None
                         for ref in args.reference:
                             a = analyze_loop(P, c.gains, nominal=nom, tde_order=order, reference=ref,
-                                             params=params, frequency=freq_done is None, design=designs.get(nom),
+                                             params=params, frequency=freq_done is None, design=plant_designs[lab].get(nom),
                                              labels={"plant": lab, "controller": c.label,
                                                      "point": i, "nu0": list(nu0)})
                             if freq_done is not None:
@@ -165,7 +175,7 @@ def run_analysis(settings: AnalysisSettings, out: str | Path,
                             cases.append(a.as_dict())
 
     # 3. Theorem 1 (DSTA gain sets)
-    lmi_section = _theorem1(controllers, labels, plants, args, T, lipschitz, params, designs)
+    lmi_section = _theorem1(controllers, labels, plants, args, T, lipschitz, params, plant_designs)
     lmi_index = {(e["plant"], e["controller"], e["nominal"], e["tde_order"]): e for e in lmi_section["cases"]}
     for case in cases:
         e = lmi_index.get((case["plant"], case["controller"], case["nominal"], case["tde_order"]))
@@ -178,8 +188,8 @@ def run_analysis(settings: AnalysisSettings, out: str | Path,
         "T": T,
         "fmi_version": args.fmi_version,
         "operating_points": [{"index": i, "nu0": list(p), "note": n} for i, (p, n) in enumerate(zip(points, point_notes))],
-        "plants": {lab: {"points": [lins[(lab, i)].as_dict(params, list(designs.values())) for i in range(len(points))]}
-                   for lab in labels},
+        "plants": {lab: {"points": [lins[(lab, i)].as_dict(params, list(plant_designs[lab].values()))
+                                    for i in range(len(points))]} for lab in labels},
         "controllers": {c.label: {"law": c.gains.law, "gains": c.gains.as_dict()} for c in controllers},
         "options": {"nominal": list(args.nominal), "tde_order": list(args.tde), "reference": list(args.reference)},
         "closed_loop": cases,
@@ -213,7 +223,7 @@ def _json_clean(x):
     return x
 
 
-def _theorem1(controllers, labels, plants, args, T, lipschitz, params, designs) -> dict[str, Any]:
+def _theorem1(controllers, labels, plants, args, T, lipschitz, params, plant_designs) -> dict[str, Any]:
     """Theorem 1 per DSTA gain set and TDE order; L_gamma per (plant, nominal, TDE) from a run."""
     from cosim.loop.closed_loop import build_loop
     from cosim.studies.analysis.lmi import lipschitz_from_series, theorem1_gains
@@ -236,7 +246,7 @@ def _theorem1(controllers, labels, plants, args, T, lipschitz, params, designs) 
                     if lipschitz is not None:
                         Lg = list(lipschitz)
                     else:
-                        design = designs.get(nom)
+                        design = plant_designs[lab].get(nom)
                         loop = build_loop(args.scenario, plant, c.gains, reference=ref,
                                           nominal=None if design else nom, design=design,
                                           tde_order=order, fmi_version=args.fmi_version, mapping=args.mapping)
