@@ -62,7 +62,10 @@ def _table(md: str, heading: str) -> pd.DataFrame:
 
 def test_compare_writes_csv_figures_and_summary(compared):
     df = pd.read_csv(compared / "compare.csv")
-    assert len(df) == 3 * 3 * 4
+    # --samples 3: the nominal plant (sample 0) and 3 perturbed samples per cell, as --help says
+    assert len(df) == 3 * 3 * (1 + 3) and sorted(set(df["sample"])) == [0, 1, 2, 3]
+    assert "the nominal plant (sample 0) and 3 perturbed samples (1..3), 4 runs per cell" in \
+        (compared / "summary.md").read_text()
     for col in ("scenario", "plant", "controller", "u_rmse", "cost_J", "diverged", "diverged_at", "saturated", "sample"):
         assert col in df
     assert (compared / "summary.md").exists()
@@ -70,9 +73,11 @@ def test_compare_writes_csv_figures_and_summary(compared):
 
 
 def test_best_per_fidelity_table_matches_the_csv(compared):
-    """Recompute the best controller per plant from the CSV with plain pandas and compare."""
+    """Recompute the best controller per plant from the CSV with plain pandas and compare (the
+    statistics are over the perturbed samples 1..3; sample 0, the nominal plant, is shown apart)."""
     df = pd.read_csv(compared / "compare.csv")
     table = _table((compared / "summary.md").read_text(), "## Best controller per fidelity")
+    df = df[df["sample"] > 0]
     lost = df.diverged | df.failed
     for _, row in table.iterrows():
         cell = df[(df.plant == row.plant)]
@@ -91,6 +96,7 @@ def test_best_per_fidelity_table_matches_the_csv(compared):
 def test_ranking_claims_match_the_csv(compared):
     df = pd.read_csv(compared / "compare.csv")
     table = _table((compared / "summary.md").read_text(), "## Does the paper's ranking")
+    df = df[df["sample"] > 0]
     lost = df.diverged | df.failed
     for _, row in table.iterrows():
         if row["our ranking (by median)"].startswith("—"):

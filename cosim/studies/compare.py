@@ -9,8 +9,8 @@ same whatever the executor and the number of workers.
 
 Outputs: ``compare.csv`` (one row per run: the metrics of ``run`` plus ``diverged``,
 ``diverged_at``, ``failed``, ``saturated``, ``sample``), heat maps and grouped bar charts per
-metric, and ``summary.md``, whose every claim is computed from the CSV by :func:`cell_stats`,
-:func:`best_per_fidelity` and :func:`paper_ranking`.
+metric, and ``summary.md`` (:mod:`cosim.studies.compare_summary`), whose every claim is computed
+from the CSV and states its scope.
 """
 from __future__ import annotations
 
@@ -27,14 +27,16 @@ from cosim.core.errors import ConfigError
 from cosim.loop.closed_loop import controller_label, plant_label
 from cosim.loop.jobs import ClosedLoopJob, LoopSpec, LoopTask
 from cosim.parallel import TaskFailure, make_executor
+from cosim.studies.compare_summary import (  # noqa: F401 - the summary's functions, part of this API
+    PAPER_RANKING,
+    RANK_METRICS,
+    SUMMARY_METRIC,
+    best_per_fidelity,
+    cell_stats,
+    paper_ranking,
+    write_summary,
+)
 from cosim.vessel.model import PARAMETER_NAMES, VesselParameters
-
-PAPER_RANKING = ("ga-dsta", "dsta", "dsmr")
-"""The paper's ranking (Tables 4-7): GA-DSTA best, then DSTA, then DSMR, in RMSE and energy."""
-
-RANK_METRICS = ("u_rmse", "v_rmse", "r_rmse", "energy_fro")
-SUMMARY_METRIC = "cost_J"
-"""The metric that decides the best controller of a cell: J of eq. 42 (tracking and energy)."""
 
 DISTRIBUTIONS = ("uniform", "normal")
 
@@ -302,133 +304,6 @@ def _frame(rows: list[dict]) -> pd.DataFrame:
     first = [c for c in METRICS_CSV_COLUMNS if c in df] + [c for c in ("sample", "diverged", "diverged_at",
                                                                           "failed", "saturated") if c in df]
     return df[first + [c for c in df.columns if c not in first]]
-
-
-# -- summary (computed from the CSV) --------------------------------------------------------------
-def _fidelity_sorted(df: pd.DataFrame) -> pd.DataFrame:
-    from cosim.studies.plots import _order
-    from cosim.vessel.names import FIDELITIES
-    plants = _order(df.plant, FIDELITIES)
-    key = {p: i for i, p in enumerate(plants)}
-    scen = {s: i for i, s in enumerate(dict.fromkeys(df.scenario))}
-    return df.sort_values(["scenario", "plant", "controller"], kind="stable",
-                          key=lambda c: c.map(key) if c.name == "plant" else c.map(scen) if c.name == "scenario" else c)
-
-
-def cell_stats(df: pd.DataFrame, metric: str = SUMMARY_METRIC) -> pd.DataFrame:
-    """Per (scenario, plant, controller): median and IQR of ``metric`` over the converged samples,
-    their number, and the share of samples lost (diverged or failed)."""
-    lost = df.diverged.astype(bool) | df.failed.astype(bool)
-    rows = []
-    for (sc, pl, c), g in _fidelity_sorted(df).groupby(["scenario", "plant", "controller"], sort=False):
-        ok = g.loc[~lost.loc[g.index], metric]
-        rows.append(dict(scenario=sc, plant=pl, controller=c, median=float(ok.median()) if len(ok) else math.nan,
-                         q25=float(ok.quantile(0.25)) if len(ok) else math.nan,
-                         q75=float(ok.quantile(0.75)) if len(ok) else math.nan, n=int(len(ok)),
-                         lost=float(lost.loc[g.index].mean())))
-    return pd.DataFrame(rows)
-
-
-def best_per_fidelity(df: pd.DataFrame, metric: str = SUMMARY_METRIC) -> pd.DataFrame:
-    """Per (scenario, plant): among the controllers that lost the fewest samples to divergence, the
-    one with the lowest median ``metric`` (none when every run diverged)."""
-    st = cell_stats(df, metric)
-    rows = []
-    for (sc, pl), g in st.groupby(["scenario", "plant"], sort=False):
-        alive = g[g.n > 0]
-        if alive.empty:
-            rows.append(dict(scenario=sc, plant=pl, best="none (all diverged)", median=math.nan, lost=1.0))
-            continue
-        fewest = alive[alive.lost == alive.lost.min()]
-        b = fewest.loc[fewest["median"].idxmin()]
-        rows.append(dict(scenario=sc, plant=pl, best=b.controller, median=float(b["median"]), lost=float(b.lost)))
-    return pd.DataFrame(rows)
-
-
-def paper_ranking(df: pd.DataFrame) -> pd.DataFrame:
-    """Per (scenario, plant, metric): our ranking of the paper's three controllers by median over the
-    converged samples, and whether it is the paper's (GA-DSTA < DSTA < DSMR)."""
-    rows = []
-    sub = df[df.controller.isin(PAPER_RANKING)]
-    for metric in RANK_METRICS:
-        st = cell_stats(sub, metric)
-        for (sc, pl), g in st.groupby(["scenario", "plant"], sort=False):
-            if len(g) < len(PAPER_RANKING) or (g.n == 0).any():
-                rows.append(dict(scenario=sc, plant=pl, metric=metric, ranking="—", holds=False,
-                                 note="a controller diverged in every sample"))
-                continue
-            order = tuple(g.sort_values("median").controller)
-            note = "; ".join(f"{r.controller} lost {r.lost:.0%}" for r in g.itertuples() if r.lost > 0)
-            rows.append(dict(scenario=sc, plant=pl, metric=metric, ranking=" < ".join(order),
-                             holds=order == PAPER_RANKING, note=note))
-    return pd.DataFrame(rows)
-
-
-def write_summary(df: pd.DataFrame, out: Path, settings: CompareSettings, seconds: float) -> Path:
-    from cosim.core.io import atomic_write_text
-    L = ["# Controller comparison across plant fidelities", "",
-         f"{len(df)} runs ({df.scenario.nunique()} scenarios x {df.plant.nunique()} plants x "
-         f"{df.controller.nunique()} controllers x {df['sample'].nunique()} samples) in {seconds:.1f} s. "
-         f"Controller options: reference {settings.reference or 'preview (default)'}, nominal model "
-         f"{_nominal_text(settings)}, TDE order {settings.tde_order or 2}. "
-         "Every figure below is computed from `compare.csv` (`cosim.studies.compare.cell_stats`, "
-         "`best_per_fidelity`, `paper_ranking`).", ""]
-    if df["sample"].nunique() > 1:
-        pert = settings.perturbation
-        L += [f"Monte Carlo: sample 0 is the nominal plant; samples 1..{df['sample'].max()} perturb "
-              + (", ".join(f"{p.name} ±{p.rel:.0%} ({p.distribution})" for p in pert.parameters) or "nothing")
-              + (f" and add a Gauss-Markov acceleration disturbance (sigma {pert.disturbance_sigma}, "
-                 f"tau {pert.disturbance_tau} s)" if pert.has_disturbance else "")
-              + f" (perturbation file {pert.source}, seed {pert.seed}). Cells give the median and the "
-                "inter-quartile range over the converged samples.", ""]
-    best = best_per_fidelity(df)
-    L += [f"## Best controller per fidelity (lowest median {SUMMARY_METRIC}, eq. 42, among the controllers "
-          "that lost the fewest samples to divergence)", "",
-          "| scenario | plant | best | median J | samples lost |", "|---|---|---|---|---|"]
-    for _, r in best.iterrows():
-        L.append(f"| {r.scenario} | {r.plant} | {r.best} | {_num(r['median'])} | {r.lost:.0%} |")
-    st = cell_stats(df)
-    L += ["", f"## {SUMMARY_METRIC} per cell (median [q25, q75]; share of samples lost to divergence)", "",
-          "| scenario | plant | controller | median | IQR | lost |", "|---|---|---|---|---|---|"]
-    for _, r in st.iterrows():
-        L.append(f"| {r.scenario} | {r.plant} | {r.controller} | {_num(r['median'])} | "
-                 f"[{_num(r.q25)}, {_num(r.q75)}] | {r.lost:.0%} |")
-    rk = paper_ranking(df)
-    if len(rk):
-        L += ["", "## Does the paper's ranking (GA-DSTA < DSTA < DSMR) survive?", "",
-              "| scenario | plant | metric | our ranking (by median) | paper's holds |", "|---|---|---|---|---|"]
-        for _, r in rk.iterrows():
-            L.append(f"| {r.scenario} | {r.plant} | {r.metric} | {r.ranking}{' (' + r.note + ')' if r.note else ''} | "
-                     f"{'yes' if r.holds else 'no'} |")
-        held = rk[rk.holds]
-        broke = rk[~rk.holds]
-        L += ["", f"The paper's ranking holds in {len(held)} of {len(rk)} (scenario, plant, metric) cells"
-              + (f"; it breaks on {', '.join(sorted(set(broke.plant)))}." if len(broke) else ".")]
-    div = df[df.diverged.astype(bool) | df.failed.astype(bool)]
-    if len(div):
-        L += ["", "## Diverged or failed runs", "", "| scenario | plant | controller | runs | earliest t (s) |",
-              "|---|---|---|---|---|"]
-        for (sc, pl, c), g in div.groupby(["scenario", "plant", "controller"]):
-            L.append(f"| {sc} | {pl} | {c} | {len(g)} | {_num(g.diverged_at.min())} |")
-    L.append("")
-    path = Path(out) / "summary.md"
-    atomic_write_text("\n".join(L), path)
-    return path
-
-
-def _nominal_text(settings: CompareSettings) -> str:
-    if settings.design is not None:
-        return f"{settings.design.label} (design file {settings.design.source})"
-    if settings.nominal == "identified":
-        return ("identified (each plant's own, identified at rest on first use; the reports are in "
-                f"`{settings.out}/identified/`)")
-    return settings.nominal or "paper (default)"
-
-
-def _num(x) -> str:
-    if x is None or (isinstance(x, float) and math.isnan(x)):
-        return "—"
-    return f"{x:.4g}"
 
 
 def compare_figures(df: pd.DataFrame, out: Path) -> list[Path]:

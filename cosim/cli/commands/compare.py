@@ -56,6 +56,8 @@ def run(args) -> int:
         tde_order=args.tde, fmi_version=args.fmi_version)
     with make_executor(args.workers, args.dask) as ex:
         df, summary = compare(args.out, settings, ex, progress=not args.quiet, figures=not args.no_figures)
-    print(best_per_fidelity(df).to_string(index=False))
+    best = best_per_fidelity(df)[["scenario", "plant", "best", "median", "margin", "lost"]]
+    print(best.rename(columns={"median": "J" if not args.samples else "median J", "margin": "next higher by",
+                               "lost": "share lost"}).to_string(index=False, float_format=lambda x: f"{x:.4g}"))
     print(f"wrote {args.out / 'compare.csv'} and {summary}")
     return 0

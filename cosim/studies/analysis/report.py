@@ -13,6 +13,27 @@ def _fmt_point(p) -> str:
     return "(" + ", ".join(f"{x:g}" for x in p) + ")"
 
 
+def _at_points(n: int) -> str:
+    """Where a claim holds, in words that do not claim more points than were analysed."""
+    return f"at every one of the {n} operating points" if n > 1 else "at the one operating point analysed (P0)"
+
+
+def _with_orders(orders: Sequence[int]) -> str:
+    if len(orders) > 1:
+        return f"with every analysed TDE order ({', '.join(map(str, orders))})"
+    return f"with TDE order {orders[0]} (the only one analysed)"
+
+
+def scope_text(labels: Sequence[str], controllers: Sequence[str], points: Sequence, args: Any) -> str:
+    """Which plants, controllers, operating points and options the summary's claims cover."""
+    n = len(points)
+    return (f"Scope: plants {', '.join(labels)}; controllers {', '.join(controllers)}; {n} operating "
+            f"point{'s' * (n != 1)} (below); nominal options {', '.join(args.nominal)}; TDE orders "
+            f"{', '.join(map(str, args.tde))}; reference options {', '.join(args.reference)} (the tables use "
+            f"`{args.reference[0]}`; the poles do not depend on it, section 3). A claim below covers "
+            "these and nothing else.\n")
+
+
 def summary_markdown(doc: dict[str, Any], labels: Sequence[str], points: Sequence, point_notes: Sequence[str],
                      controllers: Sequence[str], args: Any, figures: Sequence[str]) -> str:
     """The summary of an analysis document (``args``: the :class:`AnalysisSettings`)."""
@@ -24,6 +45,7 @@ def summary_markdown(doc: dict[str, Any], labels: Sequence[str], points: Sequenc
     L.append(f"Produced by `vessel-cosim analyze` (T = {doc['T']} s). Every number below is computed "
              "from the plant FMUs' linearisations and the controllers' linear part (see "
              "`docs/analysis.md`); `analysis.json` holds all of them.\n")
+    L.append(scope_text(labels, controllers, points, args))
     L.append("Operating points (u0 m/s, v0 m/s, r0 rad/s):\n")
     for i, (p, n) in enumerate(zip(points, point_notes)):
         L.append(f"- P{i} {_fmt_point(p)}: {n}")
@@ -33,7 +55,7 @@ def summary_markdown(doc: dict[str, Any], labels: Sequence[str], points: Sequenc
              "its spectral radius rho < 1.\n")
 
     # Q1: paper nominal model
-    L.append("## 1. With the paper's nominal model: where are the Table 3 gain sets stable?\n")
+    L.append("## 1. With the paper's nominal model: where are the analysed gain sets stable?\n")
     if "paper" not in args.nominal:
         L.append("The `paper` nominal option was not analysed (see --nominal).\n")
     else:
@@ -46,7 +68,10 @@ def summary_markdown(doc: dict[str, Any], labels: Sequence[str], points: Sequenc
                 for lab in labels:
                     rhos = [by[(lab, i, c, "paper", order, ref0)]["spectral_radius"] for i in range(len(points))]
                     st = [i for i, r in enumerate(rhos) if r < 1]
-                    if len(st) == len(points):
+                    if len(points) == 1:
+                        cells.append(f"stable at P0 (rho = {rhos[0]:.3f})" if st else
+                                     f"**unstable at P0** (rho = {rhos[0]:.3f})")
+                    elif len(st) == len(points):
                         cells.append(f"stable at all {len(points)} (rho <= {max(rhos):.3f})")
                     elif not st:
                         cells.append(f"**unstable at all {len(points)}** (rho >= {min(rhos):.3f})")
@@ -89,16 +114,18 @@ def summary_markdown(doc: dict[str, Any], labels: Sequence[str], points: Sequenc
                 L.append(f"| {c} | {order} | " + " | ".join(cells) + " |")
         L.append("")
         combos = [f"{c}/TDE {o}" for c in controllers for o in args.tde]
+        where = _at_points(len(points))
+        sets = (f"every analysed gain set ({', '.join(controllers)})" if len(controllers) > 1
+                else f"the one analysed gain set ({controllers[0]})")
         for nom in args.nominal:
             got = verdict.get(nom, [])
             if len(got) == len(combos):
-                L.append(f"- **`{nom}` makes every analysed gain set stable on F2 at every operating point "
-                         f"with every analysed TDE order.**")
+                L.append(f"- **`{nom}` makes {sets} stable on F2 {where} {_with_orders(list(args.tde))}.**")
             elif got:
-                L.append(f"- `{nom}` makes these stable on F2 at every operating point: {', '.join(got)}; "
+                L.append(f"- `{nom}` makes these stable on F2 {where}: {', '.join(got)}; "
                          f"not: {', '.join(x for x in combos if x not in got)}.")
             else:
-                L.append(f"- `{nom}`: no analysed gain set is stable on F2 at every operating point.")
+                L.append(f"- `{nom}`: none of {', '.join(combos)} is stable on F2 {where}.")
         L.append("")
 
     # reference option

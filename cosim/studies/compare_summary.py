@@ -1,0 +1,259 @@
+"""The ``compare`` matrix's ``summary.md``: every claim computed from the rows actually run.
+
+The matrix may be partial (a controller not run, a cell missing, every run of a cell lost): a
+controller that was not run is never counted as diverged, a ranking is checked only where all the
+ranked controllers ran, and every table says its scope (which scenarios, plants, controllers and
+samples). Monte Carlo semantics (``compare --samples N``): sample 0 is the nominal plant; samples
+1..N are perturbed. A cell's statistics (median, inter-quartile range, share lost) are over its
+perturbed samples when there are any, else over the nominal run; the nominal run is shown beside.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+__all__ = ["PAPER_RANKING", "RANK_METRICS", "SUMMARY_METRIC", "best_per_fidelity", "cell_stats",
+           "paper_ranking", "scope_text", "summary_markdown", "write_summary"]
+
+PAPER_RANKING = ("ga-dsta", "dsta", "dsmr")
+"""The paper's ranking (Tables 4-7): GA-DSTA best, then DSTA, then DSMR, in RMSE and energy."""
+
+RANK_METRICS = ("u_rmse", "v_rmse", "r_rmse", "energy_fro")
+SUMMARY_METRIC = "cost_J"
+"""The metric that decides the best controller of a cell: J of eq. 42 (tracking and energy)."""
+
+
+def _order(values, preferred) -> list:
+    vals = list(dict.fromkeys(values))
+    return [v for v in preferred if v in vals] + [v for v in vals if v not in preferred]
+
+
+def _lost(df: pd.DataFrame) -> pd.Series:
+    return df.diverged.astype(bool) | df.failed.astype(bool)
+
+
+def _sorted(df: pd.DataFrame) -> pd.DataFrame:
+    from cosim.vessel.names import FIDELITIES
+    plants = {p: i for i, p in enumerate(_order(df.plant, FIDELITIES))}
+    scen = {s: i for i, s in enumerate(dict.fromkeys(df.scenario))}
+    ctrl = {c: i for i, c in enumerate(_order(df.controller, PAPER_RANKING))}
+    keys = {"plant": plants, "scenario": scen, "controller": ctrl}
+    return df.sort_values(["scenario", "plant", "controller"], kind="stable", key=lambda c: c.map(keys[c.name]))
+
+
+def perturbed_samples(df: pd.DataFrame) -> int:
+    """N of ``--samples N``: the number of perturbed samples (sample > 0) per cell."""
+    return int(df["sample"].max()) if len(df) else 0
+
+
+def cell_stats(df: pd.DataFrame, metric: str = SUMMARY_METRIC) -> pd.DataFrame:
+    """Per (scenario, plant, controller) that has rows: the nominal run's ``metric`` (nan when it
+    was lost), and over the cell's statistic samples (the perturbed ones if any, else the nominal
+    one): median and quartiles of ``metric`` over the converged runs, ``n`` converged, ``runs``,
+    and ``lost`` (share of those runs that diverged or failed)."""
+    lost = _lost(df)
+    rows = []
+    for (sc, pl, c), g in _sorted(df).groupby(["scenario", "plant", "controller"], sort=False):
+        nominal = g[g["sample"] == 0]
+        stat = g[g["sample"] > 0] if (g["sample"] > 0).any() else nominal
+        ok = stat.loc[~lost.loc[stat.index], metric]
+        nom_ok = nominal.loc[~lost.loc[nominal.index], metric]
+        rows.append(dict(scenario=sc, plant=pl, controller=c,
+                         nominal=float(nom_ok.iloc[0]) if len(nom_ok) else math.nan,
+                         nominal_lost=bool(len(nominal) and lost.loc[nominal.index].all()),
+                         median=float(ok.median()) if len(ok) else math.nan,
+                         q25=float(ok.quantile(0.25)) if len(ok) else math.nan,
+                         q75=float(ok.quantile(0.75)) if len(ok) else math.nan,
+                         n=int(len(ok)), runs=int(len(stat)),
+                         lost=float(lost.loc[stat.index].mean()) if len(stat) else math.nan))
+    return pd.DataFrame(rows, columns=["scenario", "plant", "controller", "nominal", "nominal_lost", "median",
+                                       "q25", "q75", "n", "runs", "lost"])
+
+
+def best_per_fidelity(df: pd.DataFrame, metric: str = SUMMARY_METRIC) -> pd.DataFrame:
+    """Per (scenario, plant): among the controllers run there that lost the fewest runs, the one
+    with the lowest median ``metric``; ``candidates`` says how many controllers ran in the cell and
+    ``margin`` how much higher (relative) the next one's median is (nan with one candidate)."""
+    st = cell_stats(df, metric)
+    rows = []
+    for (sc, pl), g in st.groupby(["scenario", "plant"], sort=False):
+        alive = g[g.n > 0]
+        base = dict(scenario=sc, plant=pl, candidates=len(g), of=", ".join(g.controller))
+        if alive.empty:
+            rows.append(dict(base, best="none (every run lost)", median=math.nan, lost=1.0, margin=math.nan))
+            continue
+        fewest = alive[alive.lost == alive.lost.min()].sort_values("median")
+        b = fewest.iloc[0]
+        nxt = fewest["median"].iloc[1] if len(fewest) > 1 else math.nan
+        margin = (nxt - b["median"]) / abs(b["median"]) if b["median"] else math.nan
+        rows.append(dict(base, best=b.controller, median=float(b["median"]), lost=float(b.lost), margin=margin))
+    return pd.DataFrame(rows, columns=["scenario", "plant", "best", "median", "lost", "margin", "candidates", "of"])
+
+
+def paper_ranking(df: pd.DataFrame) -> pd.DataFrame:
+    """Per (scenario, plant, metric) where the paper's three controllers all ran: our ranking by
+    median over the converged runs, and ``holds`` (True, False, or None when it cannot be judged
+    because a controller lost every run). Cells where one of the three was not run are left out."""
+    rows = []
+    sub = df[df.controller.isin(PAPER_RANKING)]
+    for metric in RANK_METRICS:
+        st = cell_stats(sub, metric)
+        for (sc, pl), g in st.groupby(["scenario", "plant"], sort=False):
+            if set(g.controller) != set(PAPER_RANKING):
+                continue
+            dead = list(g[g.n == 0].controller)
+            if dead:
+                rows.append(dict(scenario=sc, plant=pl, metric=metric, ranking="—", holds=None,
+                                 note=f"{', '.join(dead)} lost every run ({int(g.runs.max())})"))
+                continue
+            order = tuple(g.sort_values("median").controller)
+            note = "; ".join(f"{r.controller} lost {r.lost:.0%}" for r in g.itertuples() if r.lost > 0)
+            rows.append(dict(scenario=sc, plant=pl, metric=metric, ranking=" < ".join(order),
+                             holds=order == PAPER_RANKING, note=note))
+    return pd.DataFrame(rows, columns=["scenario", "plant", "metric", "ranking", "holds", "note"])
+
+
+def _num(x) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "—"
+    return f"{x:.4g}"
+
+
+def _list(values: Sequence[str]) -> str:
+    return ", ".join(values) if values else "none"
+
+
+def scope_text(df: pd.DataFrame) -> str:
+    """One paragraph: which scenarios, plants, controllers and samples the rows cover."""
+    from cosim.vessel.names import FIDELITIES
+    scen = list(dict.fromkeys(df.scenario))
+    plants = _order(df.plant, FIDELITIES)
+    ctrls = _order(df.controller, PAPER_RANKING)
+    n = perturbed_samples(df)
+    cells = df.groupby(["scenario", "plant", "controller"]).ngroups
+    full = len(scen) * len(plants) * len(ctrls)
+    samples = ("the nominal plant only (sample 0)" if n == 0 else
+               f"the nominal plant (sample 0) and {n} perturbed sample{'s' * (n != 1)} (1..{n}), "
+               f"{n + 1} runs per cell")
+    text = (f"Scope: {len(df)} runs; scenarios {_list(scen)}; plants {_list(plants)}; controllers "
+            f"{_list(ctrls)}; per cell {samples}.")
+    missing = [c for c in PAPER_RANKING if c not in ctrls]
+    if missing:
+        text += f" Not run: {_list(missing)} (the paper's ranking is therefore not checked)."
+    if cells < full:
+        text += f" The matrix is partial: {cells} of {full} (scenario, plant, controller) cells have runs."
+    return text
+
+
+def _nominal_text(settings: Any) -> str:
+    if getattr(settings, "design", None) is not None:
+        return f"{settings.design.label} (design file {settings.design.source})"
+    if settings.nominal == "identified":
+        return ("identified (each plant's own, identified at rest on first use; the reports are in "
+                f"`{settings.out}/identified/`)")
+    return settings.nominal or "paper (default)"
+
+
+def summary_markdown(df: pd.DataFrame, settings: Any = None, seconds: float | None = None) -> str:
+    """The text of ``summary.md`` for the rows ``df`` of ``compare.csv``."""
+    n = perturbed_samples(df)
+    stat_of = f"the {n} perturbed samples" if n else "the nominal run"
+    L = ["# Controller comparison across plant fidelities", "", scope_text(df), ""]
+    if settings is not None:
+        L += [f"Controller options: reference {settings.reference or 'preview (default)'}, nominal model "
+              f"{_nominal_text(settings)}, TDE order {settings.tde_order or 2}."
+              + (f" Simulated in {seconds:.1f} s." if seconds is not None else ""), ""]
+        pert = settings.perturbation
+        if n and pert is not None:
+            L += [f"Monte Carlo: samples 1..{n} perturb "
+                  + (", ".join(f"{p.name} ±{p.rel:.0%} ({p.distribution})" for p in pert.parameters) or "no parameter")
+                  + (f" and add a Gauss-Markov acceleration disturbance (sigma {pert.disturbance_sigma}, "
+                     f"tau {pert.disturbance_tau} s)" if pert.has_disturbance else "")
+                  + f" (perturbation file {pert.source}, seed {pert.seed}).", ""]
+    L += ["Every figure below is computed from `compare.csv` by `cosim.studies.compare_summary` "
+          f"(`cell_stats`, `best_per_fidelity`, `paper_ranking`); cell statistics are over {stat_of}, "
+          "and a run that diverged or failed is *lost*.", ""]
+
+    best = best_per_fidelity(df)
+    jcol = "median J" if n else "J"
+    L += [f"## Best controller per fidelity (lowest {'median ' if n else ''}{SUMMARY_METRIC}, eq. 42, among the "
+          "controllers run in the cell that lost the fewest runs)", "",
+          f"| scenario | plant | best | {jcol} | next is higher by | runs lost | among |", "|---|---|---|---|---|---|---|"]
+    for _, r in best.iterrows():
+        among = r["of"] if r.candidates > 1 else f"{r['of']} only (nothing to compare)"
+        margin = "—" if math.isnan(r.margin) else f"{r.margin:.2%}"
+        L.append(f"| {r.scenario} | {r.plant} | {r.best} | {_num(r['median'])} | {margin} | {r.lost:.0%} | {among} |")
+
+    st = cell_stats(df)
+    if n:
+        L += ["", f"## {SUMMARY_METRIC} per cell: nominal plant, and median [q25, q75] over the {n} perturbed "
+              "samples (share lost)", "",
+              "| scenario | plant | controller | nominal | median | IQR | lost |", "|---|---|---|---|---|---|---|"]
+        for _, r in st.iterrows():
+            nom = "lost" if r.nominal_lost else _num(r.nominal)
+            L.append(f"| {r.scenario} | {r.plant} | {r.controller} | {nom} | {_num(r['median'])} | "
+                     f"[{_num(r.q25)}, {_num(r.q75)}] | {r.lost:.0%} |")
+    else:
+        L += ["", f"## {SUMMARY_METRIC} per cell (nominal plant, one run each)", "",
+              "| scenario | plant | controller | J | run |", "|---|---|---|---|---|"]
+        for _, r in st.iterrows():
+            L.append(f"| {r.scenario} | {r.plant} | {r.controller} | {_num(r['median'])} | "
+                     f"{'lost' if r.n == 0 else 'converged'} |")
+
+    rk = paper_ranking(df)
+    L += ["", "## Does the paper's ranking (GA-DSTA < DSTA < DSMR) survive?", ""]
+    if rk.empty:
+        ran = set(df.controller)
+        why = (f"{_list([c for c in PAPER_RANKING if c not in ran])} not run" if not set(PAPER_RANKING) <= ran
+               else "no (scenario, plant) cell has runs of all three")
+        L.append(f"Not checked: the ranking compares {', '.join(PAPER_RANKING)}, and {why}.")
+    else:
+        L += ["| scenario | plant | metric | our ranking (by median) | paper's holds |", "|---|---|---|---|---|"]
+        for _, r in rk.iterrows():
+            holds = "—" if r.holds is None else ("yes" if r.holds else "no")
+            L.append(f"| {r.scenario} | {r.plant} | {r.metric} | {r.ranking}{' (' + r.note + ')' if r.note else ''} | "
+                     f"{holds} |")
+        judged = rk[rk.holds.notna()]
+        held = judged[judged.holds.astype(bool)]
+        broke = judged[~judged.holds.astype(bool)]
+        text = (f"Where all three ran and converged, the paper's ranking holds in {len(held)} of {len(judged)} "
+                "(scenario, plant, metric) cells")
+        if len(broke):
+            text += "; it breaks on " + "; ".join(
+                f"{pl} ({', '.join(sorted(set(g.metric), key=RANK_METRICS.index))})"
+                for pl, g in broke.groupby("plant", sort=False))
+        text += "."
+        unjudged = rk[rk.holds.isna()]
+        if len(unjudged):
+            text += (f" Not judged in {len(unjudged)} cells, where a controller lost every run: "
+                     + "; ".join(sorted({f'{r.plant}: {r.note}' for r in unjudged.itertuples()})) + ".")
+        L += ["", text]
+
+    lost = df[_lost(df)]
+    if len(lost):
+        L += ["", "## Diverged or failed runs", "", "| scenario | plant | controller | runs lost | of | earliest t (s) |",
+              "|---|---|---|---|---|---|"]
+        total = df.groupby(["scenario", "plant", "controller"]).size()
+        for (sc, pl, c), g in _sorted(lost).groupby(["scenario", "plant", "controller"], sort=False):
+            L.append(f"| {sc} | {pl} | {c} | {len(g)} | {int(total[(sc, pl, c)])} | {_num(g.diverged_at.min())} |")
+    if "saturated" in df and df.saturated.astype(bool).any():
+        sat = df[df.saturated.astype(bool) & ~_lost(df)]
+        L += ["", "## Runs with the thrusters at their limits (metrics of a saturated run measure what the "
+              "thrusters could deliver, not the control law)", "",
+              "| scenario | plant | controller | saturated runs | median time at a limit (s) |", "|---|---|---|---|---|"]
+        for (sc, pl, c), g in _sorted(sat).groupby(["scenario", "plant", "controller"], sort=False):
+            L.append(f"| {sc} | {pl} | {c} | {len(g)} | {_num(g.saturation_time.median())} |")
+    L.append("")
+    return "\n".join(L)
+
+
+def write_summary(df: pd.DataFrame, out: Path, settings: Any = None, seconds: float | None = None) -> Path:
+    """Write ``summary.md`` into ``out`` (atomically)."""
+    from cosim.core.io import atomic_write_text, confined
+    path = confined(out, "summary.md")
+    atomic_write_text(summary_markdown(df, settings, seconds), path)
+    return path
