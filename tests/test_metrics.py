@@ -77,7 +77,8 @@ def test_as_dict_and_columns():
     d = compute_metrics(E, TAU, 0.01).as_dict()
     assert METRIC_COLUMNS == ("u_rmse", "v_rmse", "r_rmse", "energy_fro", "cost_J", "chattering", "peak_tau")
     assert list(d)[:7] == list(METRIC_COLUMNS)
-    assert set(d) == set(METRIC_COLUMNS) | {"peak_tau_X", "peak_tau_Y", "peak_tau_N", "saturation_time"}
+    assert set(d) == set(METRIC_COLUMNS) | {"peak_tau_X", "peak_tau_Y", "peak_tau_N", "saturation_time",
+                                            "peak_thrust_demand"}
     assert isinstance(compute_metrics(E, TAU, 0.01), Metrics)
 
 

@@ -28,7 +28,7 @@ from cosim.core.sources import TableSource
 from cosim.vessel.allocation import ThrustAllocation
 from cosim.vessel.metrics import Metrics, compute_metrics
 from cosim.vessel.model import VesselParameters
-from cosim.vessel.names import ETA, NU, TAU, THRUSTER_INPUTS
+from cosim.vessel.names import ETA, NU, TAU, TAU_DELIVERED, THRUST_DEMAND, THRUSTER_INPUTS, THRUSTS
 from cosim.vessel.names import INITIAL as INITIAL_PARAMETERS
 from cosim.vessel.plants import layout_from
 from cosim.vessel.scenario import CHANNEL_INPUTS, REFERENCE_NAMES, Scenario, load_scenario
@@ -48,7 +48,9 @@ class RunResult:
     ----------
     series : DataFrame
         Index ``time`` (s); columns ``u_d v_d r_d u v r x y psi tau_X tau_Y tau_N e_u e_v e_r``
-        (and the thruster commands and ``saturated`` for thruster-driven plants).
+        (thruster-driven plants also: the rpm commands, ``saturated``, ``thrust_demand`` = the
+        largest commanded thrust over its limit, and, when the plant outputs its thrusts, ``T_port
+        T_stbd T_bow`` and the delivered force ``tau_X_delivered tau_Y_delivered tau_N_delivered``).
     metrics : Metrics or None
         docs/closed_loop.md metrics over the N samples k = 0..N-1; None when the run diverged.
     diverged, diverged_at, message
@@ -81,8 +83,13 @@ class RunResult:
             base.update({c: math.nan for c in METRIC_COLUMNS})
         base.update(diverged=self.diverged,
                     diverged_at=self.diverged_at if self.diverged_at is not None else math.nan,
-                    failed=self.failed)
+                    failed=self.failed, saturated=self.saturated)
         return base
+
+    @property
+    def saturated(self) -> bool:
+        """An actuator was at its limit in at least one sample (never for plants without limits)."""
+        return self.metrics is not None and self.metrics.saturated
 
 
 def make_plant(plant: str | Path, *, fmi_version: int = 2, parameters: Mapping[str, float] | None = None,
@@ -229,8 +236,18 @@ class ClosedLoop:
         for dof, ref in zip(NU, REFERENCE_NAMES):
             cols[f"e_{dof}"] = cols[ref] - cols[dof]
         if self.allocation is not None:
-            for port in self.allocation.outputs:
+            a = self.allocation
+            for port in a.outputs:
                 cols[port.name] = d[f"alloc.{port.name}"].to_numpy()
+            # what the law asked of each thruster before the limits, over its limit
+            tau = np.column_stack([cols[n] for n in TAU])
+            cols[THRUST_DEMAND] = np.max(np.abs(tau @ a.pinv.T) / a.T_max, axis=1)
+            if all(f"{p}.{n}" in d for n in THRUSTS):
+                T = np.column_stack([d[f"{p}.{n}"].to_numpy() for n in THRUSTS])
+                for n in THRUSTS:
+                    cols[n] = d[f"{p}.{n}"].to_numpy()
+                for n, col in zip(TAU_DELIVERED, (T @ a.B.T).T):
+                    cols[n] = col
         return pd.DataFrame(cols, index=d.index)
 
     def _metrics(self, series: pd.DataFrame) -> Metrics:
@@ -238,7 +255,8 @@ class ClosedLoop:
         e = series[["e_u", "e_v", "e_r"]].to_numpy()[:n]
         tau = series[list(TAU)].to_numpy()[:n]
         sat = series["saturated"].to_numpy()[:n] > 0.5 if "saturated" in series else None
-        return compute_metrics(e, tau, self.scenario.step, saturated=sat)
+        demand = series[THRUST_DEMAND].to_numpy()[:n] if THRUST_DEMAND in series else None
+        return compute_metrics(e, tau, self.scenario.step, saturated=sat, thrust_demand=demand)
 
     def close(self) -> None:
         self.master.terminate()

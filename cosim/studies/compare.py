@@ -291,8 +291,7 @@ def _row(job, label: tuple[str, str], task, r) -> dict[str, Any]:
     base["plant"] = plant
     base["sample"] = labels["sample"]
     base["disturbance_seed"] = labels["disturbance_seed"]
-    sat = base.get("saturation_time", math.nan)
-    base["saturated"] = bool(isinstance(sat, float) and sat > 0)
+    base.setdefault("saturated", False)
     for k, v in task.plant_parameters:
         base[f"param_{k}"] = v
     return base
@@ -306,13 +305,22 @@ def _frame(rows: list[dict]) -> pd.DataFrame:
     return df[first + [c for c in df.columns if c not in first]]
 
 
+COMPARE_METRICS = ("u_rmse", "v_rmse", "r_rmse", "energy_fro", "cost_J", "chattering")
+"""The metrics compare draws: a heat map and grouped bars each."""
+
+
 def compare_figures(df: pd.DataFrame, out: Path) -> list[Path]:
+    """heatmap_<metric>.png and bars_<metric>.png for :data:`COMPARE_METRICS` (and the thrust
+    demand when a plant has thrusters)."""
     from cosim.core.io import confined
-    from cosim.studies import plots
+    from cosim.studies import bar_figures, plots
+    metrics = list(COMPARE_METRICS)
+    if "peak_thrust_demand" in df and df.peak_thrust_demand.notna().any():
+        metrics.append("peak_thrust_demand")
     specs = []
-    for metric in ("u_rmse", "v_rmse", "r_rmse", "energy_fro", "cost_J", "chattering"):
-        specs.append(("heatmap_figure", (df, metric), confined(out, f"heatmap_{metric}.png")))
-        specs.append(("grouped_bar_figure", (df, metric), confined(out, f"bars_{metric}.png")))
+    for metric in metrics:
+        specs.append((bar_figures.heatmap_figure, (df, metric), confined(out, f"heatmap_{metric}.png")))
+        specs.append((bar_figures.grouped_bar_figure, (df, metric), confined(out, f"bars_{metric}.png")))
     return plots.render_all(specs)
 
 

@@ -421,8 +421,10 @@ def _paper_figures(rep: Reproduction, out: Path) -> list[Path]:
     """Figs. 6-17 for each setting: tracking (6-8, 12-14), and for settings whose runs are all
     stable the control signals (11, 17) and the RMSE and energy bars (9-10, 15-16) with the paper's
     values beside ours."""
-    from cosim.studies import plots
-    specs = []
+    from cosim.studies import bar_figures, plots
+    from cosim.studies import run_figures as rf
+    from cosim.studies.run_outputs import run_notes
+    specs: list = []
     for sc in rep.scenarios:
         fig_no = {"paper_s1": ("6-8", "11", "9", "10"), "paper_s2": ("12-14", "17", "15", "16")}.get(sc, ("", "", "", ""))
         for st in rep.settings:
@@ -432,13 +434,18 @@ def _paper_figures(rep: Reproduction, out: Path) -> list[Path]:
             series = {c: r.series for c, r in runs.items() if len(r.series)}
             if not series:
                 continue
-            specs.append(("tracking_figure", (series, f"Figs. {fig_no[0]}: tracking, {title}"), out / f"{tag}_tracking.png"))
+            notes = {c: run_notes(r.row()) for c, r in runs.items() if run_notes(r.row())}
+            specs.append((rf.tracking_figure, (series, f"Figs. {fig_no[0]}: tracking, {title}", notes),
+                          out / f"{tag}_tracking.png"))
+            specs.append((rf.jumps_figure, (series, f"Tracking error at the jumps, {title}", 0.4, 6, notes),
+                          out / f"{tag}_jumps.png"))
+            specs.append((rf.path_figure, (series, f"North-East path, {title}", 8, notes), out / f"{tag}_path.png"))
             if all(r.metrics is not None for r in runs.values()):
-                specs.append(("control_figure", (series, f"Fig. {fig_no[1]}: control signals, {title}"),
+                specs.append((rf.control_figure, (series, f"Fig. {fig_no[1]}: control signals, {title}", notes),
                               out / f"{tag}_control.png"))
                 rm = {c: (r.metrics.u_rmse, r.metrics.v_rmse, r.metrics.r_rmse) for c, r in runs.items()}
                 en = {c: r.metrics.energy_fro for c, r in runs.items()}
-                specs.append(("bars_figure", (rm, en, paper.RMSE.get(sc), paper.ENERGY.get(sc),
-                                              f"Figs. {fig_no[2]}-{fig_no[3]}: RMSE and energy, {title}"),
+                specs.append((bar_figures.bars_figure, (rm, en, paper.RMSE.get(sc), paper.ENERGY.get(sc),
+                                                        f"Figs. {fig_no[2]}-{fig_no[3]}: RMSE and energy, {title}"),
                               out / f"{tag}_bars.png"))
     return plots.render_all(specs)

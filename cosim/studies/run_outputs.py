@@ -1,4 +1,16 @@
-"""The result files of a set of closed-loop runs: ``metrics.csv``, one CSV series per run, figures.
+"""The result files of a set of closed-loop runs: ``metrics.csv``, each run's series, figures.
+
+Written by ``vessel-cosim run`` and ``reproduce``, and read back by ``vessel-cosim plot``:
+
+* ``metrics.csv``: one row per run (:data:`METRICS_CSV_COLUMNS` first, then the other metrics and
+  the flags ``diverged``, ``failed``, ``saturated``);
+* ``series/<scenario>_<plant>_<controller>_<reference>_<nominal>_tde<order>.csv``: the run's time
+  series, all columns or the ``record`` selection, every sample or decimated to an output
+  interval (the metrics are always of the full-rate run);
+* on request the same as MATLAB files (``series/*.mat`` and ``metrics.mat``, scipy.io.savemat)
+  and as one HDF5 file ``results.h5`` (h5py, extra ``hdf5``);
+* the figures of :mod:`cosim.studies.run_figures` and :mod:`cosim.studies.bar_figures` per
+  (scenario, plant, reference, nominal model).
 
 File names are made from the runs' labels (scenario name, plant, controller) with
 :func:`cosim.core.io.safe_name` and written only inside the output folder
@@ -8,18 +20,68 @@ one command distinct, so that no run's files overwrite another's.
 """
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+import math
+import sys
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pandas as pd
 
+from cosim.core.errors import ConfigError
 from cosim.core.io import confined, safe_name
 
-__all__ = ["METRICS_CSV_COLUMNS", "metrics_frame", "series_name", "unique_labels", "write_figures",
-           "write_run_outputs"]
+__all__ = ["FORMATS", "METRICS_CSV_COLUMNS", "OutputOptions", "figure_specs", "metrics_frame", "run_notes",
+           "series_name", "unique_labels", "write_figures", "write_run_outputs"]
 
 METRICS_CSV_COLUMNS = ("scenario", "plant", "controller", "reference", "nominal", "u_rmse", "v_rmse",
                        "r_rmse", "energy_fro", "cost_J", "chattering", "peak_tau")
+
+FORMATS = ("csv", "mat", "hdf5")
+"""Result formats: CSV always; ``mat`` (MATLAB, scipy.io.savemat) and ``hdf5`` (h5py) on request."""
+
+
+@dataclass(frozen=True)
+class OutputOptions:
+    """What is written of each run's series (``run --record --output-interval --format``).
+
+    Attributes
+    ----------
+    record : series columns to write besides ``time`` (None: all of them)
+    output_interval : s between written samples, a multiple of the scenario's step (None: every
+        sample); the metrics and figures always use every sample
+    formats : subset of :data:`FORMATS`; CSV is always written
+    """
+
+    record: Sequence[str] | None = None
+    output_interval: float | None = None
+    formats: Sequence[str] = ("csv",)
+
+    def __post_init__(self):
+        bad = [f for f in self.formats if f not in FORMATS]
+        if bad:
+            raise ConfigError(f"--format: {', '.join(bad)} is not one of {', '.join(FORMATS)}")
+        if self.output_interval is not None and not (math.isfinite(self.output_interval) and self.output_interval > 0):
+            raise ConfigError(f"--output-interval: expected a positive time in s, got {self.output_interval!r}")
+
+    def select(self, series: pd.DataFrame, step: float) -> pd.DataFrame:
+        """The part of ``series`` to write: the recorded columns, every k-th sample."""
+        df = series
+        if self.record is not None:
+            unknown = [c for c in self.record if c not in series.columns]
+            if unknown:
+                raise ConfigError(f"--record: no signal {', '.join(map(repr, unknown))} in the run; recorded "
+                                  f"signals: {', '.join(series.columns)}")
+            df = series[list(dict.fromkeys(self.record))]
+        if self.output_interval is not None and len(df):
+            k = self.output_interval / step
+            if abs(k - round(k)) > 1e-9 * max(1.0, k) or round(k) < 1:
+                raise ConfigError(f"--output-interval {self.output_interval:g} s: not a multiple of the "
+                                  f"scenario's step T = {step:g} s")
+            df = df.iloc[:: int(round(k))]
+        return df
 
 
 def metrics_frame(results) -> pd.DataFrame:
@@ -29,10 +91,15 @@ def metrics_frame(results) -> pd.DataFrame:
     return df[first + [c for c in df.columns if c not in first]]
 
 
-def series_name(r) -> str:
-    """``<scenario>_<plant>_<controller>_<reference>_<nominal>_tde<order>.csv``, each part made safe."""
-    parts = (r.scenario, r.plant, r.controller, r.reference, r.nominal)
-    return "_".join(safe_name(p) for p in parts) + f"_tde{int(r.tde_order)}.csv"
+def _get(r: Any, key: str) -> Any:
+    return r[key] if isinstance(r, Mapping) else getattr(r, key)
+
+
+def series_name(r: Any) -> str:
+    """``<scenario>_<plant>_<controller>_<reference>_<nominal>_tde<order>.csv``, each part made
+    safe, from a RunResult or a metrics.csv row."""
+    parts = (_get(r, k) for k in ("scenario", "plant", "controller", "reference", "nominal"))
+    return "_".join(safe_name(p) for p in parts) + f"_tde{int(_get(r, 'tde_order'))}.csv"
 
 
 def unique_labels(specs: Sequence, label: Callable[[object], str]) -> list[str]:
@@ -62,50 +129,164 @@ def unique_labels(specs: Sequence, label: Callable[[object], str]) -> list[str]:
     return out
 
 
-def write_run_outputs(results: Sequence, out: Path, figures: bool = True, quiet: bool = False) -> pd.DataFrame:
-    """metrics.csv, one CSV per run's time series, and the tracking/control/bar figures."""
+
+
+def run_notes(row: Mapping[str, Any]) -> str:
+    """The legend note of a run: ``diverged at 0.25 s``, ``failed``, ``at a limit 100%``, or ''."""
+    if bool(row.get("failed")):
+        return "failed"
+    if bool(row.get("diverged")):
+        t = row.get("diverged_at")
+        return f"diverged at {t:.2f} s" if isinstance(t, float) and math.isfinite(t) else "diverged"
+    if bool(row.get("saturated")):
+        return "saturated"
+    return ""
+
+
+def _step(series: pd.DataFrame) -> float:
+    return float(series.index[1] - series.index[0]) if len(series) > 1 else math.nan
+
+
+def write_run_outputs(results: Sequence, out: Path, figures: bool = True, quiet: bool = False,
+                      options: OutputOptions | None = None) -> pd.DataFrame:
+    """metrics.csv, each run's series (CSV, and MAT/HDF5 on request) and the figures; unless
+    ``quiet``, a summary on stdout: the metrics table, warnings for saturated runs, the files."""
     from cosim.core.io import atomic_write_csv
+    options = options or OutputOptions()
     out = Path(out)
-    (out / "series").mkdir(parents=True, exist_ok=True)
     df = metrics_frame(results)
-    for r in results:
-        atomic_write_csv(r.series, confined(out, "series", series_name(r)))
+    # select first: a bad --record or --output-interval fails before any file is written
+    written = {series_name(r): options.select(r.series, _step(r.series)) for r in results if len(r.series)}
+    (out / "series").mkdir(parents=True, exist_ok=True)
+    for name, s in written.items():
+        atomic_write_csv(s, confined(out, "series", name))
     atomic_write_csv(df, confined(out, "metrics.csv"), index=False)
-    if figures:
-        write_figures(results, out)
+    extra = []
+    if "mat" in options.formats:
+        extra += _write_mat(df, written, out)
+    if "hdf5" in options.formats:
+        extra.append(_write_hdf5(df, written, out))
+    pngs = write_figures(results, out) if figures else []
     if not quiet:
-        show = df[[c for c in ("scenario", "plant", "controller", "u_rmse", "v_rmse", "r_rmse",
-                               "energy_fro", "cost_J", "diverged") if c in df]]
-        print(show.to_string(index=False, float_format=lambda x: f"{x:.4g}"))
-        for r in results:
-            if r.diverged:
-                print(f"{r.controller} on {r.plant}: diverged: {r.message}")
-        print(f"wrote {out / 'metrics.csv'}")
+        _print_summary(df, results, out, written, extra, pngs, options)
     for r in results:
         if r.failed:
             # the plant refused a step (not a divergence): the user must see why, on stderr
-            import sys
             print(f"vessel-cosim: error: {r.controller} on {r.plant}: {r.message}", file=sys.stderr)
     return df
 
 
-def write_figures(results: Sequence, out: Path, prefix: str = "") -> list[Path]:
-    from cosim.studies import plots
-    out = Path(out)
-    paths = []
-    groups: dict[tuple, dict] = {}
+def _print_summary(df, results, out: Path, written, extra, pngs, options: OutputOptions) -> None:
+    cols = [c for c in ("scenario", "plant", "controller", "u_rmse", "v_rmse", "r_rmse", "energy_fro", "cost_J",
+                        "saturation_time") if c in df and not (c == "saturation_time" and df[c].isna().all())]
+    show = df[cols].assign(status=[("failed" if r.failed else "diverged" if r.diverged else
+                                    "SATURATED" if r.saturated else "ok") for r in results])
+    show = show.rename(columns={"u_rmse": "u_rmse m/s", "v_rmse": "v_rmse m/s", "r_rmse": "r_rmse rad/s",
+                                    "energy_fro": "||U||_F", "saturation_time": "saturated s"})
+    print(show.to_string(index=False, float_format=lambda x: f"{x:.4g}"))
     for r in results:
-        groups.setdefault((r.scenario, r.plant, r.reference, r.nominal), {})[r.controller] = r
-    for (sc, pl, ref, nom), runs in groups.items():
+        if r.diverged:
+            print(f"{r.controller} on {r.plant}: diverged: {r.message}")
+        elif r.saturated:
+            m = r.metrics
+            dur = len(r.series.index) - 1
+            share = m.saturation_time / (dur * _step(r.series)) if dur > 0 else math.nan
+            print(f"vessel-cosim: warning: {r.controller} on {r.plant}: a thruster was at its limit "
+                  f"{m.saturation_time:.2f} s ({share:.0%} of the run); the law commanded up to "
+                  f"{m.peak_thrust_demand:.3g} x the thrust limit, so these metrics measure what the thrusters "
+                  "could deliver, not the control law (see the *_thrust.png figure)", file=sys.stderr)
+    what = "all signals" if options.record is None else ", ".join(options.record)
+    every = "every sample" if options.output_interval is None else f"every {options.output_interval:g} s"
+    print(f"wrote {out / 'metrics.csv'}, {len(written)} series in {out / 'series'} ({what}; {every})"
+          + (f", {', '.join(str(p) for p in extra)}" if extra else "")
+          + (f" and {len(pngs)} figures in {out}" if pngs else ""))
+
+
+def _write_mat(df: pd.DataFrame, written: Mapping[str, pd.DataFrame], out: Path) -> list[Path]:
+    """series/<run>.mat (one variable per signal, ``time`` first) and metrics.mat (one variable per
+    metrics.csv column; text columns as cell arrays of strings)."""
+    from scipy.io import savemat
+
+    from cosim.core.io import atomic_path
+    paths = []
+    for name, s in written.items():
+        path = confined(out, "series", Path(name).stem + ".mat")
+        with atomic_path(path) as tmp:
+            savemat(tmp, {"time": s.index.to_numpy(dtype=float),
+                          **{c: s[c].to_numpy(dtype=float) for c in s.columns}}, do_compression=True, oned_as="column")
+        paths.append(path)
+    path = confined(out, "metrics.mat")
+    cols: dict[str, Any] = {}
+    for c in df.columns:
+        v = df[c]
+        cols[c] = (np.array(v.astype(str).tolist(), dtype=object) if v.dtype == object
+                   else v.to_numpy(dtype=float))
+    with atomic_path(path) as tmp:
+        savemat(tmp, cols, oned_as="column")
+    return [path]
+
+
+def _write_hdf5(df: pd.DataFrame, written: Mapping[str, pd.DataFrame], out: Path) -> Path:
+    """results.h5: ``/metrics/<column>`` and ``/runs/<run>/<signal>`` (with ``time``), the run's
+    identification as attributes of its group."""
+    from cosim.core.extras import require
+    from cosim.core.io import atomic_path
+    h5py = require("h5py", "--format hdf5")
+    path = confined(out, "results.h5")
+    rows = {series_name(r): r for r in df.to_dict("records")}
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+        g = f.create_group("metrics")
+        for c in df.columns:
+            v = df[c]
+            g[c] = v.astype(str).to_numpy(dtype=object).astype("S") if v.dtype == object else v.to_numpy(dtype=float)
+        runs = f.create_group("runs")
+        for name, s in written.items():
+            rg = runs.create_group(Path(name).stem)
+            rg["time"] = s.index.to_numpy(dtype=float)
+            rg["time"].attrs["unit"] = "s"
+            for c in s.columns:
+                rg[c] = s[c].to_numpy(dtype=float)
+            for k in ("scenario", "plant", "controller", "reference", "nominal", "tde_order"):
+                if name in rows and k in rows[name]:
+                    rg.attrs[k] = rows[name][k] if not isinstance(rows[name][k], float) else float(rows[name][k])
+    return path
+
+
+# -- figures ----------------------------------------------------------------------------------------
+def figure_specs(runs: Sequence[tuple[Mapping[str, Any], pd.DataFrame]], out: Path, prefix: str = "") -> list:
+    """Figure specs (:func:`cosim.studies.plots.render_all`) for runs given as (metrics row, series)
+    pairs, one set per (scenario, plant, reference, nominal model): tracking with error panels,
+    jump zooms, control, North-East path, RMSE and energy bars, and thrust for thruster plants."""
+    from cosim.studies import bar_figures as bf
+    from cosim.studies import run_figures as rf
+    out = Path(out)
+    groups: dict[tuple, dict[str, tuple[Mapping[str, Any], pd.DataFrame]]] = {}
+    for row, s in runs:
+        groups.setdefault((row["scenario"], row["plant"], row["reference"], row["nominal"]), {})[row["controller"]] = (row, s)
+    specs: list = []
+    for (sc, pl, ref, nom), members in groups.items():
         tag = (safe_name(prefix) if prefix else "") + "_".join(safe_name(x) for x in (sc, pl, ref, nom))
         title = f"{sc} on {pl} ({ref} reference, {nom} nominal model)"
-        series = {k: v.series for k, v in runs.items()}
-        paths.append(plots.save(plots.tracking_figure(series, "Tracking: " + title), confined(out, f"{tag}_tracking.png")))
-        paths.append(plots.save(plots.control_figure(series, "Control: " + title), confined(out, f"{tag}_control.png")))
-        ok = {k: v for k, v in runs.items() if v.metrics is not None}
+        series = {k: s for k, (_, s) in members.items() if len(s)}
+        if not series:
+            continue
+        notes = {k: run_notes(row) for k, (row, _) in members.items() if run_notes(row)}
+        specs += [(rf.tracking_figure, (series, "Tracking: " + title, notes), confined(out, f"{tag}_tracking.png")),
+                  (rf.jumps_figure, (series, "Jumps: " + title, 0.4, 6, notes), confined(out, f"{tag}_jumps.png")),
+                  (rf.control_figure, (series, "Control: " + title, notes), confined(out, f"{tag}_control.png")),
+                  (rf.path_figure, (series, "Path: " + title, 8, notes), confined(out, f"{tag}_path.png"))]
+        if any(rf.has_thrusters(s) for s in series.values()):
+            specs.append((rf.thrust_figure, (series, "Thrust: " + title, notes), confined(out, f"{tag}_thrust.png")))
+        ok = {k: row for k, (row, _) in members.items() if np.isfinite(float(row.get("u_rmse", math.nan)))}
         if ok:
-            rm = {k: (v.metrics.u_rmse, v.metrics.v_rmse, v.metrics.r_rmse) for k, v in ok.items()}
-            paths.append(plots.save(plots.rmse_bar_figure(rm, None, "RMSE: " + title), confined(out, f"{tag}_rmse.png")))
-            en = {k: v.metrics.energy_fro for k, v in ok.items()}
-            paths.append(plots.save(plots.energy_bar_figure(en, None, "Energy: " + sc), confined(out, f"{tag}_energy.png")))
-    return paths
+            rm = {k: (float(r["u_rmse"]), float(r["v_rmse"]), float(r["r_rmse"])) for k, r in ok.items()}
+            specs.append((bf.rmse_bar_figure, (rm, None, "RMSE: " + title), confined(out, f"{tag}_rmse.png")))
+            en = {k: float(r["energy_fro"]) for k, r in ok.items()}
+            specs.append((bf.energy_bar_figure, (en, None, "Energy: " + title), confined(out, f"{tag}_energy.png")))
+    return specs
+
+
+def write_figures(results: Sequence, out: Path, prefix: str = "") -> list[Path]:
+    """The figures of a set of runs (RunResult objects)."""
+    from cosim.studies import plots
+    return plots.render_all(figure_specs([(r.row(), r.series) for r in results], out, prefix))

@@ -55,6 +55,7 @@ class ThrustAllocation(Slave):
         Winv = np.diag(1.0 / np.asarray(W if W is not None else np.ones(r), float))
         self.B = B
         self.pinv = Winv @ B.T @ np.linalg.inv(B @ Winv @ B.T)
+        self.T_max = np.asarray(T_max, float)       #: thrust limits, N
         unit = "rpm" if k is not None else "N"
         self.inputs = (Port("tau_X", "N"), Port("tau_Y", "N"), Port("tau_N", "N.m"))
         self.outputs = tuple(Port(n, unit) for n in outputs) + (Port("saturated", ""),)

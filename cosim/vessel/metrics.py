@@ -47,6 +47,10 @@ class Metrics:
     saturation_time : float
         Time with at least one actuator saturated, s (step x saturated samples); nan when
         saturation does not apply (plants without actuator limits).
+    peak_thrust_demand : float
+        max over k and thrusters of the commanded (unlimited) thrust over the thrust limit,
+        |f_i(k)| / T_max_i (-): 1 is at the limit, 1e4 asks ten thousand times what the thruster
+        gives; nan without thrusters.
     """
 
     u_rmse: float
@@ -60,6 +64,12 @@ class Metrics:
     peak_tau_Y: float
     peak_tau_N: float
     saturation_time: float = math.nan
+    peak_thrust_demand: float = math.nan
+
+    @property
+    def saturated(self) -> bool:
+        """True when an actuator was at its limit in at least one sample."""
+        return self.saturation_time > 0
 
     def as_dict(self) -> dict[str, float]:
         """All metrics by field name (the first seven are :data:`METRIC_COLUMNS`)."""
@@ -86,7 +96,7 @@ def _samples(a: np.ndarray, name: str) -> np.ndarray:
 def compute_metrics(e: np.ndarray, tau: np.ndarray, step: float,
                     Q: Sequence[float] | np.ndarray = DEFAULT_Q,
                     R: Sequence[float] | np.ndarray = DEFAULT_R,
-                    saturated: np.ndarray | None = None) -> Metrics:
+                    saturated: np.ndarray | None = None, thrust_demand: np.ndarray | None = None) -> Metrics:
     """Compute the run metrics of docs/closed_loop.md.
 
     Parameters
@@ -102,6 +112,8 @@ def compute_metrics(e: np.ndarray, tau: np.ndarray, step: float,
     saturated : ndarray, shape (N,) or (N, n_actuators), bool, optional
         Which samples have an actuator at its limit; a sample counts once if any actuator is
         saturated. ``None`` gives ``saturation_time = nan``.
+    thrust_demand : ndarray, shape (N,), optional
+        Per sample, max_i |f_i| / T_max_i of the commanded thrusts (``peak_thrust_demand``).
 
     Returns
     -------
@@ -138,4 +150,6 @@ def compute_metrics(e: np.ndarray, tau: np.ndarray, step: float,
                    energy_fro=energy, cost_J=cost, chattering=chattering,
                    peak_tau=float(np.max(peaks)), peak_tau_X=float(peaks[0]),
                    peak_tau_Y=float(peaks[1]), peak_tau_N=float(peaks[2]),
-                   saturation_time=sat_time)
+                   saturation_time=sat_time,
+                   peak_thrust_demand=math.nan if thrust_demand is None or not len(thrust_demand)
+                   else float(np.max(thrust_demand)))

@@ -18,6 +18,14 @@ TAU_EXT: tuple[str, str, str] = ("tau_ext_X", "tau_ext_Y", "tau_ext_N")
 A_EXT: tuple[str, str, str] = ("a_ext_u", "a_ext_v", "a_ext_r")
 #: thruster commands of the actuated plant (F3), rpm
 THRUSTER_INPUTS: tuple[str, str, str] = ("n_port", "n_stbd", "n_bow")
+#: actual thrust of each thruster of the actuated plant (F3 outputs, after the motor lag and the
+#: thrust limit), N
+THRUSTS: tuple[str, str, str] = ("T_port", "T_stbd", "T_bow")
+#: the generalised force the thrusters deliver, B_thr [T_port T_stbd T_bow] (recorded beside the
+#: commanded tau for thruster-driven plants): N, N, N.m
+TAU_DELIVERED: tuple[str, str, str] = ("tau_X_delivered", "tau_Y_delivered", "tau_N_delivered")
+#: per sample, the largest commanded (unlimited) thrust over its limit, max_i |f_i| / T_max_i (-)
+THRUST_DEMAND = "thrust_demand"
 #: uniform ocean current of the actuated plant (F3): speed m/s, direction rad (NED, going to)
 CURRENT_INPUTS: tuple[str, str] = ("current_speed", "current_dir")
 #: state -> the plant parameter that holds its initial value

@@ -15,6 +15,7 @@ import numpy as np  # noqa: E402
 from matplotlib.colors import TwoSlopeNorm  # noqa: E402
 
 from cosim.core.io import atomic_path  # noqa: E402
+from cosim.studies.plots import annotate_bars  # noqa: E402
 from cosim.vessel.model import VesselParameters  # noqa: E402
 from cosim.vessel.names import NOMINAL_OPTIONS  # noqa: E402
 
@@ -85,8 +86,9 @@ def linearization_figure(lins: Sequence, params: VesselParameters | None = None)
         ax = axes[1 + k]
         for j, opt in enumerate(NOMINAL_OPTIONS):
             vals = [m[opt]["cs"][key] for m in mis]
-            ax.bar(x + (j - 1) * w, vals, width=w, color=_style(opt)["color"], label=f"'{opt}'")
-        ax.set_yscale("log")
+            bars = ax.bar(x + (j - 1) * w, vals, width=w, color=_style(opt)["color"], label=f"'{opt}'")
+            # linear axis with the values written: a log axis makes a bar's length lie
+            annotate_bars(ax, bars, vals, fontsize=6.0)
         ax.set_xticks(x, [point_label(lin.nu0) for lin in lins], rotation=35, ha="right")
         ax.set_xlabel("operating point (u0 m/s, v0 m/s, r0 rad/s)")
         ax.set_ylabel(label)
@@ -129,7 +131,7 @@ def stability_map_figure(rho: Mapping[tuple, float], controller: str, plants: Se
         ax.grid(False)
     axes[0][0].set_ylabel("plant / nominal option")
     cb = fig.colorbar(im, ax=list(axes[0]), shrink=0.9, pad=0.02, extend="max")
-    cb.set_label("spectral radius rho (-); unstable if >= 1")
+    cb.set_label("spectral radius rho (-)\nunstable if rho >= 1")
     fig.suptitle(f"Linearised closed loop, controller {controller}: spectral radius")
     return fig
 

@@ -140,8 +140,14 @@ def write_history(history: Sequence[GenerationRecord], path: str | Path) -> Path
 
 
 def convergence_figure(history: Sequence[GenerationRecord], title: str):
-    """Fig. 5 of the paper: best and mean cost per generation (top), mean distance (bottom)."""
+    """Fig. 5 of the paper: best and mean cost per generation (top), mean distance (bottom).
+
+    J is drawn on a log axis when it spans more than a factor 20, else on a linear axis without an
+    offset (a tiny tuning's J changes in its sixth digit: "1e5 + 1.25e9" is unreadable), with the
+    change of the best J written in the panel.
+    """
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import ScalarFormatter
 
     from cosim.studies import plots  # noqa: F401 - sets the Agg backend and the project's rcParams
     df = history_frame(history)
@@ -154,9 +160,18 @@ def convergence_figure(history: Sequence[GenerationRecord], title: str):
     if vals.size and vals.max() / vals.min() > 20:
         a1.set_yscale("log")       # wide range (early generations with poor candidates)
     else:
-        a1.ticklabel_format(axis="y", style="sci", scilimits=(-3, 4), useOffset=True)
-    a1.set_ylabel("cost J (eq. 42)")
-    a1.legend()
+        fmt = ScalarFormatter(useOffset=False, useMathText=True)
+        fmt.set_powerlimits((-3, 4))
+        a1.yaxis.set_major_formatter(fmt)
+    best = df["best_J"].to_numpy(dtype=float)
+    ok = best[np.isfinite(best)]
+    if ok.size:
+        change = (ok[-1] - ok[0]) / abs(ok[0]) if ok[0] else math.nan
+        a1.text(0.99, 0.97, f"best J {ok[0]:.7g} -> {ok[-1]:.7g}\n({change:+.4%} over {len(df) - 1} generations)",
+                transform=a1.transAxes, ha="right", va="top", fontsize=7.5,
+                bbox=dict(boxstyle="round,pad=0.25", fc="white", ec="0.7", alpha=0.9))
+    a1.set_ylabel("cost J (eq. 42, weighted sum, -)")
+    a1.legend(loc="lower left")
     a1.set_title(title)
     a2.plot(g, df["mean_distance"], "o-", color="#009E73", ms=3.5)
     a2.set_ylabel("mean distance between\nindividuals (unit cube)")
