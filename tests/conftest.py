@@ -53,6 +53,14 @@ def sea_vessel_fmu(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def vendor_fmus(tmp_path_factory) -> dict[str, Path]:
+    """VendorVessel.fmu and its variants (tests/fmu_sources/VendorVessel.py): earth, pose, degbug."""
+    from external_fmus import VENDOR_VARIANTS, build_vendor_vessel
+    return {v: _once(f"vendor_{v}", tmp_path_factory, lambda d, v=v: build_vendor_vessel(d, v))
+            for v in VENDOR_VARIANTS}
+
+
+@pytest.fixture(scope="session")
 def faulty_fmu(tmp_path_factory) -> Path:
     return _once("faulty", tmp_path_factory, build_faulty)
 

@@ -101,6 +101,47 @@ def build_sea_vessel(out_dir: Path, units: bool = True) -> Path:
     return target
 
 
+#: units VendorVessel declares
+VENDOR_UNITS = {
+    "azi_port_kN": "kN", "azi_port_deg": "deg", "azi_stbd_kN": "kN", "azi_stbd_deg": "deg", "tunnel_N": "N",
+    "pos_north": "m", "pos_east": "m", "heading_deg": "deg", "vel_north": "m/s", "vel_east": "m/s",
+    "yaw_rate_deg": "deg/s", "init_speed": "m/s",
+}
+VENDOR_VARIANTS = ("earth", "pose", "degbug")
+
+
+def _pose_only(xml: str) -> str:
+    """The velocity outputs made local (a vendor FMU that publishes its pose only)."""
+    names = ("vel_north", "vel_east", "yaw_rate_deg")
+    index = {m.group(1): i + 1 for i, m in enumerate(re.finditer(r'<ScalarVariable[^>]*name="([^"]+)"', xml))}
+    for n in names:
+        xml = re.sub(rf'(<ScalarVariable[^>]*name="{n}"[^>]*)causality="output"', r'\1causality="local"', xml)
+        xml = re.sub(rf'\s*<Unknown index="{index[n]}"[^>]*/>', "", xml)
+    return xml
+
+
+def _deg_as_rad(xml: str) -> str:
+    """UnitDefinitions that define deg as exactly 1 rad (the vendor's mistake; its code uses degrees)."""
+    return re.sub(r'(<Unit name="deg">\s*<BaseUnit )[^/]*/>', r'\1rad="1"/>', xml)
+
+
+def build_vendor_vessel(out_dir: Path, variant: str = "earth") -> Path:
+    """``VendorVessel[_pose|_degbug].fmu`` (PythonFMU, FMI 2.0 co-simulation): see VendorVessel.py."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        proc = subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f",
+                               str(SOURCES / "VendorVessel.py"), "-d", tmp],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        built = Path(tmp) / "VendorVessel.fmu"
+        if proc.returncode != 0 or not built.is_file():
+            raise RuntimeError(f"pythonfmu build failed: {proc.stdout[-2000:]}")
+        edits = {"earth": lambda x: x, "pose": _pose_only, "degbug": _deg_as_rad}[variant]
+        target = out_dir / ("VendorVessel.fmu" if variant == "earth" else f"VendorVessel_{variant}.fmu")
+        edit_fmu(built, target, description=lambda xml: edits(declare_units(xml, VENDOR_UNITS)))
+    return target
+
+
 def build_faulty(out_dir: Path) -> Path:
     """``faulty.fmu`` (FMI 2.0 co-simulation, C) in ``out_dir``: see faulty_fmi2.c."""
     import fmpy
@@ -133,7 +174,7 @@ def build_faulty(out_dir: Path) -> Path:
 
 if __name__ == "__main__":  # pragma: no cover - developer convenience
     out = Path(sys.argv[1] if len(sys.argv) > 1 else "fmus/build/external")
-    for f in (build_sea_vessel(out), build_faulty(out)):
+    for f in (build_sea_vessel(out), build_faulty(out), *(build_vendor_vessel(out, v) for v in VENDOR_VARIANTS)):
         print(f)
 
 

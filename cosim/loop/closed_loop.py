@@ -146,6 +146,7 @@ class ClosedLoop:
             plant.set_parameters({**init, **(plant_parameters or {})})
         m.add(plant)
         m.add(controller)
+        self._give_model(controller)
         m.add(self._reference_source(scenario))
         m.connect_all("ref", controller.name, [p.name for p in m.slave("ref").outputs])
         m.connect_all(plant.name, controller.name, NU)
@@ -188,6 +189,13 @@ class ClosedLoop:
     def set_controller(self, controller: Slave) -> None:
         """Swap the controller (same name and ports), keeping the loaded plant."""
         self.controller = self.master.replace(controller)
+        self._give_model(controller)
+
+    def _give_model(self, controller: Slave) -> None:
+        """A plant whose velocities come from an observer runs it on the controller's design model."""
+        model = getattr(controller, "model", None)
+        if model is not None and hasattr(self.plant, "use_design_model"):
+            self.plant.use_design_model(model.M_hat, model.D_hat, model.T)
 
     def simulate(self):
         """Run the master; returns the SimulationResult (raises DivergenceError)."""

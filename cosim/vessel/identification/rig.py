@@ -63,6 +63,8 @@ class PlantRig:
         self._nu = tuple(outs.index(n) for n in NU)
         self._eta = tuple(outs.index(n) for n in ETA) if set(ETA) <= set(outs) else ()
         self._sat = outs.index("saturated") if "saturated" in outs else -1
+        if hasattr(slave, "estimate_by_differences"):
+            slave.estimate_by_differences()     # an observer needs the model this identifies
         mapping = getattr(slave, "mapping", None)
         #: the plant's u v r are estimated from its pose by the mapping: the fit then uses the pose
         self.pose_only = bool(mapping is not None and getattr(mapping, "velocity", None))

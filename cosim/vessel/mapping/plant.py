@@ -15,8 +15,18 @@ from pathlib import Path
 from cosim.core.errors import ConfigError
 from cosim.core.slave import Port, Slave
 from cosim.vessel.mapping.resolve import Resolution, _allocator, resolve_mapping
-from cosim.vessel.mapping.schema import _BODY_OUT, _EARTH_OUT, INITIAL, QUANTITY_UNIT, PlantMapping, _body_sign, load_mapping
+from cosim.vessel.mapping.schema import (
+    _BODY_OUT,
+    _EARTH_OUT,
+    _EARTH_RATE,
+    INITIAL,
+    QUANTITY_UNIT,
+    PlantMapping,
+    _body_sign,
+    load_mapping,
+)
 from cosim.vessel.names import A_EXT, ETA, NU, TAU, TAU_EXT
+from cosim.vessel.observer import ObserverTuning, PoseObserver
 
 
 # -- the slave --------------------------------------------------------------------------------------
@@ -57,10 +67,17 @@ class MappedPlant(Slave):
         # outputs: spec = sign * (gain * raw + bias) + offset
         frame = {**_BODY_OUT[m.body], **_EARTH_OUT[m.earth]}
         present = [k for k in NU + ETA if res.get("outputs", frame[k][0]) is not None]
+        # earth-frame velocities: plant x_dot y_dot psi_dot = sign * (gain * raw + bias), rotated into BODY
+        rates = []
+        for fmu_key, sign in _EARTH_RATE[m.earth].values():
+            r = res.get("outputs", fmu_key)
+            rates.append(None if r is None else (out_index[r.var], sign * r.gain, sign * r.bias))
+        self._rates = tuple(rates) if rates[0] is not None else ()
         estimate = m.velocity is not None
         names = list(NU) + [k for k in ETA if k in present]
         units = {**{k: QUANTITY_UNIT[k] for k in NU + ETA}}
-        self.outputs = tuple(Port(n, units[n], 0.0, self._describe_output(n, frame, estimate)) for n in names)
+        self.outputs = tuple(Port(n, units[n], 0.0, self._describe_output(n, frame, estimate, bool(self._rates)))
+                             for n in names)
         self._out_plan = []
         for i, n in enumerate(names):
             key, sign, off = frame[n]
@@ -73,6 +90,9 @@ class MappedPlant(Slave):
         self._i_eta = tuple(names.index(k) for k in ETA) if set(ETA) <= set(names) else ()
         self._estimate = m.velocity
         self._alpha_tc = m.time_constant
+        self._observer: PoseObserver | None = None
+        self._tuning = ObserverTuning(**dict(m.observer))
+        self._tau_last = (0.0, 0.0, 0.0)
 
         # inputs: raw = (sign * spec - bias) / gain
         # tau_X tau_Y tau_N come first (the allocation reads u[0:3] when there are thrusters)
@@ -122,10 +142,31 @@ class MappedPlant(Slave):
             inner.set_parameters(m.parameters)
 
     @staticmethod
-    def _describe_output(n: str, frame, estimate: bool) -> str:
+    def _describe_output(n: str, frame, estimate: bool, rates: bool) -> str:
         if n in NU and estimate:
             return "estimated from x y psi (see docs/plant_mapping.md)"
+        if n in ("u", "v") and rates:
+            return "the FMU's earth-frame velocity rotated into BODY with the heading"
         return f"from the FMU's {frame[n][0]}"
+
+    # -- the observer ---------------------------------------------------------------------------------
+    def use_design_model(self, M_hat, D_hat, T: float) -> None:
+        """Give the ``observer`` velocity estimate its model: the controllers' design pair (SI, FRD).
+
+        The closed loop calls it with its controller's design model; a mapping without
+        ``method = "observer"`` ignores it.
+        """
+        if self._estimate == "observer":
+            self._observer = PoseObserver(M_hat, D_hat, T, self._tuning)
+
+    def estimate_by_differences(self) -> None:
+        """Use the ``backward`` difference instead of the observer (identification, which has no model yet)."""
+        if self._estimate == "observer":
+            self._estimate = "backward"
+
+    @property
+    def observer(self) -> PoseObserver | None:
+        return self._observer
 
     # -- construction from files ----------------------------------------------------------------
     @classmethod
@@ -184,6 +225,12 @@ class MappedPlant(Slave):
 
     # -- life cycle -----------------------------------------------------------------------------------
     def start(self, start_time: float) -> None:
+        if self._estimate == "observer":
+            if self._observer is None:
+                raise ConfigError(f"{self.mapping.source}: [velocity] method = \"observer\" needs the controllers' "
+                                  "design model, which the closed loop gives it; run the plant in a loop")
+            self._observer.reset(self._nu0)
+        self._tau_last = (0.0, 0.0, 0.0)
         self._write_inputs()
         if self._alloc is not None:
             self._alloc.reset()
@@ -216,6 +263,8 @@ class MappedPlant(Slave):
 
     def step(self, t: float, dt: float) -> None:
         """Inputs in, allocation, one step of the FMU, outputs back (see the class doc)."""
+        u = self.u
+        self._tau_last = (u[0], u[1], u[2])
         self._write_inputs()
         self._inner_step(t, dt)
         self._read_outputs(dt)
@@ -234,6 +283,16 @@ class MappedPlant(Slave):
                 self._psi_cont += math.remainder(p - self._psi_raw, 2.0 * math.pi)
             self._psi_raw = p
             y[ip] = self._psi_cont
+        if self._rates:
+            # earth-frame velocities rotated into BODY: nu = J(psi)^T eta_dot (psi_dot is r in 3 DOF)
+            iy = self._iy
+            (jx, gx, bx), (jy, gy, by), psi_rate = self._rates
+            xd, yd = gx * iy[jx] + bx, gy * iy[jy] + by
+            c, s = math.cos(y[ip]), math.sin(y[ip])
+            y[0], y[1] = c * xd + s * yd, -s * xd + c * yd
+            if psi_rate is not None:
+                jp, gp, bp = psi_rate
+                y[2] = gp * iy[jp] + bp
         if self._estimate is not None:
             self._estimate_velocity(dt)
         if self._i_sat >= 0:
@@ -243,6 +302,10 @@ class MappedPlant(Slave):
         y = self.y
         ix, iy_, ip = self._i_eta
         eta = (y[ix], y[iy_], y[ip])
+        if self._estimate == "observer":
+            X, Y, N = self._tau_last
+            y[0], y[1], y[2] = self._observer.update(eta[0], eta[1], eta[2], X, Y, N)   # type: ignore[union-attr]
+            return
         h = self._hist
         if dt <= 0.0 or not h:                 # at the start: the initial velocity
             nu = list(self._nu0)
@@ -271,17 +334,21 @@ class MappedPlant(Slave):
     def get_state(self):
         """(inner FMU state, the mapping's own memory: heading, velocity history, azimuth angles)."""
         mine = (list(self.y), self._psi_raw, getattr(self, "_psi_cont", 0.0), list(self._hist),
-                list(self._nu_f), list(self._alloc.angles) if self._alloc else None)
+                list(self._nu_f), list(self._alloc.angles) if self._alloc else None,
+                self._observer.get_state() if self._observer is not None else None, self._tau_last)
         return (self.inner.get_state(), mine)
 
     def set_state(self, state) -> None:
-        inner_state, (y, psi_raw, psi_cont, hist, nu_f, angles) = state
+        inner_state, (y, psi_raw, psi_cont, hist, nu_f, angles, obs, tau_last) = state
         self.inner.set_state(inner_state)
         for i, v in enumerate(y):
             self.y[i] = v
         self._psi_raw, self._psi_cont, self._hist, self._nu_f = psi_raw, psi_cont, list(hist), list(nu_f)
         if angles is not None:
             self._alloc.reset(angles)
+        if obs is not None and self._observer is not None:
+            self._observer.set_state(obs)
+        self._tau_last = tau_last
 
     def free_state(self, state) -> None:
         if hasattr(self.inner, "free_state"):

@@ -13,7 +13,15 @@ from dataclasses import dataclass, field
 from cosim.core.errors import ConfigError
 from cosim.fmi.units import conversion, declared_unit, equivalent, parse_unit, same_quantity
 from cosim.vessel.allocation import Thruster, ThrusterAllocator
-from cosim.vessel.mapping.schema import _QUANTITY_NAME, INITIAL, QUANTITY_UNIT, PlantMapping, SignalSpec, _body_sign
+from cosim.vessel.mapping.schema import (
+    _QUANTITY_NAME,
+    EARTH_VELOCITY,
+    INITIAL,
+    QUANTITY_UNIT,
+    PlantMapping,
+    SignalSpec,
+    _body_sign,
+)
 from cosim.vessel.names import ETA, NU, TAU
 
 
@@ -171,7 +179,22 @@ def resolve_mapping(mapping: PlantMapping, model_description) -> Resolution:
                                 + (f" (did you mean {near[0]!r}?)" if near else ""))
 
     have_out = {s.key for s in mapping.outputs}
-    if mapping.velocity is None:
+    earth = have_out & set(EARTH_VELOCITY)
+    if earth:
+        if mapping.velocity is not None:
+            res.problems.append(f"{src}: [velocity] estimates u v r from positions, but [outputs] maps the "
+                                f"earth-frame velocities {', '.join(sorted(earth))}; use one or the other")
+        if have_out & {"u", "v"}:
+            res.problems.append(f"{src}: [outputs] maps both u v and the earth-frame velocities x_dot y_dot; "
+                                "use one or the other")
+        lacking = [k for k in ("x_dot", "y_dot", "psi") if k not in have_out]
+        if lacking:
+            res.problems.append(f"{src}: [outputs] earth-frame velocities are rotated into BODY with the heading: "
+                                f"map {', '.join(lacking)} too")
+        if ("r" in have_out) == ("psi_dot" in have_out):
+            res.problems.append(f"{src}: [outputs] with earth-frame velocities map the yaw rate once: r (BODY) "
+                                "or psi_dot (the heading's rate, the same quantity in 3 DOF)")
+    elif mapping.velocity is None:
         missing = [k for k in NU if k not in have_out]
         if missing:
             hint = (" (or estimate the velocities from x y psi with [velocity] method = \"backward\")"

@@ -24,6 +24,7 @@ INITIAL = tuple(_INITIAL_OF.values())
 #: the unit every quantity is converted to (docs/model.md), by plant name
 QUANTITY_UNIT = {
     "u": "m/s", "v": "m/s", "r": "rad/s", "x": "m", "y": "m", "psi": "rad",
+    "x_dot": "m/s", "y_dot": "m/s", "psi_dot": "rad/s",
     "tau_X": "N", "tau_Y": "N", "tau_N": "N.m",
     "tau_ext_X": "N", "tau_ext_Y": "N", "tau_ext_N": "N.m",
     "a_ext_u": "m/s2", "a_ext_v": "m/s2", "a_ext_r": "rad/s2",
@@ -36,7 +37,11 @@ _QUANTITY_NAME = {"m/s": "a speed", "rad/s": "a rotation rate", "m": "a length",
 
 BODY_FRAMES = ("FRD", "FLU")
 EARTH_FRAMES = ("NED", "NWU", "ENU")
-VELOCITY_METHODS = ("backward", "filtered")
+VELOCITY_METHODS = ("backward", "filtered", "observer")
+#: earth-frame velocity outputs (the FMU's earth frame), rotated into BODY with the heading
+EARTH_VELOCITY = ("x_dot", "y_dot", "psi_dot")
+#: [velocity] keys of the observer (cosim.vessel.observer.ObserverTuning), 3 numbers each
+OBSERVER_KEYS = ("position_noise", "acceleration_noise", "bias_noise")
 
 # plant output <- (FMU key, sign, offset): spec = sign * fmu + offset (in SI, after the units)
 _BODY_OUT = {"FRD": {"u": ("u", 1.0, 0.0), "v": ("v", 1.0, 0.0), "r": ("r", 1.0, 0.0)},
@@ -45,6 +50,10 @@ _EARTH_OUT = {"NED": {"x": ("x", 1.0, 0.0), "y": ("y", 1.0, 0.0), "psi": ("psi",
               "NWU": {"x": ("x", 1.0, 0.0), "y": ("y", -1.0, 0.0), "psi": ("psi", -1.0, 0.0)},
               # ENU: x east, y north, yaw counter-clockwise from east
               "ENU": {"x": ("y", 1.0, 0.0), "y": ("x", 1.0, 0.0), "psi": ("psi", -1.0, math.pi / 2)}}
+# plant earth-frame velocity <- (FMU key, sign): the time derivatives of the positions above
+_EARTH_RATE = {"NED": {"x_dot": ("x_dot", 1.0), "y_dot": ("y_dot", 1.0), "psi_dot": ("psi_dot", 1.0)},
+               "NWU": {"x_dot": ("x_dot", 1.0), "y_dot": ("y_dot", -1.0), "psi_dot": ("psi_dot", -1.0)},
+               "ENU": {"x_dot": ("y_dot", 1.0), "y_dot": ("x_dot", 1.0), "psi_dot": ("psi_dot", -1.0)}}
 _Z_UP = {"FRD": False, "FLU": True, "NED": False, "NWU": True, "ENU": True}
 
 
@@ -104,8 +113,9 @@ class PlantMapping:
     outputs, inputs, initial : tuple of SignalSpec
     parameters : dict
         ``[parameters]``: FMU start values, in the FMU's units.
-    velocity, time_constant
-        ``[velocity]``: how to estimate u v r from x y psi (None: u v r are mapped).
+    velocity, time_constant, observer
+        ``[velocity]``: how to estimate u v r from x y psi (None: u v r are mapped, or the earth-frame
+        velocities x_dot y_dot with r or psi_dot); ``observer``: the observer's noise assumptions.
     thrusters : tuple of ThrusterSpec
     """
 
@@ -124,6 +134,7 @@ class PlantMapping:
     parameters: dict[str, Any] = field(default_factory=dict)
     velocity: str | None = None
     time_constant: float = 0.05
+    observer: tuple[tuple[str, tuple[float, float, float]], ...] = ()
     thrusters: tuple[ThrusterSpec, ...] = ()
     description: str = ""
 
@@ -313,7 +324,7 @@ def parse_mapping(data: Mapping[str, Any], source: str = "<mapping>") -> PlantMa
         raise ConfigError(f"{src}: [frames] body {body} has z {'up' if _Z_UP[body] else 'down'} but earth "
                           f"{earth} has z {'up' if _Z_UP[earth] else 'down'}: a heading and a yaw rate "
                           "must turn about the same axis")
-    outputs = _signals(src, "outputs", data.get("outputs"), NU + ETA)
+    outputs = _signals(src, "outputs", data.get("outputs"), NU + ETA + EARTH_VELOCITY)
     inputs = _signals(src, "inputs", data.get("inputs"), TAU + TAU_EXT + A_EXT)
     initial = _signals(src, "initial", data.get("initial"), INITIAL)
     params = data.get("parameters", {})
@@ -332,15 +343,25 @@ def parse_mapping(data: Mapping[str, Any], source: str = "<mapping>") -> PlantMa
             values.text(v, f"{src}: [parameters] {k}")
     vel = _section(src, data, "velocity", None)
     method, tc = None, 0.05
+    observer: dict[str, tuple[float, float, float]] = {}
     if vel is not None:
+        keys = ("method", "time_constant") + OBSERVER_KEYS
         for k in vel:
-            if k not in ("method", "time_constant"):
-                raise _unknown(f"{src}: [velocity]", k, ("method", "time_constant"))
+            if k not in keys:
+                raise _unknown(f"{src}: [velocity]", k, keys)
         method = vel.get("method", "backward")
         if not isinstance(method, str) or method not in VELOCITY_METHODS:
             raise ConfigError(f"{src}: [velocity] method must be one of {', '.join(VELOCITY_METHODS)}, "
                               f"got {method!r}")
         tc = _number(src, "[velocity] time_constant", vel.get("time_constant", 0.05), positive=True)
+        for k in OBSERVER_KEYS:
+            if k in vel:
+                if method != "observer":
+                    raise ConfigError(f"{src}: [velocity] {k} tunes the observer; it needs method = \"observer\"")
+                v = vel[k]
+                if not isinstance(v, list) or len(v) != 3:
+                    raise ConfigError(f"{src}: [velocity] {k} must be three numbers (surge, sway, yaw), got {v!r}")
+                observer[k] = tuple(_number(src, f"[velocity] {k}", x, positive=True) for x in v)  # type: ignore[assignment]
     thr = data.get("thrusters", [])
     if not isinstance(thr, list):
         raise ConfigError(f"{src}: thrusters must be an array of tables, [[thrusters]], got {values.describe(thr)}")
@@ -352,6 +373,7 @@ def parse_mapping(data: Mapping[str, Any], source: str = "<mapping>") -> PlantMa
     return PlantMapping(source=src, kind=kind, out_of_process=oop, integrator=integrator, substeps=substeps,
                         rtol=rtol, timeout=timeout, body=body, earth=earth, outputs=outputs, inputs=inputs,
                         initial=initial, parameters=dict(params), velocity=method, time_constant=tc,
+                        observer=tuple(sorted(observer.items())),
                         thrusters=thrusters,
                         description=values.text(data.get("description", ""), f"{src}: description"))
 
