@@ -82,3 +82,10 @@ def fmi1_fmu(tmp_path_factory) -> Path:
 def fmi3_me_fmu(tmp_path_factory) -> Path:
     from cosim.vessel.fmu_build import build_fmu
     return _once("fmi3_me", tmp_path_factory, lambda d: build_fmu("nonlinear", 3, ("ME",), out_dir=d))
+
+
+@pytest.fixture(scope="session")
+def conformance_fmus() -> dict:
+    """The FMI conformance test FMUs (tests/conformance_fmus.py), built once and cached by content."""
+    from conformance_fmus import build_all
+    return build_all()

@@ -6,7 +6,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from cosim.core.errors import CosimError
-from cosim.core.slave import Port, Slave
+from cosim.core.slave import OBJECT_TYPES, Port, Slave
 
 
 class TableSource(Slave):
@@ -25,17 +25,24 @@ class TableSource(Slave):
     sample_time : float
         T_s, s.
     units : mapping name -> unit, optional
+    types : mapping name -> port type, optional
+        Port types other than Float64 (of those a double holds exactly: Int32, Boolean, ...),
+        e.g. to drive an FMU's Integer input; the samples must be values of that type.
     """
 
     def __init__(self, name: str, signals: Mapping[str, np.ndarray], sample_time: float,
-                 units: Mapping[str, str] | None = None):
+                 units: Mapping[str, str] | None = None, types: Mapping[str, str] | None = None):
         self.name = name
         units = units or {}
+        types = types or {}
         names = list(signals)
         lengths = {len(np.asarray(v)) for v in signals.values()}
         if len(lengths) > 1:
             raise CosimError(f"source {name!r}: signals have different lengths {sorted(lengths)}")
-        self.outputs = tuple(Port(n, units.get(n, "")) for n in names)
+        for n, t in types.items():
+            if t in OBJECT_TYPES:
+                raise CosimError(f"source {name!r}: signal {n!r} of type {t} does not fit a table of doubles")
+        self.outputs = tuple(Port(n, units.get(n, ""), type=types.get(n, "Float64")) for n in names)
         self.feedthrough = {}
         self.sample_time = float(sample_time)
         self._table = np.ascontiguousarray(np.column_stack([np.asarray(signals[n], float) for n in names])

@@ -145,9 +145,9 @@ class FMUSlave(FMUInstance, Slave):
 
     def _build_step(self) -> None:
         # The hot path: a closure over locals (no attribute look-ups per step), one cffi call per
-        # type group and one doStep. The all-Float64 case (every plant FMU) has a closure of its
-        # own with the three calls inline: measured, a loop over one-element lists of group
-        # functions costs ~0.3 us per step more than the inline calls.
+        # type group and one doStep. The all-Float64 case (every plant FMU) has closures of its
+        # own with the three cffi calls inline, the FMU reading and writing the bus: a Python
+        # call per group function would add ~0.1 us each per step.
         a = self._access
         assert a is not None
         writers, readers = self._groups(a)
@@ -155,66 +155,98 @@ class FMUSlave(FMUInstance, Slave):
         do, n_do = a.do_step()
         c = a.c
         fail = a.fail
-        ffi = a.ffi
-        inline = (len(writers) <= 1 and len(readers) <= 1
-                  and all(g[0] == "Float64" for g in self._in.groups + self._out.groups))
-        w = writers[0] if writers else None
-        r = readers[0] if readers else None
+        inline = all(g[0] == "Float64" for g in self._in.groups + self._out.groups)
+        if inline:
+            self.step = self._inline_step(a, do, n_do)     # type: ignore[method-assign, assignment]
+            return
         terminated = self._terminated
         if self.fmi == 3:
-            flags = ffi.new("bool[3]")
-            last = ffi.new("double *")
-            ev, term, early = flags, flags + 1, flags + 2
-            a._keep += [flags, last]
+            ev, term, early, last = self._fmi3_flags(a)
 
-            if inline:
-                def step(t: float, dt: float) -> None:
-                    if w is not None:
-                        w(t)
-                    s = do(c, t, dt, True, ev, term, early, last)
-                    if s > 1:
-                        fail(n_do, s, t)
-                    if r is not None:
-                        r(t)
-                    if term[0]:
-                        terminated(t + dt, "terminateSimulation", last[0] if early[0] else t + dt)
-            else:
-                def step(t: float, dt: float) -> None:
-                    for f in writers:
-                        f(t)
-                    s = do(c, t, dt, True, ev, term, early, last)
-                    if s > 1:
-                        fail(n_do, s, t)
-                    for f in readers:
-                        f(t)
-                    if term[0]:
-                        terminated(t + dt, "terminateSimulation", last[0] if early[0] else t + dt)
+            def step(t: float, dt: float) -> None:
+                for f in writers:
+                    f(t)
+                s = do(c, t, dt, True, ev, term, early, last)
+                if s > 1:
+                    fail(n_do, s, t)
+                for f in readers:
+                    f(t)
+                if term[0]:
+                    terminated(t, dt, last[0])
         else:
             discard = self._discarded
 
-            if inline:
-                def step(t: float, dt: float) -> None:
-                    if w is not None:
-                        w(t)
-                    s = do(c, t, dt, 1)
-                    if s > 1:
-                        discard(n_do, s, t) if s == 2 else fail(n_do, s, t)
-                    if r is not None:
-                        r(t)
-            else:
-                def step(t: float, dt: float) -> None:
-                    for f in writers:
-                        f(t)
-                    s = do(c, t, dt, 1)
-                    if s > 1:
-                        discard(n_do, s, t) if s == 2 else fail(n_do, s, t)
-                    for f in readers:
-                        f(t)
+            def step(t: float, dt: float) -> None:
+                for f in writers:
+                    f(t)
+                s = do(c, t, dt, 1)
+                if s > 1:
+                    discard(n_do, s, t) if s == 2 else fail(n_do, s, t)
+                for f in readers:
+                    f(t)
         self.step = step          # type: ignore[method-assign]  # the master binds it once
 
-    def _terminated(self, t_end: float, how: str, last: float) -> None:
-        raise SimulationTerminated(self.name, last, how + (f": {self.last_log}" if self.last_log else ""),
-                                   path=str(self.path))
+    @staticmethod
+    def _fmi3_flags(a: Access) -> tuple[Any, Any, Any, Any]:
+        flags = a.ffi.new("bool[3]")
+        last = a.ffi.new("double *")
+        a._keep += [flags, last]
+        return flags, flags + 1, flags + 2, last
+
+    def _inline_step(self, a: Access, do: Any, n_do: str) -> Callable[[float, float], None]:
+        """The step of an FMU whose ports are all Float64: set inputs, doStep, get outputs."""
+        c, fail = a.c, a.fail
+        set_, n_set = a.function("Set", "Float64")
+        get, n_get = a.function("Get", "Float64")
+        in_vars = self._in.groups[0][3] if self._in.groups else []
+        out_vars = self._out.groups[0][3] if self._out.groups else []
+        ni, no = len(self.inputs), len(self.outputs)
+        in_vr = a.vrs([v.valueReference for v in in_vars])
+        out_vr = a.vrs([v.valueReference for v in out_vars])
+        u = a.pointer(self.u, 0) if ni else a.ffi.NULL
+        y = a.pointer(self.y, 0) if no else a.ffi.NULL
+        niv, nov = len(in_vars), len(out_vars)             # value references (arrays: fewer)
+        if self.fmi == 3:
+            ev, term, early, last = self._fmi3_flags(a)
+            terminated = self._terminated
+
+            def step3(t: float, dt: float) -> None:
+                if ni:
+                    s = set_(c, in_vr, niv, u, ni)
+                    if s > 1:
+                        fail(n_set, s, t)
+                s = do(c, t, dt, True, ev, term, early, last)
+                if s > 1:
+                    fail(n_do, s, t)
+                if no:
+                    s = get(c, out_vr, nov, y, no)
+                    if s > 1:
+                        fail(n_get, s, t)
+                if term[0]:
+                    terminated(t, dt, last[0])
+            return step3
+        discard = self._discarded
+
+        def step12(t: float, dt: float) -> None:
+            if ni:
+                s = set_(c, in_vr, ni, u)
+                if s > 1:
+                    fail(n_set, s, t)
+            s = do(c, t, dt, 1)
+            if s > 1:
+                discard(n_do, s, t) if s == 2 else fail(n_do, s, t)
+            if no:
+                s = get(c, out_vr, no, y)
+                if s > 1:
+                    fail(n_get, s, t)
+        return step12
+
+    def _terminated(self, t: float, dt: float, last: float) -> None:
+        """FMI 3.0 terminateSimulation: the run ends at lastSuccessfulTime (when the FMU filled
+        it in with a time inside the step; else at the step's end)."""
+        end = last if t < last <= t + dt * (1.0 + 1e-12) else t + dt
+        raise SimulationTerminated(self.name, end, "terminateSimulation"
+                                   + (f": {self.last_log}" if self.last_log else ""), path=str(self.path))
 
     def _discarded(self, function: str, status: int, t: float) -> None:
         """A Discard from doStep: FMI 2.0's request to terminate, or a failure."""
@@ -226,6 +258,8 @@ class FMUSlave(FMUInstance, Slave):
             except Exception:   # noqa: BLE001 - an FMU without the status functions: a failure
                 ended = False
             if ended:
+                for f in self._readers:        # the outputs at the time it reached
+                    f(t)
                 raise SimulationTerminated(self.name, float(last), f"{function} returned Discard with fmi2Terminated"
                                            + (f": {self.last_log}" if self.last_log else ""), path=str(self.path))
         self.fail(function, status, t)

@@ -214,7 +214,8 @@ class FMUModel(FMUInstance):
         self.output_table = port_table(md, "output")
         self.inputs = self.input_table.ports
         self.outputs = self.output_table.ports
-        real_out = [p.name for p in self.outputs if p.type == "Float64"]
+        real_out = [p.name for p, pv in zip(self.outputs, self.output_table.vars)
+                    if p.type == "Float64" and not pv.var.dimensions]
         self._output_refs = self.refs(real_out) if real_out else None
         self._ref_cache: dict[tuple[str, ...], ValueRefs] = {}
         # preallocated buffers: get_states/get_derivatives return copies of these
@@ -439,7 +440,7 @@ class FMUModel(FMUInstance):
         self.set_real(refs, list(values.values()))
 
     def get_outputs(self) -> np.ndarray:
-        """All Float64 outputs, in :attr:`outputs` order (a new array)."""
+        """All scalar Float64 outputs, in :attr:`outputs` order (a new array)."""
         if self._output_refs is None:
             return np.zeros(0)
         return self.get_real(self._output_refs)
