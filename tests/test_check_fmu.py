@@ -137,3 +137,42 @@ def test_unreadable_fmu_and_mapping(capsys, tmp_path, sea_vessel_fmu):
     m = tmp_path / "m.toml"
     m.write_text("[outputs\n")
     assert "invalid TOML" in one_error(capsys, "check-fmu", sea_vessel_fmu, "--mapping", m)
+
+
+# -- what the import will do, for FMUs of every kind --------------------------------------------------
+def test_fmi3_fmu_is_found_to_have_its_binary(capsys, own_fmu):
+    fmi3 = own_fmu.with_name("vessel_nonlinear_fmi3.fmu")
+    code, out, err = cli(capsys, "check-fmu", fmi3, "--duration", "0.1", "--in-process")
+    assert code == 0, err
+    assert "this machine: x86_64-linux (binary present)" in out and "platforms inside: c-code, x86_64-linux" in out
+    assert "import: co-simulation (one doStep per master step), in-process for runs" in out
+
+
+def test_fmi1_model_exchange_is_reported_as_what_it_will_do(conformance_fmus):
+    from cosim.cli.commands.check_fmu import check
+    lines, problems = check(conformance_fmus[("bouncing_ball", 1, "me")])
+    text = "\n".join(lines)
+    assert "FMI 1.0; interfaces: model exchange" in text
+    assert "1 event indicator: in model exchange, state events are located" in text
+    assert "import: model exchange (RK4, 4 sub-steps per master step; state, time and step events" in text
+    assert "ports: 0 inputs (none), 4 outputs (Float64 2, Int32 1, Boolean 1)" in text
+    assert "    bounces  Int32" in text
+    # the one problem: it is not a vessel (no tau inputs); nothing about FMI 1.0 model exchange
+    assert len(problems) == 1 and "not usable as a plant without a mapping" in problems[0]
+
+
+def _scheduled_only(xml: str) -> str:
+    import re
+    xml = re.sub(r"<ModelExchange[^>]*/>\s*<CoSimulation[^>]*/>",
+                 '<ScheduledExecution modelIdentifier="arrays_fmi3"/>', xml)
+    return xml.replace("<ModelVariables>", '<ModelVariables>\n    <Clock name="tick" valueReference="99" '
+                       'causality="input" variability="discrete" intervalVariability="triggered"/>')
+
+
+def test_a_scheduled_execution_fmu_is_refused_with_the_reason(capsys, conformance_fmus, tmp_path):
+    se = edit_fmu(conformance_fmus[("arrays", 3, "both")], tmp_path / "se.fmu", description=_scheduled_only)
+    code, out, err = cli(capsys, "check-fmu", se)
+    assert code == 2
+    assert "interfaces: scheduled execution (not supported)" in out
+    assert "not a port: tick: Clock variables are not supported" in out
+    assert "offers only scheduled execution (FMI 3.0), which is not supported" in err

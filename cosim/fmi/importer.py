@@ -53,6 +53,7 @@ class VariableInfo:
     unit: str
     start: str | None
     description: str
+    shape: tuple[int, ...] = ()
 
 
 @dataclass
@@ -128,12 +129,13 @@ def inspect_fmu(path: str | Path) -> FMUInfo:
     for v in md.modelVariables:
         unit = v.unit or (v.declaredType.unit if getattr(v, "declaredType", None) is not None else "") or ""
         variables.append(VariableInfo(v.name, v.causality or "local", v.variability or "", v.type, unit,
-                                      None if v.start in (None, "") else str(v.start), v.description or ""))
+                                      None if v.start in (None, "") else str(v.start), v.description or "",
+                                      tuple(v.shape or ())))
     ins, outs = port_table(md, "input"), port_table(md, "output")
     return FMUInfo(path=path, fmi_version=md.fmiVersion, model_name=md.modelName or "",
                    generation_tool=md.generationTool or "", kinds=kinds, platforms=binary_platforms(path),
                    platform_here=platform_here(md.fmiVersion),
-                   has_binary_here=has_binary_here(path, md, ("cs", "me")), flags=flags, variables=variables,
+                   has_binary_here=has_binary_here(path, md, ("cs", "me", "se")), flags=flags, variables=variables,
                    n_event_indicators=int(md.numberOfEventIndicators or 0), inputs=ins.ports, outputs=outs.ports,
                    unsupported=ins.unsupported + outs.unsupported)
 
