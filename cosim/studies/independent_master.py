@@ -37,15 +37,11 @@ row k holds the states at t_k and the feedthrough outputs computed at t_k. libco
 records the values after n steps at t_n, where a feedthrough output (the controller's tau) is
 the one computed at t_(n-1); :func:`run_libcosim` shifts those columns up by one row.
 
-libcosimpy 0.0.6 quirks worked around here: ``CosimExecution.step`` calls the wrong C function
-(``cosim_execution_connect_boolean_variables``), so runs use ``simulate_until``; and
-``CosimObserver.time_series_real_samples`` trims its result by the number of zero step numbers,
-which drops a sample whenever step 0 is included, so samples are read with the C function
-``cosim_observer_slave_get_real_samples`` directly.
+libcosimpy 0.0.6's quirks (``step`` calls the wrong C function, the observer's Python wrapper
+drops a sample) are worked around in :mod:`cosim.studies.libcosim_run`, which runs libcosim here.
 """
 from __future__ import annotations
 
-import ctypes
 import math
 import tempfile
 import time
@@ -278,105 +274,62 @@ def run_our_master(fmus: LoopFMUs, method: str = "gauss-seidel", *, python_compo
     return out
 
 
-def _libcosim():
-    try:
-        from libcosimpy._internal import get_last_error_message, libcosimc
-        from libcosimpy.CosimEnums import CosimVariableType
-        from libcosimpy.CosimExecution import CosimExecution
-        from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-        from libcosimpy.CosimObserver import CosimObserver
-        from libcosimpy.CosimSlave import CosimLocalSlave
-    except ImportError as e:
-        raise CosimError(f"the independent-master check needs libcosimpy (pip install libcosimpy): {e}") from None
-    return (CosimExecution, CosimLocalSlave, CosimObserver, CosimVariableType, CosimLogLevel,
-            log_output_level, get_last_error_message, libcosimc)
-
-
 def run_libcosim(fmus: LoopFMUs, stop_time: float | None = None, *, label: str = "libcosim",
                  log_level: str = "ERROR") -> RunSummary:
     """Run the loop of ``fmus`` in libcosim's fixed-step algorithm (step ``fmus.step``).
 
     libcosim loads the FMUs itself (its own FMI layer, in this process: PythonFMU's FMUs run in
     this interpreter). The time-series observer records every signal of :data:`RECORDED`; the
-    result is mapped onto our recording convention (module doc). A run the FMUs refuse stops
-    there: ``stopped_at`` is the last complete sample and ``message`` libcosim's last error.
+    result is mapped onto our recording convention (:mod:`cosim.studies.libcosim_run`). A run the
+    FMUs refuse stops there: ``stopped_at`` is the last complete sample and ``message``
+    libcosim's last error.
 
     Raises
     ------
     CosimError
         libcosimpy missing, an FMU libcosim cannot load, or a connection it refuses.
     """
-    (CosimExecution, CosimLocalSlave, CosimObserver, VarType, LogLevel, log_output_level,
-     last_error, libcosimc) = _libcosim()
-    log_output_level(getattr(LogLevel, log_level))
+    from cosim.studies.libcosim_run import api, observed, record, step_ns
+    lc = api()
+    lc.log_level(getattr(lc.LogLevel, log_level))
     stop = fmus.duration if stop_time is None else stop_time
-    step_ns = int(round(fmus.step * _NS))
     n = int(round(stop / fmus.step))
-    if abs(step_ns - fmus.step * _NS) > 1e-3 or n < 1:
-        raise CosimError(f"libcosim needs a step of whole nanoseconds and a positive duration "
-                         f"(step {fmus.step!r} s, stop {stop!r} s)")
-    ex = CosimExecution.from_step_size(step_ns)
-    slaves, index, refs, feedthrough = [], {}, {}, {}
+    if n < 1:
+        raise CosimError(f"libcosim needs a positive duration (stop {stop!r} s)")
+    ex = lc.Execution.from_step_size(step_ns(fmus.step))
+    slaves, index, refs, feedthrough = [], {}, {}, set()
     for name, path in fmus.paths.items():
-        local = CosimLocalSlave(fmu_path=str(path), instance_name=name)
+        local = lc.LocalSlave(fmu_path=str(path), instance_name=name)
         slaves.append(local)       # keep the wrapper alive while the execution runs
         i = ex.add_local_slave(local)
         if i < 0:
-            raise CosimError(f"libcosim cannot load {path}: {last_error()}")
+            raise CosimError(f"libcosim cannot load {path}: {lc.last_error()}")
         index[name] = i
         refs[name] = {v.name.decode(): v.reference for v in ex.slave_variables(i)}
-        feedthrough[name] = {o for o, deps in _outputs(Path(path))[2].items() if deps}
+        feedthrough |= {f"{name}.{o}" for o, deps in _outputs(Path(path))[2].items() if deps}
         if name == "plant":
             for k, v in fmus.plant_start.items():
                 if k in refs[name] and not ex.real_initial_value(i, refs[name][k], v):
-                    raise CosimError(f"libcosim refused the initial value {k} = {v} of {path}: {last_error()}")
+                    raise CosimError(f"libcosim refused the initial value {k} = {v} of {path}: {lc.last_error()}")
     for src, dst in _connections(fmus):
         (s, sp), (d, dp) = src.split(".", 1), dst.split(".", 1)
         if ex.connect_real_variables(index[s], refs[s][sp], index[d], refs[d][dp]) != 0:
-            raise CosimError(f"libcosim refused the connection {src} -> {dst}: {last_error()}")
+            raise CosimError(f"libcosim refused the connection {src} -> {dst}: {lc.last_error()}")
 
     columns = [c for c in RECORDED + ("ref.u_d", "ref.v_d", "ref.r_d")
                if c.split(".", 1)[0] in index and c.split(".", 1)[1] in refs[c.split(".", 1)[0]]]
-    observer = CosimObserver.create_time_series(buffer_size=n + 2)
-    ex.add_observer(observer)
-    for c in columns:
-        s, p = c.split(".", 1)
-        observer.start_time_series(index[s], refs[s][p], VarType.REAL)
-
-    t = time.perf_counter()
-    ok = ex.simulate_until(n * step_ns)
-    seconds = time.perf_counter() - t
-    message = "" if ok else last_error()
-    done = int(ex.status().current_time // step_ns)        # completed steps
-
-    get = libcosimc().cosim_observer_slave_get_real_samples
-    get.restype = ctypes.c_int64
-    raw = np.full((done + 1, len(columns)), np.nan)
-    for j, c in enumerate(columns):
-        s, p = c.split(".", 1)
-        vals = (ctypes.c_double * (done + 1))()
-        steps = (ctypes.c_int64 * (done + 1))()
-        times = (ctypes.c_int64 * (done + 1))()
-        got = get(observer.ptr(), ctypes.c_int(index[s]), ctypes.c_uint32(refs[s][p]), ctypes.c_int64(0),
-                  ctypes.c_size_t(done + 1), vals, steps, times)
-        if got != done + 1 or list(steps) != list(range(done + 1)):
-            raise CosimError(f"libcosim's observer returned {got} samples of {c}, expected {done + 1}")
-        raw[:, j] = np.frombuffer(vals, dtype=np.float64)
-    del ex, observer, slaves                   # free the FMU instances now, not at exit
-
-    # observer row n: after n steps. Feedthrough outputs there were computed at t_(n-1).
-    ft = [j for j, c in enumerate(columns) if c.split(".", 1)[1] in feedthrough[c.split(".", 1)[0]]]
-    rows = raw.copy()
-    rows[:-1, ft] = raw[1:, ft]
-    if done == n:
-        rows[-1, ft] = rows[-2, ft] if done else rows[-1, ft]     # held, as in our master
-        keep, stopped = done + 1, None
+    rec = record(lc, ex, columns, n, fmus.step, index, refs)
+    del ex, slaves                   # free the FMU instances now, not at exit
+    for c, (steps, _v) in rec.samples.items():
+        if list(steps) != list(range(rec.done + 1)):
+            raise CosimError(f"libcosim's observer returned {len(steps)} samples of {c}, expected {rec.done + 1}")
+    rows = observed(rec, fmus.step, feedthrough)
+    if rec.done == n:
+        keep, stopped, message = rec.done + 1, None, rec.message
     else:
-        keep, stopped = done, (done - 1) * fmus.step               # last row with every value
-        message = message or f"libcosim stopped after {done} steps"
-    data = pd.DataFrame(rows[:keep], columns=columns,
-                        index=pd.Index(np.arange(keep) * fmus.step, name="time"))
-    return RunSummary(label, data, stopped, message, seconds)
+        keep, stopped = rec.done, (rec.done - 1) * fmus.step         # last row with every value
+        message = rec.message or f"libcosim stopped after {rec.done} steps"
+    return RunSummary(label, rows.iloc[:keep], stopped, message, rec.seconds)
 
 
 # -- comparison ------------------------------------------------------------------------------
