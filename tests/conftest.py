@@ -5,7 +5,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from external_fmus import build_faulty, build_sea_vessel
+from external_fmus import build_faulty, build_sea_vessel, build_speed_pilot, edit_fmu
 
 SHORT_SCENARIO = """\
 # 2 s version of scenarios/paper_s1.toml (same format) for fast tests
@@ -89,3 +89,26 @@ def conformance_fmus() -> dict:
     """The FMI conformance test FMUs (tests/conformance_fmus.py), built once and cached by content."""
     from conformance_fmus import build_all
     return build_all()
+
+
+# -- system files (tests/data/systems) ---------------------------------------------------------------
+SYSTEMS = Path(__file__).resolve().parent / "data" / "systems"
+
+
+@pytest.fixture(scope="session")
+def fleet(tmp_path_factory, own_fmu) -> Path:
+    """A copy of tests/data/systems/mixed_fleet with its FMUs built into resources/."""
+    import shutil
+
+    from cosim.vessel.fmu_build import build_fmu
+    d = tmp_path_factory.mktemp("fleet") / "mixed_fleet"
+    shutil.copytree(SYSTEMS / "mixed_fleet", d)
+    res = d / "resources"
+    build_speed_pilot(res)
+    shutil.copy2(own_fmu, res / "vessel_nonlinear.fmu")
+    shutil.copy2(own_fmu.with_name("vessel_nonlinear_fmi3.fmu"), res / "vessel_nonlinear_fmi3.fmu")
+    build_fmu("linear", 1, ("CS",), out_dir=res)
+    me = build_fmu("nominal", 2, ("ME",), out_dir=res)
+    edit_fmu(me, res / "vessel_nominal_me_once.fmu", description=lambda xml: xml.replace(
+        'canBeInstantiatedOnlyOncePerProcess="false"', 'canBeInstantiatedOnlyOncePerProcess="true"'))
+    return d

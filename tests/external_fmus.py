@@ -9,6 +9,9 @@
   fmpy's CMake project like our plant FMUs.
 * :func:`edit_fmu`: a copy of an FMU with its modelDescription changed or its binaries moved
   (no binary for this platform, the only-once-per-process flag).
+* :func:`build_speed_pilot`: ``tests/fmu_sources/SpeedPilot.py`` exported with PythonFMU, a small
+  autopilot in knots, deg/s and kN for the system tests, with units and output dependencies
+  declared afterwards.
 
 Run as a script to build them into a directory: ``python tests/external_fmus.py OUT_DIR``.
 """
@@ -82,17 +85,85 @@ def declare_units(xml: str, units: dict[str, str]) -> str:
                   flags=re.S)
 
 
+#: units and direct dependencies SpeedPilot declares
+SPEED_PILOT_UNITS = {"speed_kn": "kn", "yaw_rate_deg": "deg/s", "thrust_kN": "kN", "yaw_moment_kNm": "kN.m",
+                     "speed_error_kn": "kn", "speed_set_kn": "kn"}
+SPEED_PILOT_DEPENDENCIES = {"thrust_kN": ("speed_kn",), "yaw_moment_kNm": ("yaw_rate_deg",),
+                            "speed_error_kn": ("speed_kn",)}
+
+
+def declare_dependencies(xml: str, dependencies: dict[str, tuple[str, ...]]) -> str:
+    """FMI 2.0 modelDescription whose ModelStructure outputs list their direct dependencies."""
+    names = re.findall(r'<ScalarVariable[^>]*name="([^"]+)"', xml)
+    index = {n: i + 1 for i, n in enumerate(names)}
+
+    def add(m: re.Match) -> str:
+        name = names[int(m.group(1)) - 1]
+        deps = dependencies.get(name)
+        if deps is None:
+            return m.group(0)
+        return f'<Unknown index="{m.group(1)}" dependencies="{" ".join(str(index[d]) for d in deps)}"/>'
+
+    return re.sub(r'<Unknown index="(\d+)"\s*/>', add, xml)
+
+
+def _pythonfmu_build(script: Path, tmp: str) -> Path:
+    proc = subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(script), "-d", tmp],
+                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    built = Path(tmp) / f"{script.stem}.fmu"
+    if proc.returncode != 0 or not built.is_file():
+        raise RuntimeError(f"pythonfmu build failed: {proc.stdout[-2000:]}")
+    return built
+
+
+def build_speed_pilot(out_dir: Path) -> Path:
+    """``SpeedPilot.fmu`` (PythonFMU, FMI 2.0 co-simulation) in ``out_dir``."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        built = _pythonfmu_build(SOURCES / "SpeedPilot.py", tmp)
+        return edit_fmu(built, out_dir / "SpeedPilot.fmu", description=lambda xml: declare_dependencies(
+            declare_units(xml, SPEED_PILOT_UNITS), SPEED_PILOT_DEPENDENCIES))
+
+
+#: the "vendor" DP controller of tests/data/systems/dp_loop: our exported controller's variables
+#: renamed, some of them in knots, deg/s and kN (name -> (vendor name, vendor unit))
+VENDOR_DP = {"u_d": ("surge_ref_kn", "kn"), "v_d": ("sway_ref", "m/s"), "r_d": ("yaw_rate_ref_deg", "deg/s"),
+             "u_d_next": ("surge_ref_next_kn", "kn"), "v_d_next": ("sway_ref_next", "m/s"),
+             "r_d_next": ("yaw_rate_ref_next_deg", "deg/s"), "u": ("surge_speed_kn", "kn"),
+             "v": ("sway_speed", "m/s"), "r": ("yaw_rate_deg", "deg/s"), "tau_X": ("force_surge_kN", "kN"),
+             "tau_Y": ("force_sway", "N"), "tau_N": ("moment_yaw_kNm", "kN.m")}
+
+
+def rename_variables(xml: str, renames: dict[str, tuple[str, str]]) -> str:
+    """FMI 2.0 modelDescription with variables renamed and their unit attributes replaced
+    (``{old: (new, unit)}``); the unit names must be known to cosim.fmi.units or defined."""
+    def one(m: re.Match) -> str:
+        new = renames.get(m.group(2))
+        if new is None:
+            return m.group(0)
+        body = re.sub(r'unit="[^"]*"', f'unit="{new[1]}"', m.group(3), count=1)
+        return m.group(1).replace(f'name="{m.group(2)}"', f'name="{new[0]}"') + body
+
+    return re.sub(r'(<ScalarVariable[^>]*name="([^"]+)"[^>]*>)(.*?</ScalarVariable>)', one, xml, flags=re.S)
+
+
+def build_vendor_dp(out_dir: Path) -> Path:
+    """``VendorDP.fmu``: a DP controller as another tool's would look (GA-DSTA exported with
+    PythonFMU, its variables renamed and declared in other units); only ever replaced in tests."""
+    from cosim.export import export_controller
+    out_dir = Path(out_dir)
+    with tempfile.TemporaryDirectory() as tmp:
+        built = export_controller("ga-dsta", Path(tmp) / "ctrl.fmu", nominal="full", reference="causal")
+        return edit_fmu(built, out_dir / "VendorDP.fmu", description=lambda xml: rename_variables(xml, VENDOR_DP))
+
+
 def build_sea_vessel(out_dir: Path, units: bool = True) -> Path:
     """``SeaVessel.fmu`` (PythonFMU, FMI 2.0 co-simulation) in ``out_dir``."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
-        proc = subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f",
-                               str(SOURCES / "SeaVessel.py"), "-d", tmp],
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        built = Path(tmp) / "SeaVessel.fmu"
-        if proc.returncode != 0 or not built.is_file():
-            raise RuntimeError(f"pythonfmu build failed: {proc.stdout[-2000:]}")
+        built = _pythonfmu_build(SOURCES / "SeaVessel.py", tmp)
         target = out_dir / ("SeaVessel.fmu" if units else "SeaVessel_nounits.fmu")
         if units:
             edit_fmu(built, target, description=lambda xml: declare_units(xml, SEA_VESSEL_UNITS))

@@ -259,12 +259,7 @@ class ClosedLoop:
         return pd.DataFrame(cols, index=d.index)
 
     def _metrics(self, series: pd.DataFrame) -> Metrics:
-        n = self.scenario.n_steps
-        e = series[["e_u", "e_v", "e_r"]].to_numpy()[:n]
-        tau = series[list(TAU)].to_numpy()[:n]
-        sat = series["saturated"].to_numpy()[:n] > 0.5 if "saturated" in series else None
-        demand = series[THRUST_DEMAND].to_numpy()[:n] if THRUST_DEMAND in series else None
-        return compute_metrics(e, tau, self.scenario.step, saturated=sat, thrust_demand=demand)
+        return series_metrics(series, self.scenario.n_steps, self.scenario.step)
 
     def close(self) -> None:
         self.master.terminate()
@@ -274,6 +269,17 @@ class ClosedLoop:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def series_metrics(series: pd.DataFrame, n_steps: int, step: float) -> Metrics:
+    """The run metrics of a :class:`RunResult`-style series (columns ``e_u e_v e_r tau_X tau_Y
+    tau_N``, optionally ``saturated`` and the thrust demand) over its first ``n_steps`` samples of
+    ``step`` s."""
+    e = series[["e_u", "e_v", "e_r"]].to_numpy()[:n_steps]
+    tau = series[list(TAU)].to_numpy()[:n_steps]
+    sat = series["saturated"].to_numpy()[:n_steps] > 0.5 if "saturated" in series else None
+    demand = series[THRUST_DEMAND].to_numpy()[:n_steps] if THRUST_DEMAND in series else None
+    return compute_metrics(e, tau, step, saturated=sat, thrust_demand=demand)
 
 
 def build_loop(scenario: str | Path | Scenario, plant: str | Path = "nonlinear", controller: Any = "ga-dsta", *,

@@ -17,6 +17,9 @@ Every connection of the system into or out of the component is re-routed to the 
 its connector over, keeping the system's own linear map, and converting units: the value a
 connector carried (in the connector's unit) is converted to the port's unit (and back for
 outputs), then ``port = factor * value + offset`` (outputs: ``connector = factor * port + offset``).
+Where the system's connection did nothing but convert units, the value goes straight from the
+source's unit to the port's (no conversion there and back: a source in the port's unit arrives
+bit for bit).
 A connected connector that no port takes over, a port left without a connector, a connector
 nothing connects, or units that do not convert are refused by name.
 """
@@ -121,6 +124,15 @@ def _unit_map(frm: str, to: str, where: str) -> tuple[float, float]:
     return conversion(a, b)
 
 
+def _port_unit(master: SystemMaster, signal: str, outputs: bool) -> str:
+    name, _, port = signal.partition(".")
+    sl = master.slave(name)
+    for p in (sl.outputs if outputs else sl.inputs):
+        if p.name == port:
+            return p.unit
+    return ""
+
+
 def replace_component(master: SystemMaster, component: str, slave: Slave, ports: PortMap, *,
                       multiple: int | None = None) -> Slave:
     """Swap ``component`` of ``master`` for ``slave`` (named ``component``), re-routing its connections.
@@ -164,7 +176,14 @@ def replace_component(master: SystemMaster, component: str, slave: Slave, ports:
         if end.connector not in incoming:
             raise ConfigError(f"{where}: nothing in the system connects {component}.{end.connector}")
         s, a, b = incoming[end.connector]
-        g, c = _unit_map(in_units[end.connector], new_in[port], where)
+        src_unit = _port_unit(master, s, outputs=True)
+        if (a, b) == _unit_map(src_unit, in_units[end.connector], where):
+            # the system only converted units: convert straight to the port's unit (exact when
+            # they are the same, instead of a conversion there and back)
+            g, c = _unit_map(src_unit, new_in[port], where)
+            a, b = 1.0, 0.0
+        else:
+            g, c = _unit_map(in_units[end.connector], new_in[port], where)
         # port = factor * (g * (a * src + b) + c) + offset
         plan_in.append((s, port, end.factor * g * a, end.factor * (g * b + c) + end.offset))
     covered_in = {e.connector for e in ports.inputs.values()}
@@ -181,8 +200,13 @@ def replace_component(master: SystemMaster, component: str, slave: Slave, ports:
                 raise ConfigError(f"{where}: component {component!r} has no output connector {end.connector!r} "
                                   f"(outputs: {', '.join(out_units) or 'none'})")
             covered_out.add(end.connector)
-            g, c = _unit_map(new_out[port], out_units[end.connector], where)
             for d, a, b in outgoing.get(end.connector, ()):
+                dst_unit = _port_unit(master, d, outputs=False)
+                if (a, b) == _unit_map(out_units[end.connector], dst_unit, where):
+                    g, c = _unit_map(new_out[port], dst_unit, where)      # units only: straight
+                    a, b = 1.0, 0.0
+                else:
+                    g, c = _unit_map(new_out[port], out_units[end.connector], where)
                 # dst = a * (factor * (g * port + c) + offset) + b
                 plan_out.append((port, d, a * end.factor * g, a * (end.factor * c + end.offset) + b))
     for con in outgoing:

@@ -144,7 +144,7 @@ def simulate_system(system: str | Path, out: str | Path, *, stop: float | None =
             if bar is not None:
                 master.remove(bar.name)
                 bar.terminate()
-        notes = list(master.description.ignored) if master.description is not None else []
+        notes = list(master.notes)
         files = _write(result, out, system=str(system), algorithm=algorithm, step=master.step_size,
                        start=start, stop=end, wall=wall, load=load_seconds, replaced=[r[:2] for r in replace])
     finally:

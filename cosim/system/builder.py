@@ -16,7 +16,7 @@ a whole multiple of the base step. Connections carry their composed linear map (
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from cosim.core.errors import AlgebraicLoopError, ConfigError, ConnectionError_, CosimError
@@ -53,6 +53,8 @@ class SystemMaster(Master):
         self.start_time = float(start_time)
         self.stop_time = stop_time
         self.transforms: dict[str, tuple[float, float]] = {}
+        #: what the user should know about the file (unconverted units, skipped elements)
+        self.notes: list[str] = []
 
     # -- wiring -----------------------------------------------------------------------------------
     def connect(self, src: str, dst: str, *, factor: float = 1.0, offset: float = 0.0) -> None:
@@ -93,15 +95,20 @@ class SystemMaster(Master):
         return out
 
     # -- compilation ------------------------------------------------------------------------------
+    def order(self) -> list[str]:
+        """Slave names in stepping order."""
+        return [sl.name for sl, _m, _c in self._compile().steps]
+
     def _compile(self):
         if self._plan is not None:
             return self._plan
-        ops: dict[str, tuple[list, list]] = {}
+        ops: dict[str, tuple[list, list, list]] = {}
         for c in self.connections:
-            s, _sp = self._split(c.src)
+            s, sp = self._split(c.src)
             d, dp = self._split(c.dst)
             i = d.input_index(dp)
-            aff, lat = ops.setdefault(d.name, ([], []))
+            aff, lat, srcs = ops.setdefault(d.name, ([], [], []))
+            srcs.append((i, s, s.output_index(sp)))
             if c.dst in self.transforms:
                 a, b = self.transforms[c.dst]
                 aff.append((i, a, b))
@@ -109,22 +116,29 @@ class SystemMaster(Master):
             if period > self.multiples[d.name]:
                 lat.append((i, period))
         raw = self.slaves
-        self.slaves = {n: (InputStage(sl, *ops[n], multiple=self.multiples[n]) if n in ops and any(ops[n]) else sl)
+        self.slaves = {n: (InputStage(sl, *ops[n], multiple=self.multiples[n]) if n in ops else sl)
                        for n, sl in raw.items()}
         try:
-            return super()._compile()
+            plan = super()._compile()
         finally:
             self.slaves = raw
+        # Start (initialise) sources before the components whose outputs depend directly on
+        # them, so that each starts from its connected inputs, as libcosim's initialisation does
+        plan.order[:] = _start_order(plan.order, self.connections, self._split)
+        return plan
 
     # -- running ----------------------------------------------------------------------------------
-    def run(self, stop_time: float | None = None, start_time: float | None = None, **kwargs) -> SimulationResult:
-        """Run from ``start_time`` (default: the file's) to ``stop_time`` (default: the file's), s."""
+    def run(self, stop_time: float | None = None, start_time: float | None = None,
+            record: Sequence[str] | None = None, limits: Mapping[str, float] | None = None,
+            check_every: int = 50) -> SimulationResult:
+        """Run from ``start_time`` (default: the file's) to ``stop_time`` (default: the file's), s;
+        the other parameters are :meth:`cosim.core.master.Master.run`'s."""
         start = self.start_time if start_time is None else float(start_time)
         stop = self.stop_time if stop_time is None else float(stop_time)
         if stop is None:
             where = self.description.path if self.description is not None else "the system"
             raise CosimError(f"{where}: no stop time (the file gives none); pass --stop or stop_time=")
-        return super().run(stop, start_time=start, **kwargs)
+        return super().run(stop, start_time=start, record=record, limits=limits, check_every=check_every)
 
     def terminate(self) -> None:
         try:
@@ -193,6 +207,7 @@ def build_master(desc: SystemDescription, *, step: float | None = None, algorith
         raise ConfigError(f"--step: the base step must be a positive number of seconds, got {h!r}")
     resolved = resolve(desc, overrides)
     m = SystemMaster(float(h), algorithm, description=desc, start_time=desc.start_time, stop_time=desc.stop_time)
+    m.notes = [f"ignored {x} (no effect on the simulation)" for x in desc.ignored] + resolved.notes
     try:
         for comp in desc.components.values():
             multiple = _multiple(comp, float(h))
@@ -227,6 +242,29 @@ def load_system(path: str | Path, **kwargs) -> SystemMaster:
     except BaseException:
         desc.close()
         raise
+
+
+def _start_order(slaves: list[Slave], connections, split) -> list[Slave]:
+    """``slaves`` reordered so that a slave starts after the sources of the inputs its outputs
+    depend on directly (stable; a cycle keeps the remaining slaves in their given order)."""
+    names = [s.name for s in slaves]
+    needs: dict[str, set[str]] = {n: set() for n in names}
+    for c in connections:
+        s, _ = split(c.src)
+        d, dp = split(c.dst)
+        if s.name != d.name and any(dp in ins for ins in d.feedthrough.values()):
+            needs[d.name].add(s.name)
+    done: list[str] = []
+    todo = list(names)
+    while todo:
+        ready = next((n for n in todo if needs[n] <= set(done)), None)
+        if ready is None:          # a cycle of direct dependencies: libcosim would iterate
+            done.extend(todo)
+            break
+        done.append(ready)
+        todo.remove(ready)
+    by_name = {s.name: s for s in slaves}
+    return [by_name[n] for n in done]
 
 
 def _check_order(m: SystemMaster, resolved: Resolved) -> None:

@@ -11,6 +11,10 @@ Variable groups come from ``<modelName>_OspModelDescription.xml``, looked up bes
 then beside the configuration file, as libcosim does (``modelName`` is the FMU's, checked to be a
 plain file name first). A group connection joins the groups' variables pairwise in order, their
 nested groups pairwise first; groups of different sizes are refused.
+
+OSP connections carry no unit conversion (libcosim performs none, and the format has no way to
+ask for one or to suppress it): values pass as they are, and ``simulate`` notes connections
+whose two ends declare units that differ.
 """
 from __future__ import annotations
 
@@ -123,7 +127,7 @@ class _Reader:
                 tag = local(c)
                 if tag == "VariableConnection":
                     a, b = self._pair(c, "Variable", desc)
-                    desc.connections.append(Connection(a, b, self.where(c)))
+                    desc.connections.append(Connection(a, b, self.where(c), suppress_unit_conversion=True))
                 elif tag == "VariableGroupConnection":
                     desc.connections.extend(self._group_connection(c, desc))
                 else:
@@ -138,7 +142,8 @@ class _Reader:
                     raise SystemFileError(self.where(f), f"function {fname!r} has no SignalConnection to its {sig!r} signal")
                 ends.append(signals[(fname, sig)])
             (sa, va, wa), (sb, vb, _) = ends
-            desc.connections.append(Connection((sa, va), (sb, vb), self.where(wa), factor, offset))
+            desc.connections.append(Connection((sa, va), (sb, vb), self.where(wa), factor, offset,
+                                              suppress_unit_conversion=True))
         desc.ignored = list(doc.ignored)
         return desc
 
@@ -262,7 +267,7 @@ class _Reader:
         for va, vb in zip(ga.variables, gb.variables):
             for sim, var in ((sa, va), (sb, vb)):
                 desc.components[sim].connectors.setdefault(var, Connector(var, None, None, None, where))
-            out.append(Connection((sa, va), (sb, vb), where))
+            out.append(Connection((sa, va), (sb, vb), where, suppress_unit_conversion=True))
 
     def _find_group(self, sim: str, name: str, where: Where, desc: SystemDescription) -> _Group:
         groups = self._groups_of(desc.components[sim], where)

@@ -218,9 +218,13 @@ def _link(c: Connection, desc: SystemDescription, mds: dict, variables: dict, no
         raise SystemFileError(c.where, f"connections of {src[2].type} variables are not supported yet "
                                        "(this master connects real-valued variables)")
     gain, bias = 1.0, 0.0
-    if not c.suppress_unit_conversion:
-        us = (src[3].unit if src[3] is not None else None) or _unit_of(mds[src[0]], src[2])
-        ud = (dst[3].unit if dst[3] is not None else None) or _unit_of(mds[dst[0]], dst[2])
+    us = (src[3].unit if src[3] is not None else None) or _unit_of(mds[src[0]], src[2])
+    ud = (dst[3].unit if dst[3] is not None else None) or _unit_of(mds[dst[0]], dst[2])
+    if c.suppress_unit_conversion:
+        if us is not None and ud is not None and not equivalent(us, ud) and (c.factor, c.offset) == (1.0, 0.0):
+            notes.append(f"{c.where}: {src[0]}.{src[1]} is in {us.name!r} and {dst[0]}.{dst[1]} in {ud.name!r}; "
+                         "the value passes unconverted")
+    else:
         if us is not None and ud is not None and not equivalent(us, ud):
             if same_quantity(us, ud):
                 gain, bias = conversion(us, ud)

@@ -7,6 +7,8 @@ just copied fresh values into it, whatever the algorithm):
 
 * a **linear map** ``u = a u + b``: SSP's ``LinearTransformation`` and the unit conversion between
   two connectors, composed into one (a, b) per connection;
+* the **initial inputs**: before the component starts (initialises), its connected inputs are
+  set from their sources' initial outputs, mapped as above, as libcosim's initialisation does;
 * a **latch**: a connection between components with different step multiples delivers a new
   value only at the communication points the two share, every ``lcm(m_source, m_target)`` base
   steps, and holds it in between. This is libcosim's rule for multi-rate systems, and the
@@ -37,17 +39,22 @@ class InputStage(Slave):
         ``u[i] = a * u[i] + b``.
     latches : sequence of (input index, period)
         The input takes a new value only when the base step counter is a multiple of ``period``.
+    sources : sequence of (input index, source slave, output index)
+        Where the connected inputs come from: copied (and transformed) before ``inner`` starts, so
+        that it initialises with its connected inputs rather than their start values.
     multiple : int
         ``inner``'s step multiple (it steps every ``multiple`` base steps).
     """
 
     def __init__(self, inner: Slave, affine: Sequence[tuple[int, float, float]] = (),
-                 latches: Sequence[tuple[int, int]] = (), multiple: int = 1) -> None:
+                 latches: Sequence[tuple[int, int]] = (), sources: Sequence[tuple[int, Slave, int]] = (),
+                 multiple: int = 1) -> None:
         self.inner = inner
         self.name = inner.name
         self.inputs, self.outputs, self.feedthrough = inner.inputs, inner.outputs, inner.feedthrough
         self.affine = tuple((int(i), float(a), float(b)) for i, a, b in affine)
         self.latches = tuple((int(i), int(p)) for i, p in latches)
+        self.sources = tuple(sources)
         self.multiple = int(multiple)
 
     def bind(self, u, y) -> None:
@@ -55,10 +62,15 @@ class InputStage(Slave):
         self.inner.bind(u, y)
 
     def start(self, start_time: float) -> None:
+        u = self.u
+        for i, src, oi in self.sources:      # the sources have started (see SystemMaster)
+            u[i] = src.y[oi]
+        for i, a, b in self.affine:
+            u[i] = a * u[i] + b
         self.inner.start(start_time)
         inner_step = self.inner.step          # an FMU slave builds its fast step at start
         if not self.affine and not self.latches:
-            self.step = inner_step
+            self.step = inner_step     # type: ignore[method-assign]  # the master binds it after start
             return
         u, affine, latches, m = self.u, self.affine, self.latches, self.multiple
         held = [0.0] * len(latches)
@@ -81,7 +93,7 @@ class InputStage(Slave):
                 for i, a, b in affine:
                     u[i] = a * u[i] + b
                 inner_step(t, dt)
-        self.step = step
+        self.step = step       # type: ignore[method-assign]
 
     def step(self, t: float, dt: float) -> None:   # replaced at start
         self.inner.step(t, dt)

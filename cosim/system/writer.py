@@ -22,8 +22,8 @@ from cosim.system.ssp import OSP, OSP_ANNOTATION, SSC, SSD, SSV
 _NSMAP = {"ssd": SSD, "ssc": SSC, "ssv": SSV, "osp": OSP}
 
 
-def _num(x: float) -> str:
-    return repr(float(x))
+def _num(x: object) -> str:
+    return repr(float(x))  # type: ignore[arg-type]
 
 
 def _q(prefix: str, name: str) -> str:

@@ -98,8 +98,10 @@ class Document:
         return w.at(attribute, el.get(attribute)) if attribute is not None else w
 
 
-def read_bytes(path: Path, name: str, limit: int = MAX_XML_BYTES) -> bytes:
-    """The content of ``path``, refusing a missing file, a directory or one above ``limit``."""
+def read_bytes(path: Path, name: str, limit: int | None = None) -> bytes:
+    """The content of ``path``, refusing a missing file, a directory or one above ``limit``
+    (default :data:`MAX_XML_BYTES`)."""
+    limit = MAX_XML_BYTES if limit is None else limit
     try:
         size = path.stat().st_size
         if not path.is_file():

@@ -65,7 +65,7 @@ def run(args) -> int:
                            record=args.record, overrides=overrides, replace=replace, controller_options=options,
                            out_of_process=oop)
     for note in run_.notes:
-        print(f"note: ignored {note} (no effect on the simulation)")
+        print(f"note: {note}")
     print(f"wrote {run_.files[0]} ({len(run_.result.data.columns)} signals, {len(run_.result.data)} samples) "
           f"and {run_.files[1].name}")
     print(run_.summary())
