@@ -28,7 +28,8 @@ from typing import Any
 
 from cosim.core.errors import ConfigError
 from cosim.core.io import atomic_path
-from cosim.fmi.cs_slave import read_description, real_ports
+from cosim.fmi.cs_slave import real_ports
+from cosim.fmi.description import read_description
 from cosim.fmi.units import declared_unit
 from cosim.system.description import Component, Connection, Connector, Parameter, SystemDescription
 from cosim.system.ssp import DEFAULT_SSD
@@ -105,7 +106,7 @@ def _start(var) -> Any:
 
 def export_system(scenario: Any, out: str | Path, *, plant: str | Path = "nonlinear", controller: Any = "ga-dsta",
                   nominal: str | None = None, tde_order: int | None = None, reference: str | None = None,
-                  fmi_version: int = 2, format: str | None = None) -> Path:
+                  design: Any = None, fmi_version: int = 2, format: str | None = None) -> Path:
     """Write the closed loop of ``scenario`` as a system file; returns what was written.
 
     Parameters
@@ -116,7 +117,8 @@ def export_system(scenario: Any, out: str | Path, *, plant: str | Path = "nonlin
         configuration). Files are written atomically; a folder may exist.
     plant : fidelity name or path of a plant FMU with inputs tau_X tau_Y tau_N
     controller : preset, gains file or gains object
-    nominal, tde_order, reference : design options (None: the gains file's or the default)
+    nominal, tde_order, reference, design : controller options (None: the gains file's or the
+        default); ``design`` is a design model (file or object) in place of ``nominal``
     fmi_version : 2 or 3
         Version of our plant FMU when ``plant`` is a fidelity (libcosim 0.10 reads 1.0 and 2.0 only).
     format : {"ssp", "osp"}, optional
@@ -135,7 +137,7 @@ def export_system(scenario: Any, out: str | Path, *, plant: str | Path = "nonlin
         raise ConfigError(f"--out {out}: is a directory")
     if not archive and out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out}: exists and is not a folder (give LOOP.ssp or a folder)")
-    options = dict(nominal=nominal, tde_order=tde_order, reference=reference)
+    options = dict(nominal=nominal, tde_order=tde_order, reference=reference, design=design)
     with tempfile.TemporaryDirectory(prefix="vessel_cosim_export_system_") as tmp:
         paths = _loop_fmus(Path(tmp), sc, plant, controller, fmi_version, options)
         desc = _description(sc, paths)

@@ -95,36 +95,34 @@ class SystemMaster(Master):
         return out
 
     # -- compilation ------------------------------------------------------------------------------
-    def order(self) -> list[str]:
-        """Slave names in stepping order."""
-        return [sl.name for sl, _m, _c in self._compile().steps]
-
     def _compile(self):
         if self._plan is not None:
             return self._plan
-        ops: dict[str, tuple[list, list, list]] = {}
+        ops: dict[str, tuple[list, list]] = {}
         for c in self.connections:
-            s, sp = self._split(c.src)
-            d, dp = self._split(c.dst)
-            i = d.input_index(dp)
-            aff, lat, srcs = ops.setdefault(d.name, ([], [], []))
-            srcs.append((i, s, s.output_index(sp)))
-            if c.dst in self.transforms:
-                a, b = self.transforms[c.dst]
-                aff.append((i, a, b))
+            s, _sp = self._split(c.src)
+            d, ins = self._resolve(c.dst, "input")
+            aff, lat = ops.setdefault(d.name, ([], []))
             period = math.lcm(self.multiples[s.name], self.multiples[d.name])
-            if period > self.multiples[d.name]:
-                lat.append((i, period))
+            for i in ins:
+                if c.dst in self.transforms:
+                    a, b = self.transforms[c.dst]
+                    aff.append((i, a, b))
+                if period > self.multiples[d.name]:
+                    lat.append((i, period))
         raw = self.slaves
-        self.slaves = {n: (InputStage(sl, *ops[n], multiple=self.multiples[n]) if n in ops else sl)
+        self.slaves = {n: (InputStage(sl, *ops[n], multiple=self.multiples[n]) if any(ops.get(n, ())) else sl)
                        for n, sl in raw.items()}
         try:
             plan = super()._compile()
         finally:
             self.slaves = raw
-        # Start (initialise) sources before the components whose outputs depend directly on
-        # them, so that each starts from its connected inputs, as libcosim's initialisation does
-        plan.order[:] = _start_order(plan.order, self.connections, self._split)
+        if self.method == "jacobi":
+            # Under Jacobi the stepping order changes nothing, but the master starts the slaves
+            # in it, each from the connected values of its inputs: start the sources of the
+            # inputs a slave's outputs depend on before it, as libcosim's initialisation does
+            plan.steps[:] = _start_order(plan.steps, self.connections, self._split)
+            plan.order[:] = [st for st, *_ in plan.steps]
         return plan
 
     # -- running ----------------------------------------------------------------------------------
@@ -244,10 +242,10 @@ def load_system(path: str | Path, **kwargs) -> SystemMaster:
         raise
 
 
-def _start_order(slaves: list[Slave], connections, split) -> list[Slave]:
-    """``slaves`` reordered so that a slave starts after the sources of the inputs its outputs
-    depend on directly (stable; a cycle keeps the remaining slaves in their given order)."""
-    names = [s.name for s in slaves]
+def _start_order(steps: list, connections, split) -> list:
+    """The master's ``steps`` reordered so that a slave starts after the sources of the inputs
+    its outputs depend on directly (stable; a cycle keeps the rest in their given order)."""
+    names = [st.name for st, *_ in steps]
     needs: dict[str, set[str]] = {n: set() for n in names}
     for c in connections:
         s, _ = split(c.src)
@@ -263,7 +261,7 @@ def _start_order(slaves: list[Slave], connections, split) -> list[Slave]:
             break
         done.append(ready)
         todo.remove(ready)
-    by_name = {s.name: s for s in slaves}
+    by_name = {st.name: entry for entry in steps for st in entry[:1]}
     return [by_name[n] for n in done]
 
 

@@ -281,7 +281,7 @@ class _Reader:
         cached = self.groups.get(comp.name)
         if cached is not None:
             return cached
-        from cosim.fmi.cs_slave import read_description
+        from cosim.fmi.description import read_description
         try:
             model = read_description(comp.source).modelName or ""
         except FMUError as e:

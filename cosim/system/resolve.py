@@ -6,20 +6,22 @@ map, and typed start values per component. Each check names the file, element an
 
 * every connector is a variable of the FMU, of the kind (causality) and type the file says, in a
   unit compatible with the FMU's own;
-* every connection joins one output to one input of the same type family (real-valued only
-  here), in units that convert into each other, unless the connection suppresses conversion;
+* every connection joins one output to one input of the same type, real-valued ones in units
+  that convert into each other (unless the connection suppresses conversion);
 * every parameter names a variable that may be set before initialisation, with a value of its
   type (a value with a unit is converted to the variable's unit).
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 from cosim.core.errors import ConfigError, FMUError
-from cosim.fmi.cs_slave import read_description
+from cosim.fmi.description import read_description
 from cosim.fmi.units import Unit, conversion, declared_unit, equivalent, same_quantity
+from cosim.fmi.variables import convert_value, port_type
 from cosim.system.description import TYPE_FAMILIES, Component, Connection, SystemDescription
 from cosim.system.xmlfile import SystemFileError, Where
 
@@ -94,7 +96,8 @@ def resolve(desc: SystemDescription, overrides: Mapping[str, str] | None = None)
         if var is None:
             raise ConfigError(f"--set {key}: {desc.components[comp_name].source.name} has no variable {var_name!r}")
         _check_settable(var, out.versions[comp_name], lambda msg: ConfigError(f"--set {key}: {msg}"))
-        out.parameters[comp_name][var_name] = _typed(text, var.type, lambda msg: ConfigError(f"--set {key}: {msg}"))
+        out.parameters[comp_name][var_name] = _typed(text, var, out.versions[comp_name],
+                                                      lambda msg: ConfigError(f"--set {key}: {msg}"))
     return out
 
 
@@ -130,38 +133,24 @@ def _check_settable(var, version: str, error) -> None:
     raise error(f"variable {var.name!r} ({c}) cannot be set before initialisation")
 
 
-def _typed(value: Any, fmi_type: str, error) -> Any:
-    """``value`` (a parsed file value or command-line text) as the Python value of ``fmi_type``."""
-    family = _family(fmi_type)
-    text = value.strip() if isinstance(value, str) else None
-    if family == "real":
-        if isinstance(value, bool) or (text is None and not isinstance(value, (int, float))):
-            raise error(f"needs a number for a {fmi_type} variable, got {value!r}")
-        try:
-            v = float(text if text is not None else value)
-        except ValueError:
-            raise error(f"needs a number for a {fmi_type} variable, got {value!r}") from None
-        if v != v or v in (float("inf"), float("-inf")):
-            raise error("needs a finite number")
-        return v
-    if family in ("integer", "enumeration"):
-        if isinstance(value, bool) or isinstance(value, float):
-            raise error(f"needs an integer for a {fmi_type} variable, got {value!r}")
-        try:
-            return int(text, 10) if text is not None else int(value)
-        except (ValueError, TypeError):
-            raise error(f"needs an integer for a {fmi_type} variable, got {value!r}") from None
-    if family == "boolean":
-        if isinstance(value, bool):
-            return value
-        if text in ("true", "1"):
-            return True
-        if text in ("false", "0"):
-            return False
-        raise error(f"needs true or false for a Boolean variable, got {value!r}")
-    if family == "string":
-        return str(value)
-    raise error(f"variables of type {fmi_type} cannot be set here")
+def _typed(value: Any, var, version: str, error) -> Any:
+    """``value`` (a parsed file value or command-line text) as the Python value of ``var``'s type."""
+    ptype = port_type(var, version)
+    if ptype is None:
+        raise error(f"variables of type {var.type} cannot be set here")
+    if isinstance(value, str) and ptype not in ("String", "Binary"):
+        value = value.strip()
+    if isinstance(value, bool) and ptype in ("Float64", "Float32"):
+        raise error(f"needs a number for a {var.type} variable, got {value!r}")
+    try:
+        v = convert_value(value, ptype)
+    except (ValueError, TypeError) as e:
+        kind = "a number" if ptype in ("Float64", "Float32") else "true or false" if ptype == "Boolean" \
+            else "an integer" if ptype not in ("String", "Binary") else "a value"
+        raise error(f"needs {kind} for a {var.type} variable, got {value!r} ({e})") from None
+    if isinstance(v, float) and not math.isfinite(v):
+        raise error("needs a finite number")
+    return v
 
 
 def _parameters(comp: Component, md, variables: dict) -> dict[str, Any]:
@@ -178,7 +167,7 @@ def _parameters(comp: Component, md, variables: dict) -> dict[str, Any]:
         if _family(p.type) != _family(var.type):
             raise SystemFileError(p.where, f"type mismatch: the value is {p.type} but the FMU's variable "
                                            f"{p.name!r} is {var.type}")
-        value = _typed(p.value, var.type, error)
+        value = _typed(p.value, var, md.fmiVersion, error)
         fmu_unit = _unit_of(md, var)
         if p.unit is not None and fmu_unit is not None and not equivalent(p.unit, fmu_unit):
             try:
@@ -210,13 +199,17 @@ def _link(c: Connection, desc: SystemDescription, mds: dict, variables: dict, no
     if kinds[0] == "local" or kinds[1] == "local":
         raise SystemFileError(c.where, "connecting a local variable is not supported (only FMU outputs are "
                                        "read at communication points)")
-    fs, fd = _family(src[2].type), _family(dst[2].type)
-    if fs != fd:
+    ts, td = port_type(src[2], mds[src[0]].fmiVersion), port_type(dst[2], mds[dst[0]].fmiVersion)
+    if ts is None or td is None:
+        raise SystemFileError(c.where, f"{src[2].type if ts is None else dst[2].type} variables cannot be connected")
+    if ts != td:
         raise SystemFileError(c.where, f"type mismatch: {src[0]}.{src[1]} is {src[2].type} and "
                                        f"{dst[0]}.{dst[1]} is {dst[2].type}")
-    if fs != "real":
-        raise SystemFileError(c.where, f"connections of {src[2].type} variables are not supported yet "
-                                       "(this master connects real-valued variables)")
+    if ts not in ("Float64", "Float32"):
+        if (c.factor, c.offset) != (1.0, 0.0):
+            raise SystemFileError(c.where, f"a LinearTransformation applies to real-valued connections, "
+                                           f"not to {src[2].type}")
+        return Link((src[0], src[1]), (dst[0], dst[1]), 1.0, 0.0, c.where)
     gain, bias = 1.0, 0.0
     us = (src[3].unit if src[3] is not None else None) or _unit_of(mds[src[0]], src[2])
     ud = (dst[3].unit if dst[3] is not None else None) or _unit_of(mds[dst[0]], dst[2])

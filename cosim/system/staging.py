@@ -7,8 +7,8 @@ just copied fresh values into it, whatever the algorithm):
 
 * a **linear map** ``u = a u + b``: SSP's ``LinearTransformation`` and the unit conversion between
   two connectors, composed into one (a, b) per connection;
-* the **initial inputs**: before the component starts (initialises), its connected inputs are
-  set from their sources' initial outputs, mapped as above, as libcosim's initialisation does;
+* the **initial inputs**: the master sets a component's connected inputs before it starts
+  (initialises); they are mapped as above too;
 * a **latch**: a connection between components with different step multiples delivers a new
   value only at the communication points the two share, every ``lcm(m_source, m_target)`` base
   steps, and holds it in between. This is libcosim's rule for multi-rate systems, and the
@@ -39,41 +39,58 @@ class InputStage(Slave):
         ``u[i] = a * u[i] + b``.
     latches : sequence of (input index, period)
         The input takes a new value only when the base step counter is a multiple of ``period``.
-    sources : sequence of (input index, source slave, output index)
-        Where the connected inputs come from: copied (and transformed) before ``inner`` starts, so
-        that it initialises with its connected inputs rather than their start values.
     multiple : int
         ``inner``'s step multiple (it steps every ``multiple`` base steps).
+
+    The master copies the connected values into the inputs before :meth:`start` (at t_0) and
+    before every step; the stage maps them in place then. :meth:`evaluate` (a feedthrough group,
+    ``cosim.core.schedule``) maps them too and puts the copied values back, so that the step that
+    follows maps them once.
     """
 
     def __init__(self, inner: Slave, affine: Sequence[tuple[int, float, float]] = (),
-                 latches: Sequence[tuple[int, int]] = (), sources: Sequence[tuple[int, Slave, int]] = (),
-                 multiple: int = 1) -> None:
+                 latches: Sequence[tuple[int, int]] = (), multiple: int = 1) -> None:
         self.inner = inner
         self.name = inner.name
         self.inputs, self.outputs, self.feedthrough = inner.inputs, inner.outputs, inner.feedthrough
+        self.can_evaluate = inner.can_evaluate
         self.affine = tuple((int(i), float(a), float(b)) for i, a, b in affine)
         self.latches = tuple((int(i), int(p)) for i, p in latches)
-        self.sources = tuple(sources)
         self.multiple = int(multiple)
+        self._held = [0.0] * len(self.latches)
+        self._calls = 0
+
+    def bind_objects(self, su, sy) -> None:
+        self.su, self.sy = su, sy
+        self.inner.bind_objects(su, sy)
 
     def bind(self, u, y) -> None:
         self.u, self.y = u, y
         self.inner.bind(u, y)
 
-    def start(self, start_time: float) -> None:
+    def write_starts(self) -> None:
+        self.inner.write_starts()
+
+    def _map(self, k: int) -> None:
+        """Latch and transform the inputs for base step ``k`` (in place)."""
         u = self.u
-        for i, src, oi in self.sources:      # the sources have started (see SystemMaster)
-            u[i] = src.y[oi]
+        for j, (i, period) in enumerate(self.latches):
+            if k % period == 0:
+                self._held[j] = u[i]
+            else:
+                u[i] = self._held[j]
         for i, a, b in self.affine:
             u[i] = a * u[i] + b
+
+    def start(self, start_time: float) -> None:
+        self._calls = 0
+        self._map(0)
         self.inner.start(start_time)
         inner_step = self.inner.step          # an FMU slave builds its fast step at start
         if not self.affine and not self.latches:
             self.step = inner_step     # type: ignore[method-assign]  # the master binds it after start
             return
-        u, affine, latches, m = self.u, self.affine, self.latches, self.multiple
-        held = [0.0] * len(latches)
+        u, affine, latches, m, held = self.u, self.affine, self.latches, self.multiple, self._held
         calls = [0]
 
         if not latches:
@@ -85,6 +102,7 @@ class InputStage(Slave):
             def step(t: float, dt: float) -> None:
                 k = calls[0] * m              # the base step counter: this slave steps every m
                 calls[0] += 1
+                self._calls = calls[0]
                 for j, (i, period) in enumerate(latches):
                     if k % period == 0:
                         held[j] = u[i]
@@ -97,6 +115,17 @@ class InputStage(Slave):
 
     def step(self, t: float, dt: float) -> None:   # replaced at start
         self.inner.step(t, dt)
+
+    def evaluate(self, t: float) -> None:
+        u = self.u
+        touched = {i for i, _ in self.latches} | {i for i, _, _ in self.affine}
+        copied = {i: u[i] for i in touched}
+        self._map(self._calls * self.multiple)
+        try:
+            self.inner.evaluate(t)
+        finally:
+            for i, v in copied.items():
+                u[i] = v
 
     def reset(self) -> None:
         self.inner.reset()

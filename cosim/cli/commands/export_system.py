@@ -1,9 +1,7 @@
 """``vessel-cosim export-system``: the closed loop as a standard system file (SSP or OSP)."""
 from __future__ import annotations
 
-from pathlib import Path
-
-from cosim.cli.options import add_controller_options, add_plant_options
+from cosim.cli.options import add_controller_options, add_out_option, add_plant_options, design_option
 
 
 def add_arguments(p) -> None:
@@ -12,23 +10,22 @@ def add_arguments(p) -> None:
     p.add_argument("--controller", default="ga-dsta", metavar="NAME|GAINS.toml",
                    help="a preset (ga-dsta, dsta, dsmr) or a gains TOML file (default: ga-dsta)")
     add_controller_options(p)
-    p.add_argument("--format", choices=("ssp", "osp"), default=None,
-                   help="ssp (an .ssp archive or an unpacked SSP folder) or osp (a folder with "
+    p.add_argument("--format", choices=("ssp", "osp"), default="ssp",
+                   help="ssp (an .ssp archive, or an unpacked SSP folder) or osp (a folder with "
                         "OspSystemStructure.xml) (default: ssp)")
-    p.add_argument("--out", required=True, type=Path, metavar="LOOP.ssp|DIR",
-                   help="the .ssp archive, or the folder, to write (required)")
+    add_out_option(p, metavar="LOOP.ssp|DIR", what="the .ssp archive, or the folder, to write")
 
 
 def run(args) -> int:
     from cosim.core.errors import ConfigError
     from cosim.studies.export_system import export_system
-    if getattr(args, "mapping", None) is not None:
+    if args.mapping is not None:
         raise ConfigError("--mapping: a mapped plant runs through the project's Python wrapper, which cannot be "
                           "exported; export-system takes a plant FMU with inputs tau_X tau_Y tau_N")
-    fmi = getattr(args, "fmi_version", None) or getattr(args, "fmi", 2)
+    nominal, design = design_option(args)
     out = export_system(args.scenario, args.out, plant=args.plant, controller=args.controller,
-                        nominal=args.nominal, tde_order=args.tde, reference=args.reference,
-                        fmi_version=fmi, format=args.format)
+                        nominal=nominal, design=design, tde_order=args.tde, reference=args.reference,
+                        fmi_version=args.fmi_version, format=args.format)
     kind = "OSP configuration" if args.format == "osp" else "SSP archive" if out.suffix.lower() == ".ssp" else "SSP folder"
     print(f"wrote {out} ({kind}: plant, controller and reference FMUs, connections, parameter sets); "
           f"run it with `vessel-cosim simulate {out} --out DIR`")
