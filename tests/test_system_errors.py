@@ -149,9 +149,9 @@ def _zip(path: Path, members: dict[str, bytes], fleet: Path) -> Path:
     return path
 
 
-@pytest.mark.parametrize("member,named", [("../evil.txt", "leads outside the archive root"),
-                                          ("/tmp/evil.txt", "is an absolute path"),
-                                          ("resources/../../evil.txt", "leads outside the archive root")])
+@pytest.mark.parametrize("member,named", [("../evil.txt", "climbs out of the archive with '..'; refused"),
+                                          ("/tmp/evil.txt", "is an absolute path; refused"),
+                                          ("resources/../../evil.txt", "climbs out of the archive with '..'")])
 def test_an_ssp_with_members_outside_its_root_is_refused(fleet, tmp_path, capsys, member, named):
     ssp = _zip(tmp_path / "fleet.ssp", {member: b"x"}, fleet)
     err = _fails(ssp, tmp_path, capsys)
@@ -166,15 +166,14 @@ def test_an_ssp_with_a_symbolic_link_is_refused(fleet, tmp_path, capsys):
         info.external_attr = (0o120777 << 16)
         zf.writestr(info, "/etc/passwd")
     err = _fails(ssp, tmp_path, capsys)
-    assert "archive member 'resources/link.fmu'" in err and "symbolic link" in err
+    assert "archive member 'resources/link.fmu'" in err and "is a symbolic link; refused" in err
 
 
 def test_an_ssp_that_expands_beyond_the_limit_is_refused(fleet, tmp_path, capsys, monkeypatch):
-    import cosim.system.archive as archive
-    monkeypatch.setattr(archive, "MAX_TOTAL_BYTES", 1 << 20)
-    ssp = _zip(tmp_path / "fleet.ssp", {"resources/zeros.bin": b"\0" * (2 << 20)}, fleet)
+    monkeypatch.setenv("VESSEL_COSIM_FMU_MAX_BYTES", str(30 << 20))
+    ssp = _zip(tmp_path / "fleet.ssp", {"resources/zeros.bin": b"\0" * (40 << 20)}, fleet)
     err = _fails(ssp, tmp_path, capsys)
-    assert "expands beyond" in err
+    assert "expands beyond the limit of 31457280 bytes" in err
 
 
 def test_a_huge_system_file_is_refused_before_parsing(fleet, tmp_path, capsys, monkeypatch):

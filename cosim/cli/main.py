@@ -90,7 +90,8 @@ def _claim_output(args):
         yield
         return
     from cosim.core.outdir import check_output_file, claim_output_folder
-    if args.command in FILE_OUTPUT:
+    if args.command in FILE_OUTPUT or (args.command == "export-system" and str(out).lower().endswith(".ssp")):
+        # a file: export-controller's FMU, export-system's .ssp archive (its folder form is a folder)
         args.out = check_output_file(out)
         yield
         return

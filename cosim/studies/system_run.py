@@ -13,7 +13,6 @@ The output folder is checked before anything runs; both files are written atomic
 from __future__ import annotations
 
 import json
-import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -23,6 +22,7 @@ from typing import Any
 from cosim.core.errors import ConfigError
 from cosim.core.io import atomic_write_text
 from cosim.core.master import SimulationResult
+from cosim.core.outdir import check_output_folder
 from cosim.core.slave import Slave
 
 __all__ = ["SystemRun", "simulate_system"]
@@ -81,20 +81,6 @@ class SystemRun:
                 f"real-time factor {self.real_time_factor:.1f}")
 
 
-def check_out_dir(out: Path) -> Path:
-    """Create ``out`` if needed; ConfigError if it cannot hold results (before anything runs)."""
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out}: exists and is not a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise ConfigError(f"--out {out}: cannot be created ({e.strerror or e})") from None
-    if not os.access(out, os.W_OK | os.X_OK):
-        raise ConfigError(f"--out {out}: is not writable")
-    return out
-
-
 def simulate_system(system: str | Path, out: str | Path, *, stop: float | None = None, step: float | None = None,
                     algorithm: str = "gauss-seidel", record: Sequence[str] | None = None,
                     overrides: dict[str, str] | None = None, replace: Sequence[tuple[str, str, str]] = (),
@@ -119,7 +105,7 @@ def simulate_system(system: str | Path, out: str | Path, *, stop: float | None =
     """
     from cosim.studies.system_replace import replace_with_controller
     from cosim.system import load_system
-    out = check_out_dir(Path(out))
+    out = check_output_folder(out)          # before anything runs (the CLI has locked it too)
     t_load = time.perf_counter()
     master = load_system(system, step=step, algorithm=algorithm, overrides=overrides, out_of_process=out_of_process)
     try:

@@ -2,83 +2,62 @@
 
 An ``.ssp`` is untrusted: a member may be named ``../../x`` or ``/etc/x``, be a symbolic link,
 repeat a name, or expand to far more than its compressed size. :func:`extract` refuses all of
-these before writing anything outside a fresh temporary directory, and counts the bytes it
-actually writes (a ZIP header can lie about sizes). :func:`resolve_source` turns a URI found in a
-system file (a component's ``source``) into a path that is guaranteed to lie inside the system's
-root folder.
-
-The limits are module constants, in one place: the FMUs inside are extracted again by fmpy
-when they are loaded.
+these before writing anything outside a fresh temporary folder, and counts the bytes it
+actually writes (a ZIP header can lie about sizes). The member checks and the limits are the FMU
+archives' (:mod:`cosim.fmi.archive`: one place for both; ``VESSEL_COSIM_FMU_MAX_BYTES`` and
+``VESSEL_COSIM_FMU_MAX_MEMBERS`` raise them), and the extraction folder is named like theirs, so
+that a folder left by a killed process is swept by the next run. :func:`resolve_source` turns a
+URI found in a system file (a component's ``source``) into a path that is guaranteed to lie
+inside the system's root folder.
 """
 from __future__ import annotations
 
 import os
-import stat
 import tempfile
 import zipfile
 from pathlib import Path, PurePosixPath
 from urllib.parse import unquote, urlsplit
 
+from cosim.fmi.archive import EXTRACT_PREFIX, ArchiveLimits, _bad_name, _kind, clean_stale_extractions
 from cosim.system.xmlfile import SystemFileError, Where
 
-#: Most members an archive may have.
-MAX_MEMBERS = 10_000
-#: Largest total of extracted bytes (an SSP carries FMUs with binaries for several platforms).
-MAX_TOTAL_BYTES = 4 * 1024 ** 3
-#: Largest single member.
-MAX_MEMBER_BYTES = 2 * 1024 ** 3
 _CHUNK = 1 << 20
 
 
-def _member_path(name: str, archive: str) -> PurePosixPath:
-    """The member's relative path, or SystemFileError if it could leave the extraction folder."""
-    bad = None
-    if not name or "\x00" in name:
-        bad = "is empty or contains a NUL character"
-    elif "\\" in name:
-        bad = "contains a backslash"
-    elif name.startswith("/") or (len(name) > 1 and name[1] == ":"):
-        bad = "is an absolute path"
-    else:
-        parts = PurePosixPath(name).parts
-        if ".." in parts:
-            bad = "leads outside the archive root (..)"
-    if bad:
-        raise SystemFileError(Where(archive, element=f"archive member {name!r}"), f"its name {bad}; refused")
-    return PurePosixPath(name)
-
-
-def extract(archive: Path, name: str | None = None) -> tempfile.TemporaryDirectory:
-    """Extract ``archive`` into a new temporary directory (returned; the caller cleans it up).
+def extract(archive: Path, name: str | None = None, limits: ArchiveLimits | None = None) -> tempfile.TemporaryDirectory:
+    """Extract ``archive`` into a new temporary folder (returned; the caller cleans it up).
 
     Raises
     ------
     SystemFileError
         Not a ZIP file, too many members, a member name that is absolute or contains ``..``, a
-        symbolic link, a duplicate name, or more bytes than the limits allow.
+        symbolic link or device, a duplicate name, or more bytes than the limits allow.
     """
     label = name or str(archive)
+    lim = limits or ArchiveLimits.default()
     try:
         zf = zipfile.ZipFile(archive)
     except FileNotFoundError:
         raise SystemFileError(Where(label), "no such file") from None
-    except (zipfile.BadZipFile, OSError) as e:
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, ValueError) as e:
         raise SystemFileError(Where(label), f"is not a readable ZIP archive ({e})") from None
-    tmp = tempfile.TemporaryDirectory(prefix="vessel_cosim_ssp_")
+    clean_stale_extractions()
+    tmp = tempfile.TemporaryDirectory(prefix=f"{EXTRACT_PREFIX}{os.getpid()}-ssp-")
     root = Path(tmp.name)
     try:
         with zf:
             infos = zf.infolist()
-            if len(infos) > MAX_MEMBERS:
-                raise SystemFileError(Where(label), f"has {len(infos)} members; more than {MAX_MEMBERS} are refused")
+            if len(infos) > lim.max_members:
+                raise SystemFileError(Where(label), f"has {len(infos)} members, more than the limit of "
+                                                    f"{lim.max_members} (VESSEL_COSIM_FMU_MAX_MEMBERS)")
             seen: set[str] = set()
             total = 0
             for info in infos:
-                rel = _member_path(info.filename, label)
-                where = Where(label, element=f"archive member {info.filename!r}")
-                mode = info.external_attr >> 16
-                if stat.S_ISLNK(mode):
-                    raise SystemFileError(where, "is a symbolic link; refused")
+                where = Where(label, element=f"archive member {info.filename[:200]!r}")
+                why = _bad_name(info.filename) or _kind(info)
+                if why:
+                    raise SystemFileError(where, f"{why}; refused")
+                rel = PurePosixPath(info.filename)
                 key = rel.as_posix().rstrip("/")
                 if key in seen:
                     raise SystemFileError(where, "appears twice in the archive; refused")
@@ -87,23 +66,18 @@ def extract(archive: Path, name: str | None = None) -> tempfile.TemporaryDirecto
                 if info.is_dir():
                     target.mkdir(parents=True, exist_ok=True)
                     continue
-                if info.file_size > MAX_MEMBER_BYTES:
-                    raise SystemFileError(where, f"expands to {info.file_size} bytes; members above "
-                                                 f"{MAX_MEMBER_BYTES} bytes are refused")
                 target.parent.mkdir(parents=True, exist_ok=True)
-                written = 0
                 with zf.open(info) as src, open(target, "xb") as dst:
                     while chunk := src.read(_CHUNK):
-                        written += len(chunk)
                         total += len(chunk)
-                        if written > MAX_MEMBER_BYTES or total > MAX_TOTAL_BYTES:
-                            raise SystemFileError(where, f"the archive expands beyond {MAX_TOTAL_BYTES} bytes "
-                                                         f"(or a member beyond {MAX_MEMBER_BYTES}); refused")
+                        if total > lim.max_bytes:
+                            raise SystemFileError(where, f"the archive expands beyond the limit of {lim.max_bytes} "
+                                                         "bytes (VESSEL_COSIM_FMU_MAX_BYTES); refused")
                         dst.write(chunk)
     except SystemFileError:
         tmp.cleanup()
         raise
-    except (zipfile.BadZipFile, OSError, EOFError, RuntimeError) as e:   # corrupt data, encrypted member
+    except (zipfile.BadZipFile, OSError, EOFError, RuntimeError, ValueError) as e:   # corrupt data, encrypted
         tmp.cleanup()
         raise SystemFileError(Where(label), f"cannot be extracted ({e})") from None
     except BaseException:
