@@ -22,8 +22,13 @@ def run(args) -> int:
     if args.mapping is not None:
         raise ConfigError("--mapping: a mapped plant runs through the project's Python wrapper, which cannot be "
                           "exported; export-system takes a plant FMU with inputs tau_X tau_Y tau_N")
-    nominal, design = design_option(args)
-    out = export_system(args.scenario, args.out, plant=args.plant, controller=args.controller,
+    from pathlib import Path
+
+    from cosim.vessel.scenario import load_scenario
+    sc = load_scenario(args.scenario)
+    out_dir = Path(args.out).parent if str(args.out).lower().endswith(".ssp") else Path(args.out)
+    nominal, design = design_option(args, plant=args.plant, out=out_dir, T=sc.step)
+    out = export_system(sc, args.out, plant=args.plant, controller=args.controller,
                         nominal=nominal, design=design, tde_order=args.tde, reference=args.reference,
                         fmi_version=args.fmi_version, format=args.format)
     kind = "OSP configuration" if args.format == "osp" else "SSP archive" if out.suffix.lower() == ".ssp" else "SSP folder"

@@ -52,6 +52,9 @@ def run(args) -> int:
             raise ConfigError(f"--set {item!r}: write COMPONENT.VARIABLE=VALUE")
         overrides[key.strip()] = value
     replace = parse_replacements(args.replace, [str(p) for p in args.ports])
+    if args.nominal == "identified":
+        raise ConfigError("--nominal identified: simulate does not identify the system's plant; identify it "
+                          "with `vessel-cosim identify` and give the result with --design FILE")
     nominal, design = design_option(args)
     options = {"nominal": nominal, "design": design, "tde_order": args.tde, "reference": args.reference}
     oop = {"auto": "auto", "always": True, "never": False}[args.out_of_process]
