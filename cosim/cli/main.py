@@ -33,6 +33,7 @@ COMMANDS = {
     "identify": ("identify", "identify a plant's design model (M_hat, D_hat) by an experiment on it"),
     "check-fmu": ("check_fmu", "inspect an FMU and a plant mapping: what loads, what is missing"),
     "export-controller": ("export_controller", "export a configured controller as an FMI 2.0 FMU"),
+    "plot": ("plot", "redraw the figures of a result folder (run, compare, tune, reproduce) from its files"),
     "build-fmus": ("build_fmus", "(re)build the vessel plant FMUs that are not current (fmus/build or the user cache)"),
     "simulate": ("simulate", "run a system of FMUs from an SSP (.ssp, .ssd) or OSP (OspSystemStructure.xml) file"),
     "export-system": ("export_system", "export a closed loop as a standard SSP or OSP system file"),

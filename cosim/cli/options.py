@@ -29,12 +29,12 @@ from typing import Any
 from cosim.vessel.names import FIDELITIES, NOMINAL_CHOICES, NOMINAL_OPTIONS
 
 __all__ = [
-    "ArgumentParser", "CONTROLLER_CHOICES", "FMI_VERSIONS", "HelpFormatter", "LOG_LEVELS", "PLANT_HELP", "REFERENCE_CHOICES",
-    "TDE_CHOICES", "add_common_options", "add_controller_options", "add_controllers_option",
-    "add_executor_options", "add_figures_option", "add_fmi_version_option", "add_mapping_option", "add_out_option",
-    "add_plant_options", "add_progress_option", "add_scenarios_option", "apply_common_options", "comma_list",
-    "add_points_option", "design_option", "int_in_range", "parse_point",
-    "positive_float", "positive_int", "split_list",
+    "ArgumentParser", "CONTROLLER_CHOICES", "FMI_VERSIONS", "HelpFormatter", "LOG_LEVELS", "PLANT_HELP",
+    "REFERENCE_CHOICES", "RESULT_FORMATS", "TDE_CHOICES", "add_common_options", "add_controller_options",
+    "add_controllers_option", "add_executor_options", "add_figures_option", "add_fmi_version_option",
+    "add_mapping_option", "add_out_option", "add_output_options", "add_plant_options", "add_points_option",
+    "add_progress_option", "add_scenarios_option", "apply_common_options", "comma_list", "design_option",
+    "int_in_range", "parse_point", "positive_float", "positive_int", "split_list",
 ]
 
 #: the paper's three controller presets (Table 3); gains TOML files are accepted beside them
@@ -251,9 +251,28 @@ def add_out_option(p: argparse.ArgumentParser, default: str | Path | None = None
                        help=f"{what} (default: {default})")
 
 
+#: result formats of ``--format`` (the list of cosim.studies.run_outputs.FORMATS, kept here so that
+#: ``--help`` does not import pandas; a test checks they agree)
+RESULT_FORMATS: tuple[str, ...] = ("csv", "mat", "hdf5")
+
+
+def add_output_options(p: argparse.ArgumentParser) -> None:
+    """``--record``, ``--output-interval``, ``--format``: what is written of each run's series."""
+    g = p.add_argument_group("what is written of each run")
+    g.add_argument("--record", type=comma_list(), default=None, metavar="S1,S2",
+                   help="comma list of the series columns to write besides time, e.g. u,v,r,tau_X "
+                        "(default: all: references, u v r x y psi, tau, errors, thruster signals)")
+    g.add_argument("--output-interval", type=positive_float, default=None, metavar="S",
+                   help="time between written samples, s, a multiple of the scenario's step; the metrics and "
+                        "figures always use every sample (default: every sample)")
+    g.add_argument("--format", type=comma_list(str, RESULT_FORMATS), default=["csv"], metavar="F1,F2",
+                   help="comma list of result formats: csv, mat (MATLAB: series/*.mat, metrics.mat), hdf5 "
+                        "(results.h5; needs the hdf5 extra); CSV is always written (default: csv)")
+
+
 def add_figures_option(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-figures", action="store_true",
-                   help="skip the PNG figures")
+                   help="skip the PNG figures (draw them later with `vessel-cosim plot OUT`)")
 
 
 def add_progress_option(p: argparse.ArgumentParser) -> None:

@@ -8,6 +8,7 @@ The core install (``pip install vessel-cosim``) runs closed loops, ``run``, ``re
     lmi     cvxpy, clarabel      Theorem 1's LMI in vessel-cosim analyze
     export  pythonfmu            vessel-cosim export-controller, the independent-master check
     build   cmake                rebuilding the plant FMUs (a C compiler is needed too)
+    hdf5    h5py                 run --format hdf5 (results.h5)
 
 Code that needs one calls :func:`require` where it imports it, so a missing extra gives
 ``vessel-cosim: error: <what> needs pygad, which is not installed: pip install 'vessel-cosim[tune]'``
@@ -31,6 +32,7 @@ EXTRAS: dict[str, tuple[str, str]] = {
     "clarabel": ("clarabel", "lmi"),
     "pythonfmu": ("pythonfmu", "export"),
     "cmake": ("cmake", "build"),
+    "h5py": ("h5py", "hdf5"),
 }
 """Top-level import name -> (distribution to name in the message, extra that installs it)."""
 

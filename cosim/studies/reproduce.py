@@ -418,34 +418,51 @@ def reproduce(out: str | Path = "results/reproduce", settings: Sequence[Setting]
 
 
 def _paper_figures(rep: Reproduction, out: Path) -> list[Path]:
-    """Figs. 6-17 for each setting: tracking (6-8, 12-14), and for settings whose runs are all
-    stable the control signals (11, 17) and the RMSE and energy bars (9-10, 15-16) with the paper's
-    values beside ours."""
-    from cosim.studies import bar_figures, plots
+    from cosim.studies import plots
+    return plots.render_all(paper_figure_specs([(r.row(), r.series) for r in rep.results], out))
+
+
+def paper_figure_specs(runs, out: Path) -> list:
+    """Figs. 6-17 for each (scenario, setting) of runs given as (metrics row, series) pairs:
+    tracking (6-8, 12-14) with the error at the jumps and the North-East path, and for settings
+    whose runs all converged the control signals (11, 17) and the RMSE and energy bars (9-10,
+    15-16) with the paper's values beside ours. Also used by ``vessel-cosim plot``."""
+    import math
+
+    from cosim.core.io import confined, safe_name
+    from cosim.studies import bar_figures
     from cosim.studies import run_figures as rf
     from cosim.studies.run_outputs import run_notes
+    groups: dict[tuple, dict] = {}
+    for row, s in runs:
+        fid = row.get("fidelity", row["plant"])
+        fid = row["plant"] if not isinstance(fid, str) else fid
+        key = (row["scenario"], fid, row["reference"], row["nominal"], int(row["tde_order"]))
+        groups.setdefault(key, {})[row["controller"]] = (row, s)
     specs: list = []
-    for sc in rep.scenarios:
+    for (sc, fid, ref, nom, order), members in groups.items():
         fig_no = {"paper_s1": ("6-8", "11", "9", "10"), "paper_s2": ("12-14", "17", "15", "16")}.get(sc, ("", "", "", ""))
-        for st in rep.settings:
-            runs = {c: rep.get(sc, st, c) for c in paper.CONTROLLERS}
-            tag = f"{sc}_{st.plant}_{st.reference}_{st.nominal}"
-            title = f"{sc}, {st.label}"
-            series = {c: r.series for c, r in runs.items() if len(r.series)}
-            if not series:
-                continue
-            notes = {c: run_notes(r.row()) for c, r in runs.items() if run_notes(r.row())}
-            specs.append((rf.tracking_figure, (series, f"Figs. {fig_no[0]}: tracking, {title}", notes),
-                          out / f"{tag}_tracking.png"))
-            specs.append((rf.jumps_figure, (series, f"Tracking error at the jumps, {title}", 0.4, 6, notes),
-                          out / f"{tag}_jumps.png"))
-            specs.append((rf.path_figure, (series, f"North-East path, {title}", 8, notes), out / f"{tag}_path.png"))
-            if all(r.metrics is not None for r in runs.values()):
-                specs.append((rf.control_figure, (series, f"Fig. {fig_no[1]}: control signals, {title}", notes),
-                              out / f"{tag}_control.png"))
-                rm = {c: (r.metrics.u_rmse, r.metrics.v_rmse, r.metrics.r_rmse) for c, r in runs.items()}
-                en = {c: r.metrics.energy_fro for c, r in runs.items()}
-                specs.append((bar_figures.bars_figure, (rm, en, paper.RMSE.get(sc), paper.ENERGY.get(sc),
-                                                        f"Figs. {fig_no[2]}-{fig_no[3]}: RMSE and energy, {title}"),
-                              out / f"{tag}_bars.png"))
-    return plots.render_all(specs)
+        st = Setting(fid, ref, nom, order)
+        tag = "_".join(safe_name(x) for x in (sc, fid, ref, nom))
+        title = f"{sc}, {st.label}"
+        series = {c: s for c, (_, s) in members.items() if len(s)}
+        if not series:
+            continue
+        notes = {c: run_notes(row) for c, (row, _) in members.items() if run_notes(row)}
+        specs.append((rf.tracking_figure, (series, f"Figs. {fig_no[0]}: tracking, {title}", notes),
+                      confined(out, f"{tag}_tracking.png")))
+        specs.append((rf.jumps_figure, (series, f"Tracking error at the jumps, {title}", 0.4, 6, notes),
+                      confined(out, f"{tag}_jumps.png")))
+        specs.append((rf.path_figure, (series, f"North-East path, {title}", 8, notes), confined(out, f"{tag}_path.png")))
+        rows = {c: row for c, (row, _) in members.items()}
+        if all(math.isfinite(float(r.get("u_rmse", math.nan))) for r in rows.values()):
+            specs.append((rf.control_figure, (series, f"Fig. {fig_no[1]}: control signals, {title}", notes),
+                          confined(out, f"{tag}_control.png")))
+            rm = {c: (float(r["u_rmse"]), float(r["v_rmse"]), float(r["r_rmse"])) for c, r in rows.items()}
+            en = {c: float(r["energy_fro"]) for c, r in rows.items()}
+            known = set(rows) <= set(paper.CONTROLLERS)
+            specs.append((bar_figures.bars_figure, (rm, en, paper.RMSE.get(sc) if known else None,
+                                                    paper.ENERGY.get(sc) if known else None,
+                                                    f"Figs. {fig_no[2]}-{fig_no[3]}: RMSE and energy, {title}"),
+                          confined(out, f"{tag}_bars.png")))
+    return specs

@@ -34,7 +34,13 @@ TRANSIENT = 0.2
 
 
 def _first(series: Mapping[str, pd.DataFrame]) -> pd.DataFrame:
-    return next(iter(series.values()))
+    """The longest series: every run shares its time grid, a diverged one stops early."""
+    return max(series.values(), key=len)
+
+
+def _padded(a: np.ndarray, n: int) -> np.ndarray:
+    """``a`` on the first ``n`` samples of the common grid, nan where a diverged run has stopped."""
+    return a[:n] if len(a) >= n else np.concatenate([a, np.full(n - len(a), np.nan)])
 
 
 def _legend(name: str, notes: Mapping[str, str] | None) -> str:
@@ -230,7 +236,7 @@ def control_figure(series: Mapping[str, pd.DataFrame], title: str,
         ax, az = axes[k]
         # the last row holds the end state only: tau there is not applied
         arrays = [df[col].to_numpy(dtype=float)[:-1] for df in series.values()]
-        z0, z1 = _zoom_window(t[:-1], quiet[:-1], arrays)
+        z0, z1 = _zoom_window(t[:-1], quiet[:-1], [_padded(a, len(t) - 1) for a in arrays])
         for i, (name, df) in enumerate(series.items()):
             x, y = df.index.to_numpy(dtype=float)[:-1], arrays[i]
             ax.plot(x, y, label=_legend(name, notes), **style(name, i))

@@ -202,6 +202,11 @@ def _print_summary(df, results, out: Path, written, extra, pngs, options: Output
           + (f" and {len(pngs)} figures in {out}" if pngs else ""))
 
 
+def _numeric(v: pd.Series) -> bool:
+    """A metrics column stored as numbers (flags as 0/1); text columns are stored as strings."""
+    return pd.api.types.is_numeric_dtype(v) or pd.api.types.is_bool_dtype(v)
+
+
 def _write_mat(df: pd.DataFrame, written: Mapping[str, pd.DataFrame], out: Path) -> list[Path]:
     """series/<run>.mat (one variable per signal, ``time`` first) and metrics.mat (one variable per
     metrics.csv column; text columns as cell arrays of strings)."""
@@ -219,8 +224,7 @@ def _write_mat(df: pd.DataFrame, written: Mapping[str, pd.DataFrame], out: Path)
     cols: dict[str, Any] = {}
     for c in df.columns:
         v = df[c]
-        cols[c] = (np.array(v.astype(str).tolist(), dtype=object) if v.dtype == object
-                   else v.to_numpy(dtype=float))
+        cols[c] = v.to_numpy(dtype=float) if _numeric(v) else np.array(v.astype(str).tolist(), dtype=object)
     with atomic_path(path) as tmp:
         savemat(tmp, cols, oned_as="column")
     return [path]
@@ -238,7 +242,7 @@ def _write_hdf5(df: pd.DataFrame, written: Mapping[str, pd.DataFrame], out: Path
         g = f.create_group("metrics")
         for c in df.columns:
             v = df[c]
-            g[c] = v.astype(str).to_numpy(dtype=object).astype("S") if v.dtype == object else v.to_numpy(dtype=float)
+            g[c] = v.to_numpy(dtype=float) if _numeric(v) else np.array(v.astype(str).tolist(), dtype="S")
         runs = f.create_group("runs")
         for name, s in written.items():
             rg = runs.create_group(Path(name).stem)

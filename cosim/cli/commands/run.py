@@ -6,6 +6,7 @@ from cosim.cli.options import (
     add_controllers_option,
     add_figures_option,
     add_out_option,
+    add_output_options,
     add_plant_options,
     comma_list,
     design_option,
@@ -22,22 +23,27 @@ def add_arguments(p) -> None:
                         "--controllers; may be repeated (default: none)")
     add_controller_options(p)
     add_out_option(p)
+    add_output_options(p)
     add_figures_option(p)
 
 
 def run(args) -> int:
     from cosim.core.errors import ConfigError
     from cosim.loop.closed_loop import controller_label, run_controllers
-    from cosim.studies.run_outputs import unique_labels
+    from cosim.studies.run_outputs import OutputOptions, unique_labels
     specs = list(args.controllers) + list(args.gains)
     if not specs:
         raise ConfigError("--controllers: give at least one controller")
+    options = OutputOptions(record=args.record, output_interval=args.output_interval, formats=args.format)
+    if "hdf5" in options.formats:
+        from cosim.core.extras import require
+        require("h5py", "--format hdf5")          # before the runs, not after them
     from cosim.vessel.scenario import load_scenario
     T = load_scenario(args.scenario).step
     nominal, design = design_option(args, plant=args.plant, out=args.out, T=T)
     results = run_controllers(args.scenario, args.plant, specs, reference=args.reference, design=design,
                               nominal=nominal, tde_order=args.tde, fmi_version=args.fmi_version,
                               mapping=args.mapping, labels=unique_labels(specs, controller_label))
-    write_run_outputs(results, args.out, figures=not args.no_figures)
+    write_run_outputs(results, args.out, figures=not args.no_figures, options=options)
     # runs that the plant refused are reported above; the command then fails like any FMU error
     return 2 if any(r.failed for r in results) else 0
