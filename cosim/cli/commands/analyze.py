@@ -81,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
     if not settings.controllers:
         raise ConfigError("--controllers: give at least one controller")
     out = Path(args.out)
-    doc = run_analysis(settings, out, progress=None if args.quiet else print)
+    doc = run_analysis(settings, out, progress=None if args.quiet else print, bar=not args.quiet)
     print(f"wrote {out / 'analysis.json'}, {out / 'summary.md'} and {len(doc['figures'])} figures "
           f"in {doc['seconds']:.1f} s")
     return 0

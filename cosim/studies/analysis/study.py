@@ -103,11 +103,62 @@ def _check_plants(plants: Sequence[str], fmi_version: int) -> None:
             plant_fmu(p, fmi_version=fmi_version)     # FMUError: unknown plant / missing file
 
 
+class _Bar:
+    """The analysis's progress: a tqdm bar over its units of work (linearisations, closed-loop
+    cases, Theorem 1 runs, figures) when ``show``, with the study's notes printed above it."""
+
+    def __init__(self, total: int, show: bool, notes: Callable[[str], None] | None):
+        from tqdm import tqdm
+        self.bar = tqdm(total=total, desc="analyze", unit="step", disable=not show, leave=False, dynamic_ncols=True)
+        self.notes = notes
+        self.show = show
+        self.total, self.done = total, 0
+
+    def note(self, text: str) -> None:
+        if self.notes is None:
+            return
+        if self.show:
+            from tqdm import tqdm
+            tqdm.write(text)
+        else:
+            self.notes(text)
+
+    def step(self, what: str, n: int = 1) -> None:
+        self.done += n
+        self.bar.set_description_str(f"analyze: {what}", refresh=False)
+        self.bar.update(n)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def _work(args, n_plants: int, n_points: int, controllers) -> int:
+    """Units of work of the study, for the progress bar."""
+    n_cases = n_plants * n_points * len(controllers) * len(args.nominal) * len(args.tde) * len(args.reference)
+    dsta = sum(c.gains.law == "dsta" for c in controllers)
+    n_lmi = dsta * n_plants * len(args.nominal) * sum(o != 0 for o in args.tde)
+    n_fig = (n_plants + len(controllers) + 2 * n_plants * len(controllers)) if args.figures else 0
+    return n_plants * n_points + n_cases + n_lmi + n_fig
+
+
 def run_analysis(settings: AnalysisSettings, out: str | Path,
-                 progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+                 progress: Callable[[str], None] | None = None, bar: bool = False) -> dict[str, Any]:
     """Run the analyses of ``settings`` and write ``out/analysis.json``, figures, ``out/summary.md``.
 
+    ``progress`` receives the study's notes (a line per linearisation); with ``bar`` a tqdm
+    progress bar counts the units of work and the notes are printed above it.
     Returns the JSON document (plants' linearisations, closed-loop cases, Theorem 1)."""
+    controllers0 = _resolve_controllers(settings.controllers)
+    ticker = _Bar(_work(dataclasses.replace(settings, nominal=list(settings.nominal) + list(settings.designs)),
+                        len(settings.plants), len(settings.points), controllers0), bar, progress)
+    try:
+        return _run_analysis(settings, out, ticker)
+    finally:
+        ticker.close()
+
+
+def _run_analysis(settings: AnalysisSettings, out: str | Path, ticker: _Bar) -> dict[str, Any]:
+    progress = ticker.note
     designs = {d.label: d for d in settings.designs}
     clash = [lab for lab in designs if lab in settings.nominal or lab in DERIVED_NOMINALS]
     if clash:
@@ -147,8 +198,8 @@ def run_analysis(settings: AnalysisSettings, out: str | Path,
         for i, nu0 in enumerate(points):
             lin = linearize_plant(plant, nu0, T=T, fmi_version=args.fmi_version, mapping=args.mapping)
             lins[(lab, i)] = lin
-            if progress is not None:
-                progress(format_mismatch(lin, params, list(plant_designs[lab].values())))
+            progress(format_mismatch(lin, params, list(plant_designs[lab].values())))
+            ticker.step(f"linearising {lab}")
 
     # 2. closed-loop analyses
     cases: list[dict[str, Any]] = []
@@ -173,9 +224,10 @@ def run_analysis(settings: AnalysisSettings, out: str | Path,
                                 freq_done = a
                             analyses[(lab, i, c.label, nom, order, ref)] = a
                             cases.append(a.as_dict())
+                            ticker.step("closed loops")
 
     # 3. Theorem 1 (DSTA gain sets)
-    lmi_section = _theorem1(controllers, labels, plants, args, T, lipschitz, params, plant_designs)
+    lmi_section = _theorem1(controllers, labels, plants, args, T, lipschitz, params, plant_designs, ticker)
     lmi_index = {(e["plant"], e["controller"], e["nominal"], e["tde_order"]): e for e in lmi_section["cases"]}
     for case in cases:
         e = lmi_index.get((case["plant"], case["controller"], case["nominal"], case["tde_order"]))
@@ -200,7 +252,7 @@ def run_analysis(settings: AnalysisSettings, out: str | Path,
 
     figures: list[str] = []
     if args.figures:
-        figures = _figures(out, lins, analyses, labels, points, controllers, args, params)
+        figures = _figures(out, lins, analyses, labels, points, controllers, args, params, ticker)
     summary = summary_markdown(doc, labels, points, point_notes, [c.label for c in controllers], args, figures)
     atomic_write_text(summary, out / "summary.md")
     doc["figures"] = figures
@@ -223,7 +275,7 @@ def _json_clean(x):
     return x
 
 
-def _theorem1(controllers, labels, plants, args, T, lipschitz, params, plant_designs) -> dict[str, Any]:
+def _theorem1(controllers, labels, plants, args, T, lipschitz, params, plant_designs, ticker) -> dict[str, Any]:
     """Theorem 1 per DSTA gain set and TDE order; L_gamma per (plant, nominal, TDE) from a run."""
     from cosim.loop.closed_loop import build_loop
     from cosim.studies.analysis.lmi import lipschitz_from_series, theorem1_gains
@@ -270,22 +322,25 @@ def _theorem1(controllers, labels, plants, args, T, lipschitz, params, plant_des
                     e = {"plant": lab, "controller": c.label, "nominal": nom, "tde_order": order,
                          "L_gamma_source": note, "run_diverged": diverged, **g.as_dict()}
                     out["cases"].append(e)
+                    ticker.step("Theorem 1")
     return out
 
 
-def _figures(out: Path, lins, analyses, labels, points, controllers, args, params) -> list[str]:
+def _figures(out: Path, lins, analyses, labels, points, controllers, args, params, ticker) -> list[str]:
     from cosim.studies.analysis import figures as F
 
     files: list[str] = []
     for lab in labels:
         fig = F.linearization_figure([lins[(lab, i)] for i in range(len(points))], params)
         files.append(F.save(fig, confined(out, f"linearization_{safe_name(lab)}.png")).name)
+        ticker.step("figures")
     ref0 = args.reference[0]
     for c in controllers:
         rho = {(lab, i, nom, order): analyses[(lab, i, c.label, nom, order, ref0)].spectral_radius
                for lab in labels for i in range(len(points)) for nom in args.nominal for order in args.tde}
         fig = F.stability_map_figure(rho, c.label, labels, points, args.nominal, args.tde)
         files.append(F.save(fig, confined(out, f"stability_{safe_name(c.label)}.png")).name)
+        ticker.step("figures")
     # pole-zero and Bode figures at one representative point: u0 = 5 m/s if analysed, else the first
     ip = next((i for i, p in enumerate(points) if tuple(p) == (5.0, 0.0, 0.0)), 0)
     for lab in labels:
@@ -297,4 +352,5 @@ def _figures(out: Path, lins, analyses, labels, points, controllers, args, param
                                 confined(out, f"pzmap_{safe_name(lab)}_{safe_name(c.label)}.png")).name)
             files.append(F.save(F.bode_figure(sel, f"Disturbance sensitivity (stable loops): {where}"),
                                 confined(out, f"bode_{safe_name(lab)}_{safe_name(c.label)}.png")).name)
+            ticker.step("figures", 2)
     return files
