@@ -19,7 +19,6 @@ raises a :class:`cosim.core.errors.ConfigError` naming the option.
 from __future__ import annotations
 
 import argparse
-import logging
 import math
 import sys
 from collections.abc import Callable, Sequence
@@ -300,40 +299,21 @@ class HelpFormatter(argparse.HelpFormatter):
 
 # -- options of every command ----------------------------------------------------------------------
 def add_common_options(p: argparse.ArgumentParser) -> None:
-    """``--log-level``: added to every subcommand by :mod:`cosim.cli.main`."""
+    """``--log-level`` and ``--fmi-logging``: added to every subcommand by :mod:`cosim.cli.main`."""
     g = p.add_argument_group("logging")
     g.add_argument("--log-level", choices=LOG_LEVELS, default="warning",
                    help="messages shown on stderr: debug, info, warning or error (default: warning)")
+    g.add_argument("--fmi-logging", nargs="?", const="all", default=None, metavar="CATEGORIES",
+                   help="show the FMUs' own log messages (FMI logging on; OK as info, Warning and Discard as "
+                        "warning, Error as error), of all their log categories or of a comma list of them, "
+                        "e.g. logEvents,logStatusError (default: off; errors still end the error message)")
 
 
 def apply_common_options(args: argparse.Namespace) -> None:
-    """Configure what :func:`add_common_options` asked for, before the command runs."""
-    level = getattr(logging, str(getattr(args, "log_level", "warning")).upper())
-    root = logging.getLogger("cosim")
-    root.setLevel(level)
-    if not any(isinstance(h, _StderrHandler) for h in root.handlers):
-        root.addHandler(_StderrHandler())
-
-
-class _StderrHandler(logging.StreamHandler):
-    """``vessel-cosim: warning: message`` on whatever ``sys.stderr`` is when the record comes (a
-    handler that kept the stream of its creation would write into a replaced or closed one)."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.setFormatter(_Formatter())
-
-    @property  # type: ignore[override]
-    def stream(self):
-        import sys
-        return sys.stderr
-
-    @stream.setter
-    def stream(self, _value) -> None:
-        pass
-
-
-class _Formatter(logging.Formatter):
-    def format(self, record: logging.LogRecord) -> str:
-        where = f" ({record.name})" if record.levelno <= logging.DEBUG else ""
-        return f"vessel-cosim: {record.levelname.lower()}{where}: {record.getMessage()}"
+    """Configure what :func:`add_common_options` asked for, before the command runs (and for the
+    worker processes it starts)."""
+    from cosim.core import logs
+    fmi = getattr(args, "fmi_logging", None)
+    logs.configure(str(getattr(args, "log_level", "warning")), verbose=("cosim.fmi",) if fmi else ())
+    from cosim.fmi.instance import FMILogging, set_fmi_logging
+    set_fmi_logging(FMILogging.parse(fmi))

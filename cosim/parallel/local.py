@@ -76,8 +76,11 @@ _serve(conn, preload)
 
 
 def _serve(conn: multiprocessing.connection.Connection, preload: Sequence[str]) -> None:
-    """Worker interpreter: import the job's modules, then run :func:`_worker_main`."""
+    """Worker interpreter: the parent's log settings, the job's modules, then :func:`_worker_main`."""
     import importlib
+
+    from cosim.core import logs
+    logs.configure_from_env()
     for name in preload:
         importlib.import_module(name)
     _worker_main(conn)
