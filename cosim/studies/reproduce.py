@@ -111,8 +111,10 @@ def reference_jumps(scenario: Scenario) -> dict[str, list[tuple[float, float]]]:
     for dof, name in zip(NU, REFERENCE_NAMES):
         x = refs[name]
         found = []
-        for piece in scenario.reference[name].pieces:
-            k = int(round(piece.start / T))
+        for start in scenario.reference[name].boundaries:
+            k = int(round(start / T))
+            if not 0 <= k < len(x) - 1:
+                continue
             before = x[k - 1] if k > 0 else scenario.initial.get(dof, 0.0)
             d = float(x[k] - before)
             nearby = max(abs(x[k + 1] - x[k]), abs(before - x[k - 2]) if k > 1 else 0.0)

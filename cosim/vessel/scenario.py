@@ -3,7 +3,8 @@
 A scenario file (``scenarios/*.toml``, format in ``docs/scenarios.md``) gives the duration and
 step, the initial state, the body-fixed velocity references ``u_d v_d r_d`` and optionally the
 disturbances ``u v r``, each as pieces ``{from = 0, to = 10, expr = "0.1*t**2"}`` whose
-expressions are compiled by the safe evaluator :mod:`cosim.core.expr` (never ``eval``).
+expressions are compiled by the safe evaluator :mod:`cosim.core.expr` (never ``eval``), or as a
+column of a CSV table next to the scenario file (:mod:`cosim.vessel.reference_table`).
 
 Sampling follows the paper's §5 ("discretized using the sample-and-hold method"): the value held
 over [t_k, t_k+1) is the expression at t_k = k T. A piece is active for ``from <= t < to``; at a
@@ -68,7 +69,7 @@ MAX_PIECES = 10_000
 _BOUNDARY_TOL = 1e-9
 
 _TOP_FIELDS = ("name", "description", "duration", "step", "initial", "reference", "disturbance")
-_SIGNAL_FIELDS = ("pieces",)
+_SIGNAL_FIELDS = ("pieces", "table")   # a table signal has more: reference_table.TABLE_FIELDS
 _PIECE_FIELDS = ("from", "to", "expr")
 _DISTURBANCE_FIELDS = ("channel",) + DISTURBANCE_DOFS
 
@@ -104,6 +105,11 @@ class Signal:
 
     name: str
     pieces: tuple[Piece, ...]
+
+    @property
+    def boundaries(self) -> tuple[float, ...]:
+        """Times where the signal may jump: the pieces' starts, s."""
+        return tuple(p.start for p in self.pieces)
 
     def piece_index(self, t) -> np.ndarray:
         """Index of the piece active at each time ``t`` (s); boundaries take the new piece."""
@@ -279,7 +285,7 @@ class _Loader:
 
     def __init__(self, path: Path):
         self.path = path
-
+        self.tables: dict[Path, Any] = {}      # CSV tables read once per file
     def error(self, fieldname: str, msg: str) -> ConfigError:
         return ConfigError(f"{self.path}: {fieldname}: {msg}")
 
@@ -338,7 +344,7 @@ class _Loader:
         reference = {}
         for key in REFERENCE_NAMES:
             sig_tbl = self.required(ref_tbl, key, "reference")
-            reference[key] = self.signal(sig_tbl, key, f"reference.{key}", duration, grid_ref)
+            reference[key] = self.signal(sig_tbl, key, f"reference.{key}", duration, grid_ref, step)
 
         disturbance: dict[str, Signal] = {}
         channel = DEFAULT_CHANNEL
@@ -353,14 +359,19 @@ class _Loader:
             for dof in DISTURBANCE_DOFS:
                 if dof in dist_tbl:
                     disturbance[dof] = self.signal(dist_tbl[dof], dof, f"disturbance.{dof}",
-                                                   duration, grid_dist)
+                                                   duration, grid_dist, step)
 
         return Scenario(name=name, description=description, duration=duration, step=step,
                         initial=initial, reference=reference, disturbance=disturbance,
                         disturbance_channel=channel, source=self.path)
 
-    def signal(self, value: Any, name: str, prefix: str, duration: float, grid: np.ndarray) -> Signal:
+    def signal(self, value: Any, name: str, prefix: str, duration: float, grid: np.ndarray, step: float) -> Any:
         tbl = self.table(value, prefix)
+        if "table" in tbl:
+            if "pieces" in tbl:
+                raise self.error(prefix, "give either pieces or a table, not both")
+            from cosim.vessel.reference_table import load_table_signal
+            return load_table_signal(tbl, name, prefix, self.path, duration, step, self.tables)
         self.check_fields(tbl, _SIGNAL_FIELDS, prefix)
         raw = self.required(tbl, "pieces", prefix)
         if not isinstance(raw, list) or not raw:
