@@ -27,7 +27,7 @@ class _StderrHandler(logging.StreamHandler):
         super().__init__()
         self.setFormatter(_Formatter())
 
-    @property  # type: ignore[override]
+    @property
     def stream(self):
         return sys.stderr
 
