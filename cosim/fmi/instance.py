@@ -90,6 +90,21 @@ def default_logging() -> FMILogging:
     return FMILogging.parse(os.environ.get(_ENV))
 
 
+#: FMUs (resolved paths) that returned Fatal in this process. FMI: "the model computations are
+#: irreparably corrupted for all FMU instances"; no function of them may be called again here, not
+#: even freeInstance, so a later instance of the same FMU is refused too (a worker process is not
+#: affected: :class:`~cosim.fmi.process_slave.ProcessSlave` starts a fresh one).
+FATAL_FMUS: dict[str, str] = {}
+
+
+#: instances abandoned after Fatal: kept referenced, so that no destructor ever calls into them
+_ABANDONED: list[Any] = []
+
+
+def _fatal_key(path: Path) -> str:
+    return os.path.realpath(path)
+
+
 def extract_fmu(path: Path) -> tuple[str, bool]:
     """Unpack an FMU for loading: ``(directory, whether it is ours to delete)``.
 
@@ -316,21 +331,38 @@ class FMUInstance:
 
     def fail(self, function: str, status: int, t: float | None = None) -> None:
         """Raise the FMUError for a call that returned ``status`` (with the last log message)."""
-        raise FMUError.call_failed(self.path, function, status, t, self.last_log)
+        raise self._noted(FMUError.call_failed(self.path, function, status, t, self.last_log))
+
+    def _noted(self, err: FMUError) -> FMUError:
+        """``err``; a Fatal status makes this FMU untouchable in this process (see FATAL_FMUS)."""
+        if err.fatal:
+            self._fatal = True
+            FATAL_FMUS.setdefault(_fatal_key(self.path), str(err))
+        return err
+
+    @property
+    def fatal(self) -> bool:
+        """The FMU returned Fatal: none of its functions is called again in this process."""
+        return bool(getattr(self, "_fatal", False))
 
     def _wrap(self, what: str, e: Exception, t: float | None = None) -> FMUError:
         """An fmpy exception as an FMUError (fmpy's FMICallException carries function and status)."""
         function = getattr(e, "function", None)
         status = getattr(e, "status", None)
         if function is not None and status is not None:
-            return FMUError.call_failed(self.path, function, int(status), t, self.last_log,
-                                        what=f" ({what})" if what else "")
+            return self._noted(FMUError.call_failed(self.path, function, int(status), t, self.last_log,
+                                                    what=f" ({what})" if what else ""))
         tail = f": {self.last_log}" if self.last_log else ""
         return FMUError(f"{self.path}: {what} failed ({e}){tail}", path=str(self.path), log=self.last_log, time=t)
 
     # -- life cycle -------------------------------------------------------------------------------
     def instantiate(self) -> None:
         """Load the binary and create the instance (once; :meth:`terminate` undoes it)."""
+        earlier = FATAL_FMUS.get(_fatal_key(self.path))
+        if earlier is not None:
+            raise FMUError(f"{self.path}: the FMU returned Fatal earlier in this process, after which the FMI "
+                           "standard allows no further call; run it in a worker process (a mapping with "
+                           "[fmu] out_of_process = true)", path=str(self.path), status=4)
         if self._unzipdir is None:
             self._unzipdir, self._owns_dir = extract_fmu(self.path)
         kw = dict(guid=self.model_description.guid, unzipDirectory=self._unzipdir,
@@ -438,6 +470,11 @@ class FMUInstance:
 
     def _free(self) -> None:
         fmu, self._fmu = self._fmu, None
+        if fmu is not None and self.fatal:
+            # after Fatal not even freeInstance may be called (it is where a PythonFMU whose
+            # do_step raised takes the process down): the instance is abandoned
+            _ABANDONED.append(fmu)
+            fmu = None
         if fmu is not None:
             try:
                 if self._initialised:

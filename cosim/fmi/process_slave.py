@@ -23,6 +23,7 @@ import multiprocessing as mp
 from collections.abc import Callable, Mapping
 from typing import Any
 
+from cosim.core import interrupt
 from cosim.core.errors import CosimError, FMUError, SimulationTerminated, describe_exit
 from cosim.core.slave import Port, Slave
 
@@ -31,9 +32,32 @@ _OK = b"K"
 _ERR = b"E"
 
 
+class WorkerLost(FMUError):
+    """The FMU's worker process died (a crash, an exit) or stopped answering (a hang).
+
+    Attributes
+    ----------
+    how : str
+        ``"died"`` or ``"hung"``.
+    exit_code : int or None
+        Of a worker that died (negative: the signal that ended it).
+    """
+
+    FIELDS = FMUError.FIELDS + ("how", "worker_exit")
+
+    def __init__(self, message: str, *, how: str, worker_exit: int | None = None, **kw: Any):
+        super().__init__(message, **kw)
+        self.how = how
+        self.worker_exit = worker_exit
+
+
 def _worker(conn, factory: Callable[..., Slave], kwargs: dict) -> None:
     """Worker main: build the slave, report its ports, then serve commands until told to stop."""
     import pickle
+    import signal
+
+    # Ctrl-C in a terminal reaches the whole process group: the parent decides (it stops us)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
     import numpy as np
     out: Any
@@ -184,19 +208,16 @@ class ProcessSlave(Slave):
 
     START_TIMEOUT = 120.0
 
+    #: the slave runs in a worker process (a crash, an exit or a hang there is an FMUError)
+    isolated = True
+
     def __init__(self, factory: Callable[..., Slave], kwargs: Mapping[str, Any], name: str = "plant",
                  label: str | None = None, timeout: float | None = None):
         self.name = name
         self.label = label or name
         self.timeout = timeout
-        ctx = mp.get_context("spawn")     # no fork: the parent may hold FMU instances and threads
-        self._conn, child = ctx.Pipe(duplex=True)
-        self._proc = ctx.Process(target=_worker, args=(child, factory, dict(kwargs)),
-                                 name=f"fmu-worker-{name}", daemon=True)
-        self._proc.start()
-        child.close()                     # so that the parent sees EOF when the worker dies
-        self._dead: str | None = None
-        info = self._call_raw(None, "loading the FMU", max(self.START_TIMEOUT, timeout or 0.0))
+        self._factory, self._kwargs = factory, dict(kwargs)
+        info = self._launch()
         self.inputs: tuple[Port, ...] = tuple(info["inputs"])
         self.outputs: tuple[Port, ...] = tuple(info["outputs"])
         self.feedthrough = info["feedthrough"]
@@ -215,6 +236,24 @@ class ProcessSlave(Slave):
             self.step = self._step_objects         # type: ignore[method-assign]
 
     # -- plumbing ---------------------------------------------------------------------------------
+    def _launch(self) -> dict:
+        """Start a worker process that builds the slave; returns what it reports (ports, names)."""
+        ctx = mp.get_context("spawn")     # no fork: the parent may hold FMU instances and threads
+        self._conn, child = ctx.Pipe(duplex=True)
+        self._proc = ctx.Process(target=_worker, args=(child, self._factory, self._kwargs),
+                                 name=f"fmu-worker-{self.name}", daemon=True)
+        self._proc.start()
+        child.close()                     # so that the parent sees EOF when the worker dies
+        self._dead: str | None = None
+        return self._call_raw(None, "loading the FMU", max(self.START_TIMEOUT, self.timeout or 0.0))
+
+    def _relaunch(self) -> None:
+        """A fresh worker after the last one died, hung or was stopped (a run failed): the next run
+        gets a new FMU instead of the error of the previous one. Start values set since are kept."""
+        self.terminate()
+        self._launch()
+        if self.parameters:
+            self._call("while setting parameters", "set_parameters", dict(self.parameters))
     def _died(self, what: str, t: float | None) -> None:
         code = None
         if self._proc is not None:
@@ -227,7 +266,7 @@ class ProcessSlave(Slave):
         when = f" at t = {t:.4f} s" if t is not None else ""
         self._dead = (f"{self.label}: the FMU's worker process died {what}{when} "
                       f"({describe_exit(code)}); the run was stopped")
-        raise FMUError(self._dead, path=self.label, time=t)
+        raise WorkerLost(self._dead, how="died", worker_exit=code, path=self.label, time=t)
 
     def _wait(self, what: str, t: float | None, timeout: float | None) -> None:
         if timeout is not None and not self._conn.poll(timeout):
@@ -237,7 +276,7 @@ class ProcessSlave(Slave):
                 self._dead = (f"{self.label}: the FMU's worker process did not answer within "
                               f"{timeout:g} s {what}{f' at t = {t:.4f} s' if t is not None else ''}; "
                               "it was killed")
-                raise FMUError(self._dead, path=self.label, time=t)
+                raise WorkerLost(self._dead, how="hung", path=self.label, time=t)
 
     def _call_raw(self, message, what: str, timeout: float | None = None, t: float | None = None):
         if self._dead:
@@ -278,6 +317,8 @@ class ProcessSlave(Slave):
         self._y_addr = ctypes.addressof(y)
 
     def start(self, start_time: float) -> None:
+        if self._proc is None or self._dead or not self._proc.is_alive():
+            self._relaunch()
         objects = None if self.su is None else list(self.su)
         self._write(*self._call("during initialisation", "start", float(start_time), list(self.u), objects,
                                 t=start_time))
@@ -315,6 +356,8 @@ class ProcessSlave(Slave):
         ctypes.memmove(self._y_addr, ctypes.addressof(self._reply_c) + 1, 8 * len(self.outputs))
 
     def reset(self) -> None:
+        if self._proc is None or self._dead:
+            return          # nothing to reset: the next start launches a fresh worker
         self._call("during reset", "reset")
 
     def terminate(self) -> None:
@@ -322,14 +365,15 @@ class ProcessSlave(Slave):
         self._proc = None                  # type: ignore[assignment]
         if proc is None:
             return
-        if proc.is_alive() and not self._dead:
+        # on Ctrl-C there is no waiting for an FMU that may be hung: the worker is killed
+        if proc.is_alive() and not self._dead and not interrupt.requested():
             try:
                 self._conn.send(("terminate",))
                 if self._conn.poll(10.0):
                     self._conn.recv()
             except (EOFError, OSError):
                 pass
-        proc.join(5.0)
+        proc.join(5.0 if not interrupt.requested() else 0.0)
         if proc.is_alive():
             proc.kill()
             proc.join(2.0)

@@ -12,8 +12,9 @@ keeps its FMU loaded and swaps controllers); a run that diverges is a :class:`Ru
 """
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,6 +22,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from cosim.core import interrupt
 from cosim.core.errors import ConfigError, DivergenceError, FMUError
 from cosim.core.master import Master
 from cosim.core.slave import Slave
@@ -93,7 +95,7 @@ class RunResult:
 
 
 def make_plant(plant: str | Path, *, fmi_version: int = 2, parameters: Mapping[str, float] | None = None,
-               mapping: str | Path | None = None, name: str = "plant") -> Slave:
+               mapping: str | Path | None = None, name: str = "plant", isolated: bool = False) -> Slave:
     """A plant slave: a fidelity name (our FMU, built on demand) or a path to an FMU.
 
     With ``mapping`` (a plant mapping TOML, see docs/plant_mapping.md) an external FMU is wrapped
@@ -101,7 +103,8 @@ def make_plant(plant: str | Path, *, fmi_version: int = 2, parameters: Mapping[s
     (:func:`cosim.vessel.plants.open_plant`.)
     """
     from cosim.vessel.plants import open_plant
-    return open_plant(plant, fmi_version=fmi_version, parameters=parameters, mapping=mapping, name=name)
+    return open_plant(plant, fmi_version=fmi_version, parameters=parameters, mapping=mapping, name=name,
+                      isolated=isolated)
 
 
 def plant_label(plant: str | Path) -> str:
@@ -215,11 +218,19 @@ class ClosedLoop:
             return RunResult(series=series, metrics=None, diverged=True, diverged_at=err.time,
                              message=str(err), **meta)
         except FMUError as err:
+            if interrupt.requested():
+                # an FMU written in Python received the Ctrl-C inside its own code and returned
+                # Fatal: the user asked to stop, not for the next run
+                self.plant.terminate()
+                raise KeyboardInterrupt from None
             # the plant refused a step without a visible divergence first (e.g. an external
             # FMU's own error): a failed run, reported with the FMU's message. The instance may be
             # unusable now: free it, so that the next run instantiates a fresh one.
             self.plant.terminate()
-            return RunResult(series=pd.DataFrame(), metrics=None, failed=True, message=str(err),
+            message = str(err)
+            if err.fatal and not getattr(self.plant, "isolated", False):
+                message += self._isolate_plant()
+            return RunResult(series=pd.DataFrame(), metrics=None, failed=True, message=message,
                              diverged_at=err.time, **meta)
         series = self._series(sim)
         if sim.terminated is not None:
@@ -228,6 +239,30 @@ class ClosedLoop:
             return RunResult(series=series, metrics=None, failed=True, message=sim.message,
                              diverged_at=sim.terminated.time, **meta)
         return RunResult(series=series, metrics=self._metrics(series), **meta)
+
+    #: builds the same plant in a worker process (set by :func:`build_loop`), for after a Fatal
+    reopen_isolated: Callable[[], Slave] | None = None
+
+    def _isolate_plant(self) -> str:
+        """After Fatal from an in-process FMU: the next runs get a fresh copy in a worker process.
+
+        Returns what to add to the failed run's message. The FMI standard allows no further call
+        on an FMU that returned Fatal (in this process: see cosim.fmi.instance.FATAL_FMUS), but a
+        worker process loads a new one.
+        """
+        if self.reopen_isolated is None:
+            return "; it is not used again in this process (run it with out_of_process = true)"
+        old = self.plant
+        new = self.reopen_isolated()
+        try:
+            params = dict(getattr(old, "parameters", {}) or {})
+            if params and hasattr(new, "set_parameters"):
+                new.set_parameters(params)
+            self.plant = self.master.replace(new)
+        except BaseException:
+            new.terminate()
+            raise
+        return "; the next runs use a fresh copy of the FMU in a worker process"
 
     def _series(self, sim) -> pd.DataFrame:
         d = sim.data
@@ -301,9 +336,15 @@ def build_loop(scenario: str | Path | Scenario, plant: str | Path = "nonlinear",
     ctrl = make_labelled_controller(controller, sc.step, params=design_parameters, nominal=nominal,
                                     tde_order=tde_order, reference=reference, design=design)
     pl = make_plant(plant, fmi_version=fmi_version, mapping=mapping)
+    if not getattr(pl, "isolated", False):
+        loop_reopen: Callable[[], Slave] | None = functools.partial(
+            make_plant, plant, fmi_version=fmi_version, mapping=mapping, isolated=True)
+    else:
+        loop_reopen = None
     loop = ClosedLoop(pl, ctrl, sc, method=method, plant_parameters=plant_parameters,
                       disturbance_source=disturbance_source)
     loop.plant_label = plant_label(plant)
+    loop.reopen_isolated = loop_reopen
     return loop
 
 

@@ -36,19 +36,22 @@ def plant_fmu(plant: str | os.PathLike, fmi_version: int = 2) -> Path:
 
 
 def open_plant(plant: str | os.PathLike, *, fmi_version: int = 2, parameters: Mapping[str, float] | None = None,
-               mapping: str | os.PathLike | None = None, name: str = "plant") -> Slave:
+               mapping: str | os.PathLike | None = None, name: str = "plant", isolated: bool = False) -> Slave:
     """A plant slave: a fidelity name (our FMU, built on demand) or a path to an FMU.
 
     With ``mapping`` (a plant mapping TOML, see docs/plant_mapping.md) an external FMU is wrapped
-    so that it shows the project's plant interface (tau_* in, u v r x y psi out).
+    so that it shows the project's plant interface (tau_* in, u v r x y psi out). ``isolated``
+    runs the FMU in a worker process whatever the mapping says (after it returned Fatal here).
     """
     if mapping is not None:
         from cosim.vessel.mapping import MappedPlant
-        return MappedPlant.from_files(plant, mapping, name=name, parameters=parameters)
+        return MappedPlant.from_files(plant, mapping, name=name, parameters=parameters,
+                                      out_of_process=True if isolated else None)
     from cosim.fmi.importer import open_fmu_slave
     # open_fmu_slave picks co-simulation or model exchange, and a worker process for FMUs that
     # may be instantiated only once per process; our own FMUs take the in-process CS path
-    return open_fmu_slave(plant_fmu(plant, fmi_version=fmi_version), name=name, parameters=parameters)
+    return open_fmu_slave(plant_fmu(plant, fmi_version=fmi_version), name=name, parameters=parameters,
+                          out_of_process=True if isolated else "auto")
 
 
 def layout_from(parameters: Mapping[str, float]) -> ThrusterLayout:

@@ -16,10 +16,14 @@ because numpy's small-matrix calls cost ~60 us per right-hand side in an embedde
 integrated with classical RK4 over ``substeps`` sub-steps of every doStep, inputs held. ``fault`` makes
 the FMU misbehave from ``fault_time`` on, for the
 error-path tests: 1 doStep returns false (fmi2Error), 2 the process exits (os._exit), 3 doStep
-raises an exception.
+raises an exception, 4 doStep hangs (sleeps for ever, first creating the file named by the
+environment variable ``VESSEL_COSIM_TEST_HANG_MARKER`` if set, so that a test knows when). With
+``VESSEL_COSIM_TEST_FAULT_ONCE`` naming a file, the fault acts only while that file exists, and
+removes it: the first run faults, the next ones do not.
 """
 import math
 import os
+import time
 
 import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
@@ -27,6 +31,18 @@ from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from cosim.vessel.model import VesselODE, VesselParameters
 
 KNOT = 1852.0 / 3600.0      # m/s per knot
+
+
+def _fault_now() -> bool:
+    """True unless VESSEL_COSIM_TEST_FAULT_ONCE names a file that is gone (then removed: once)."""
+    once = os.environ.get("VESSEL_COSIM_TEST_FAULT_ONCE")
+    if not once:
+        return True
+    try:
+        os.remove(once)
+        return True
+    except OSError:
+        return False
 DEG = math.pi / 180.0       # rad per degree
 # thruster layout in this FMU's FLU body frame (m): stern azimuths, bow tunnel thruster
 X_STERN, Y_STERN, X_BOW = -1.1, 0.25, 1.0
@@ -140,13 +156,19 @@ class SeaVessel(Fmi2Slave):
         return float(f[0]), float(f[1]), float(f[2])
 
     def do_step(self, current_time, step_size):
-        if self.fault and current_time >= self.fault_time - 1e-12:
+        if self.fault and current_time >= self.fault_time - 1e-12 and _fault_now():
             if self.fault == 1:
                 return False
             if self.fault == 2:
                 os._exit(3)
             if self.fault == 3:
                 raise RuntimeError(f"simulated failure at t = {current_time}")
+            if self.fault == 4:
+                marker = os.environ.get("VESSEL_COSIM_TEST_HANG_MARKER")
+                if marker:
+                    open(marker, "w").close()
+                while True:
+                    time.sleep(0.05)
         X, Y, N = self._force()
         n = max(1, int(self.substeps))
         h = step_size / n

@@ -2,10 +2,16 @@
  *
  * Dynamics: a first-order stand-in for a vessel, m nu_dot = tau - d nu per DOF (explicit Euler),
  * outputs u v r. From t >= fault_time, doStep returns fmi2Discard (fault = 1) or fmi2Error
- * (fault = 2), logging why, or dereferences a null pointer (fault = 3: the process dies with
- * SIGSEGV, which only an out-of-process importer survives). */
+ * (fault = 2), logging why, dereferences a null pointer (fault = 3: the process dies with
+ * SIGSEGV, which only an out-of-process importer survives), returns fmi2Fatal (fault = 4), or
+ * never returns (fault = 5: it sleeps for ever inside the C call, first creating the file named by
+ * the environment variable VESSEL_COSIM_TEST_HANG_MARKER if set). With the environment variable
+ * VESSEL_COSIM_TEST_FAULT_ONCE naming a file, the fault acts only while that file exists, and
+ * removes it: the first run faults, the next ones do not (to show that the rest continue). */
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 #include "fmi2Functions.h"
 
 typedef struct {
@@ -114,10 +120,17 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
     Inst *i = I(c);
     int k;
     (void)noSet;
-    if (i->fault && t >= i->x[6] - 1e-12) {
+    const char *once = getenv("VESSEL_COSIM_TEST_FAULT_ONCE");
+    if (i->fault && t >= i->x[6] - 1e-12 && (!once || remove(once) == 0)) {
         if (i->fault == 1) { say(i, fmi2Discard, "doStep discarded: simulated fault"); return fmi2Discard; }
         if (i->fault == 2) { say(i, fmi2Error, "doStep failed: simulated fault"); return fmi2Error; }
         if (i->fault == 3) { volatile int *p = 0; *p = 1; }
+        if (i->fault == 4) { say(i, fmi2Fatal, "doStep: simulated fatal fault"); return fmi2Fatal; }
+        if (i->fault == 5) {
+            const char *marker = getenv("VESSEL_COSIM_TEST_HANG_MARKER");
+            if (marker) { FILE *f = fopen(marker, "w"); if (f) fclose(f); }
+            for (;;) sleep(1);
+        }
     }
     for (k = 0; k < 3; k++) i->x[k] += h * (i->x[3 + k] - 10.0 * i->x[k]) / 100.0;
     i->time = t + h;

@@ -1,7 +1,7 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!-- tests/fmu_sources/faulty_fmi2.c: a first-order "vessel" that misbehaves on purpose. -->
 <fmiModelDescription fmiVersion="2.0" modelName="faulty" guid="{5f0e2a64-7a0b-4d7e-9d1c-2b1f1c0a9e11}"
-    description="test FMU: doStep returns Discard (fault 1) or Error (2), or segfaults (3), from fault_time on"
+    description="test FMU: doStep returns Discard (fault 1) or Error (2), segfaults (3), returns Fatal (4) or hangs (5), from fault_time on"
     generationTool="vessel-cosim tests" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="faulty" canHandleVariableCommunicationStepSize="true"
       canNotUseMemoryManagementFunctions="true">

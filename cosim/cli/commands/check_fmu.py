@@ -31,6 +31,9 @@ def add_arguments(p) -> None:
     p.add_argument("--in-process", action="store_true",
                    help="run the open-loop test in this process (default: in a worker process, so "
                         "that a crashing FMU is reported)")
+    p.add_argument("--timeout", type=positive_float, default=60.0, metavar="S",
+                   help="seconds one step of the open-loop test may take in the worker process before the "
+                        "FMU is reported as hung (default: 60)")
 
 
 def _yes(flag: bool) -> str:
@@ -113,7 +116,8 @@ def describe_resolution(res, out: list[str]) -> None:
         out.append(f"  PROBLEM: {p}")
 
 
-def open_loop(path: Path, mapping, duration: float, step: float, in_process: bool, out: list[str]) -> None:
+def open_loop(path: Path, mapping, duration: float, step: float, in_process: bool, out: list[str],
+              timeout: float | None = 60.0) -> None:
     """Run the plant open loop with zero input; raises CosimError with the reason on failure."""
     from cosim.fmi.importer import open_fmu_slave
     from cosim.vessel.scenario import MAX_STEPS
@@ -128,14 +132,16 @@ def open_loop(path: Path, mapping, duration: float, step: float, in_process: boo
         m = mapping if in_process else dataclasses.replace(mapping, out_of_process=True)
         res = resolve_mapping(m, read_description(path))
         inner = open_fmu_slave(path, name="plant", kind=m.kind, out_of_process=m.out_of_process,
-                               integrator=m.integrator, substeps=m.substeps, rtol=m.rtol, timeout=m.timeout)
+                               integrator=m.integrator, substeps=m.substeps, rtol=m.rtol,
+                               timeout=m.timeout if m.timeout is not None else timeout)
         try:
             slave = MappedPlant(inner, res, name="plant")
         except BaseException:
             inner.terminate()
             raise
     else:
-        slave = open_fmu_slave(path, name="plant", out_of_process=False if in_process else True)
+        slave = open_fmu_slave(path, name="plant", out_of_process=False if in_process else True,
+                               timeout=None if in_process else timeout)
     import ctypes
     try:
         u = (ctypes.c_double * len(slave.inputs))()
@@ -156,8 +162,28 @@ def open_loop(path: Path, mapping, duration: float, step: float, in_process: boo
                f"({time.perf_counter() - t0:.2f} s); at t = {n * step:g} s: {shown}")
 
 
+def recommendation(err: CosimError, timeout: float | None) -> str | None:
+    """What to write in the plant's mapping so that runs survive the fault ``err``, or None.
+
+    Only a worker process survives a crash (SIGSEGV), an exit (``exit()`` in the FMU) or a hang;
+    after Fatal the FMU may not be called again in a process, so the other runs of a command
+    continue only if it runs in one (docs/robustness.md).
+    """
+    from cosim.fmi.process_slave import WorkerLost
+    if isinstance(err, WorkerLost) and err.how == "hung":
+        return (f"the FMU hangs: run it in a worker process with a time limit, [fmu] out_of_process = true "
+                f"and timeout = {timeout:g} in its mapping (a hang in this process cannot be stopped)")
+    if isinstance(err, WorkerLost):
+        return ("the FMU crashes its process: run it in a worker process, [fmu] out_of_process = true in "
+                "its mapping (in this process the crash would end the command and lose its results)")
+    if getattr(err, "fatal", False):
+        return ("the FMU returns Fatal, after which it may not be called again in a process: [fmu] "
+                "out_of_process = true in its mapping lets the other runs of a command continue")
+    return None
+
+
 def check(path: Path, mapping_path: Path | None = None, duration: float = 1.0, step: float = 0.01,
-          in_process: bool = False) -> tuple[list[str], list[str]]:
+          in_process: bool = False, timeout: float | None = 60.0) -> tuple[list[str], list[str]]:
     """(report lines, problems): the whole check; problems are one line each, worst first."""
     from cosim.fmi.importer import choose_kind, inspect_fmu
     out: list[str] = []
@@ -201,10 +227,13 @@ def check(path: Path, mapping_path: Path | None = None, duration: float = 1.0, s
                            f"{plats}{' and C sources' if 'c-code' in info.platforms else ''}")
     if not problems:
         try:
-            open_loop(path, mapping, duration, step, in_process, out)
+            open_loop(path, mapping, duration, step, in_process, out, timeout)
         except CosimError as e:
-            problems.append(str(e))
+            advice = recommendation(e, timeout)
+            problems.append(str(e) + (f"; {advice}" if advice else ""))
             out.append(f"open-loop run: FAILED: {e}")
+            if advice:
+                out.append(f"recommendation: {advice}")
     else:
         out.append("open-loop run: skipped (fix the problems above first)")
     out.append("result: usable" if not problems else
@@ -213,7 +242,7 @@ def check(path: Path, mapping_path: Path | None = None, duration: float = 1.0, s
 
 
 def run(args) -> int:
-    lines, problems = check(args.fmu, args.mapping, args.duration, args.step, args.in_process)
+    lines, problems = check(args.fmu, args.mapping, args.duration, args.step, args.in_process, args.timeout)
     print("\n".join(lines))
     if problems:
         more = len(problems) - 1

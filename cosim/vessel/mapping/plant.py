@@ -8,6 +8,7 @@ from __future__ import annotations
 __all__ = ["MappedPlant", "mapped_plant"]
 
 import ctypes
+import dataclasses
 import math
 from collections.abc import Mapping
 from pathlib import Path
@@ -171,16 +172,20 @@ class MappedPlant(Slave):
     # -- construction from files ----------------------------------------------------------------
     @classmethod
     def from_files(cls, plant: str | Path, mapping: str | Path | PlantMapping, name: str = "plant",
-                   parameters: Mapping[str, float] | None = None) -> MappedPlant:
+                   parameters: Mapping[str, float] | None = None,
+                   out_of_process: bool | None = None) -> MappedPlant:
         """Open the FMU ``plant`` (path, or one of our fidelities) and wrap it with ``mapping``.
 
         ``parameters`` are set with :meth:`set_parameters` (plant initial-state names such as
-        ``u0`` through the mapping, anything else as FMU variables).
+        ``u0`` through the mapping, anything else as FMU variables); ``out_of_process`` overrides
+        the mapping's ``[fmu] out_of_process``.
         """
         from cosim.fmi.cs_slave import read_description
         from cosim.fmi.importer import open_fmu_slave
         from cosim.vessel.plants import plant_fmu
         m = mapping if isinstance(mapping, PlantMapping) else load_mapping(mapping)
+        if out_of_process is not None:
+            m = dataclasses.replace(m, out_of_process=out_of_process)
         path = plant_fmu(plant)
         res = resolve_mapping(m, read_description(path))
         res.check()
@@ -329,6 +334,11 @@ class MappedPlant(Slave):
 
     def terminate(self) -> None:
         self.inner.terminate()
+
+    @property
+    def isolated(self) -> bool:
+        """The FMU runs in a worker process (a crash there is an FMUError, not the end of ours)."""
+        return bool(getattr(self.inner, "isolated", False))
 
     # -- state ---------------------------------------------------------------------------------------
     def get_state(self):
