@@ -262,3 +262,24 @@ def test_checkpoint_with_a_wrong_value(capsys, tmp_path, tuned, key, value):
 def test_checkpoint_that_is_not_json_or_huge(capsys, tmp_path, tuned):
     line = _resume_with(capsys, tmp_path, tuned, lambda d: d.clear())
     assert "not a vessel-cosim tuning checkpoint" in line
+
+
+# -- a tuning without a stable candidate ----------------------------------------------------------------
+def test_tune_without_a_stable_candidate_writes_no_gains(capsys, tmp_path):
+    out = tmp_path / "out"
+    good = scenario(tmp_path, SCENARIO)
+    tune = ["tune", None, "--controller", "dsmr", "--plant", "nominal", "--population", "4", "--generations", "1",
+            "--workers", "1", "--quiet", "--out", out]
+    assert main([str(a) for a in [tune[0], good, *tune[2:]]]) == 0    # an earlier, good tuning
+    assert (out / "gains.toml").is_file()
+    capsys.readouterr()
+    # a surge reference of 1e6 m/s: every candidate leaves the divergence bound at once
+    bad = tmp_path / "bad.toml"
+    bad.write_text(SCENARIO.replace('expr = "0.5"', 'expr = "1e6"'))
+    line = one_error(capsys, tune[0], bad, *tune[2:], "--force")
+    assert "tune: no stable candidate: every one of the 8 candidates diverged or failed" in line
+    assert "no gains.toml was written" in line
+    assert not (out / "gains.toml").exists()            # the earlier tuning's gains are not left as if ours
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["stable"] is False and summary["best_J"] == float("inf")
+    assert (out / "failures.csv").is_file()

@@ -20,6 +20,7 @@ boolean operators, conditional expressions, unknown names, ...) is refused with 
 from __future__ import annotations
 
 import ast
+import warnings
 from collections.abc import Callable
 
 import numpy as np
@@ -256,6 +257,10 @@ class _Compiler:
         return lambda t: fn(a(t), b(t))
 
 
+# operator and context nodes hang off every operation; they are not a level of nesting
+_MARKERS = (ast.expr_context, ast.operator, ast.unaryop, ast.boolop, ast.cmpop)
+
+
 def _depth(node: ast.AST) -> int:
     """Nesting depth of an expression tree, without recursion (a hostile tree may be deep)."""
     deepest, stack = 0, [(node, 1)]
@@ -263,7 +268,7 @@ def _depth(node: ast.AST) -> int:
         n, d = stack.pop()
         deepest = max(deepest, d)
         if d <= MAX_DEPTH:
-            stack.extend((c, d + 1) for c in ast.iter_child_nodes(n))
+            stack.extend((c, d + 1) for c in ast.iter_child_nodes(n) if not isinstance(c, _MARKERS))
     return deepest
 
 
@@ -305,7 +310,12 @@ def compile_expression(text: str, where: str) -> Evaluator:
     if len(text) > MAX_LENGTH:
         raise ConfigError(f"{where}: expression is longer than {MAX_LENGTH} characters")
     try:
-        tree = ast.parse(text.strip(), mode="eval")
+        # a SyntaxWarning ("invalid decimal literal" in 1if) is a mistake too, not a printed warning
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", SyntaxWarning)
+            tree = ast.parse(text.strip(), mode="eval")
+    except SyntaxWarning as err:
+        raise ConfigError(f"{where}: invalid expression {_short(text)!r}: {err}") from None
     except SyntaxError as err:
         raise ConfigError(f"{where}: invalid expression {_short(text)!r}: {err.msg}") from None
     except (RecursionError, MemoryError, ValueError):

@@ -72,7 +72,7 @@ def _expected(settings) -> int:
 def run(args) -> int:
     from tqdm import tqdm
 
-    from cosim.core.errors import ConfigError
+    from cosim.core.errors import ConfigError, CosimError
     from cosim.loop.jobs import LoopSpec
     from cosim.parallel import make_executor
     from cosim.studies.tuning import tune
@@ -126,9 +126,9 @@ def run(args) -> int:
     except KeyboardInterrupt:
         bar.close()
         ckpt = args.out / CHECKPOINT_NAME
-        if state["gen"] is not None and ckpt.is_file():
-            print(f"vessel-cosim: interrupted after generation {state['gen']}; checkpoint {ckpt} "
-                  f"(continue with --resume)")
+        if ckpt.is_file():    # the signal may come between a checkpoint and its callback
+            after = f" after generation {state['gen']}" if state["gen"] is not None else ""
+            print(f"vessel-cosim: interrupted{after}; checkpoint {ckpt} (continue with --resume)")
         raise
     finally:
         bar.close()
@@ -146,6 +146,10 @@ def run(args) -> int:
               f"||U||_F {m['energy_fro']:.4g}")
     if result.failures:
         print(f"{len(result.failures)} candidates diverged or failed (cost +inf): {args.out / 'failures.csv'}")
+    if not summary.get("stable", True):
+        raise CosimError(f"tune: no stable candidate: every one of the {result.evaluations} candidates diverged "
+                         f"or failed (J = inf; why: {args.out / 'failures.csv'}); no gains.toml was written. "
+                         "Try another --nominal or --design, the causal --reference, or a shorter scenario")
     print(f"wrote {args.out / 'gains.toml'}, history.csv, convergence.png, summary.json")
     return 0
 

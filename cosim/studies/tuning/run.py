@@ -4,7 +4,10 @@ Outputs in ``DIR`` (``vessel-cosim tune ... --out DIR``):
 
 ``gains.toml``
     The best gains with the controller options, loadable by ``run --gains`` (and
-    :func:`controllers.load_gains`); a comment block records the run.
+    :func:`controllers.load_gains`); a comment block records the run. Written only when a
+    candidate was stable (finite J): a tuning in which every candidate diverged writes no gains
+    file (and removes one an earlier tuning left), so that nothing can be mistaken for a result;
+    ``summary.json`` then says ``"stable": false``.
 ``history.csv``
     One row per generation: generation, best_J, gen_best_J, mean_J, diverged, mean_distance,
     evaluations, runs, wall_time (see :class:`~cosim.studies.tuning.result.GenerationRecord`).
@@ -21,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -120,7 +124,10 @@ def tune(spec: LoopSpec, law: str, settings=None, *, executor: Executor, optimiz
 
 
 def write_outputs(result: OptimizationResult, out: str | Path, spec: LoopSpec, objective: Objective) -> dict[str, Any]:
-    """gains.toml, history.csv, convergence.png, summary.json (and failures.csv); returns the summary."""
+    """gains.toml, history.csv, convergence.png, summary.json (and failures.csv); returns the summary.
+
+    Without a stable candidate (J = +inf for all) there is no gains.toml (see the module doc).
+    """
     from controllers.gains import save_gains
     from cosim.core.io import atomic_path, atomic_write_csv, atomic_write_text
     from cosim.studies import plots
@@ -141,8 +148,12 @@ def write_outputs(result: OptimizationResult, out: str | Path, spec: LoopSpec, o
         f"{len(result.history) - 1} generations, stop: {result.stop_reason}",
         "settings: " + ", ".join(f"{k}={v}" for k, v in s.items()),
     ])
-    with atomic_path(out / "gains.toml") as tmp:
-        save_gains(tmp, result.law, result.gains, options=options, comment=comment)
+    stable = math.isfinite(result.best_J)
+    if stable:
+        with atomic_path(out / "gains.toml") as tmp:
+            save_gains(tmp, result.law, result.gains, options=options, comment=comment)
+    else:
+        (out / "gains.toml").unlink(missing_ok=True)     # an earlier tuning's: not this one's result
     write_history(result.history, out / "history.csv")
     title = (f"{result.optimizer.upper()} tuning of {result.law.upper()} on {Path(spec.plant).stem} "
              f"({Path(spec.scenario).stem})")
@@ -152,7 +163,7 @@ def write_outputs(result: OptimizationResult, out: str | Path, spec: LoopSpec, o
                                         **dict(zip(objective.space.names, f.genes))} for f in result.failures]),
                          out / "failures.csv", index=False)
     summary = {
-        "optimizer": result.optimizer, "law": result.law, "best_J": result.best_J,
+        "optimizer": result.optimizer, "law": result.law, "stable": stable, "best_J": result.best_J,
         "gains": dict(zip(objective.space.names, map(float, result.best_genes))),
         "options": {k: (v.label if k == "design" else v) for k, v in options.items()}, "metrics": metrics,
         "best_run_diverged": bool(getattr(best, "diverged", True)),
