@@ -207,13 +207,14 @@ def parse_point(text: str) -> tuple[float, float, float]:
 
 
 def design_option(args: argparse.Namespace, plant: Any = None, out: Any = None, T: float = 0.01,
-                  mapping: Any = None) -> tuple[str | None, Any]:
+                  mapping: Any = None, controllers: Any = ()) -> tuple[str | None, Any]:
     """``(nominal, design)`` from ``--nominal`` and ``--design``: a built-in name, a loaded design file,
     or (``--nominal identified``) the plant's identified model (kept in ``out``)."""
     from cosim.studies.designs import resolve_nominal
     return resolve_nominal(args.nominal, getattr(args, "design", None), plant=plant,
                            mapping=mapping if mapping is not None else getattr(args, "mapping", None), out=out,
-                           fmi_version=getattr(args, "fmi_version", 2), T=T, progress=print)
+                           fmi_version=getattr(args, "fmi_version", 2), T=T, progress=print,
+                           controllers=controllers)
 
 
 def add_controllers_option(p: argparse.ArgumentParser, default: Sequence[str] = CONTROLLER_CHOICES,

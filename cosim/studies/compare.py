@@ -207,6 +207,7 @@ class CompareSettings:
     fmi_version: int = 2
     design: Any = None          #: a NominalModel for every plant (docs/design_models.md)
     out: str | None = None      #: where ``nominal = "identified"`` keeps each plant's identification
+    robust: Any = None          #: the RobustResult of ``nominal = "robust"`` (for the summary)
 
 
 def run_matrix(settings: CompareSettings, executor=None, progress: bool = True) -> pd.DataFrame:
@@ -331,9 +332,17 @@ def compare(out: str | Path, settings: CompareSettings, executor=None, progress:
 
     from cosim.core.io import atomic_write_csv, confined
     t0 = time.perf_counter()
+    import dataclasses
     if settings.out is None:
-        import dataclasses
         settings = dataclasses.replace(settings, out=str(out))
+    if settings.nominal == "robust":
+        # one design model for the whole matrix: its plants (and perturbed samples) at rest
+        from cosim.studies.designs import robust_design_for
+        from cosim.vessel.scenario import load_scenario
+        design, result = robust_design_for(settings.plants, settings.controllers, out, mapping=settings.mapping,
+                                           fmi_version=settings.fmi_version, T=load_scenario(settings.scenarios[0]).step,
+                                           perturbation=settings.perturbation, samples=settings.samples)
+        settings = dataclasses.replace(settings, nominal=None, design=design, robust=result)
     df = run_matrix(settings, executor, progress)
     seconds = time.perf_counter() - t0
     out = Path(out)

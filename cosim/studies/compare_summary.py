@@ -149,13 +149,38 @@ def scope_text(df: pd.DataFrame) -> str:
     return text
 
 
+def _tde_text(settings: Any) -> str:
+    if settings.tde_order is not None:
+        return str(settings.tde_order)
+    design = getattr(settings, "design", None)
+    if design is not None and design.tde_order is not None:
+        return f"{design.tde_order} (the design model's)"
+    return "2 (default)"
+
+
 def _nominal_text(settings: Any) -> str:
+    if getattr(settings, "robust", None) is not None:
+        return "robust (one design model for the whole matrix; see below and `robust/`)"
     if getattr(settings, "design", None) is not None:
         return f"{settings.design.label} (design file {settings.design.source})"
     if settings.nominal == "identified":
         return ("identified (each plant's own, identified at rest on first use; the reports are in "
                 f"`{settings.out}/identified/`)")
     return settings.nominal or "paper (default)"
+
+
+def robust_section(robust: Any) -> list[str]:
+    """The robust design's verdict: does one design model converge on every plant, what limits it."""
+    get = (lambda k: robust[k]) if isinstance(robust, dict) else (lambda k: getattr(robust, k))
+    summary = robust["summary"] if isinstance(robust, dict) else robust.summary()
+    L = ["## One robust design model (`--nominal robust`)", "",
+         f"Chosen before the runs by minimising the worst spectral radius of the linear loops at rest "
+         f"(`cosim.studies.analysis.robust`): {summary}.", "",
+         "| plant | worst radius with it |", "|---|---|"]
+    L += [f"| {p} | {float(r):.4g} |" for p, r in get("per_plant").items()]
+    L += ["", "| TDE order | best worst radius | limited by |", "|---|---|---|"]
+    L += [f"| {k} | {float(v[0]):.7f} | {v[1]} |" for k, v in sorted(get("per_order").items())]
+    return L + [""]
 
 
 def summary_markdown(df: pd.DataFrame, settings: Any = None, seconds: float | None = None) -> str:
@@ -165,7 +190,7 @@ def summary_markdown(df: pd.DataFrame, settings: Any = None, seconds: float | No
     L = ["# Controller comparison across plant fidelities", "", scope_text(df), ""]
     if settings is not None:
         L += [f"Controller options: reference {settings.reference or 'preview (default)'}, nominal model "
-              f"{_nominal_text(settings)}, TDE order {settings.tde_order or 2}."
+              f"{_nominal_text(settings)}, TDE order {_tde_text(settings)}."
               + (f" Simulated in {seconds:.1f} s." if seconds is not None else ""), ""]
         pert = settings.perturbation
         if n and pert is not None:
@@ -174,6 +199,9 @@ def summary_markdown(df: pd.DataFrame, settings: Any = None, seconds: float | No
                   + (f" and add a Gauss-Markov acceleration disturbance (sigma {pert.disturbance_sigma}, "
                      f"tau {pert.disturbance_tau} s)" if pert.has_disturbance else "")
                   + f" (perturbation file {pert.source}, seed {pert.seed}).", ""]
+    robust = getattr(settings, "robust", None) if settings is not None else None
+    if robust is not None:
+        L += robust_section(robust)
     L += ["Every figure below is computed from `compare.csv` by `cosim.studies.compare_summary` "
           f"(`cell_stats`, `best_per_fidelity`, `paper_ranking`); cell statistics are over {stat_of}, "
           "and a run that diverged or failed is *lost*.", ""]

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-__all__ = ["ObserverTuning", "PoseObserver", "backward_difference_lti"]
+__all__ = ["ObserverTuning", "PoseObserver", "backward_difference_lti", "filtered_difference_lti"]
 
 
 @dataclass(frozen=True)
@@ -177,3 +177,14 @@ def backward_difference_lti(T: float):
     D = 3.0 * I3 / (2.0 * T)
     return ct.ss(A, B, C, D, dt=T, inputs=[f"eta[{i}]" for i in range(3)], outputs=[f"v[{i}]" for i in range(3)],
                  name="estimator")
+
+
+def filtered_difference_lti(T: float, time_constant: float):
+    """The ``filtered`` estimate: :func:`backward_difference_lti` through the first-order low-pass
+    nu_f(k) = nu_f(k-1) + a (nu(k) - nu_f(k-1)), a = T / (time_constant + T)."""
+    import control as ct
+    a = T / (time_constant + T)
+    lp = ct.ss((1.0 - a) * np.eye(3), a * np.eye(3), (1.0 - a) * np.eye(3), a * np.eye(3), dt=T,
+               inputs=[f"w[{i}]" for i in range(3)], outputs=[f"v[{i}]" for i in range(3)])
+    bd = backward_difference_lti(T)
+    return ct.ss(ct.series(bd, lp), inputs=bd.input_labels, outputs=lp.output_labels, name="estimator")

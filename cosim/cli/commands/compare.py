@@ -54,6 +54,14 @@ def run(args) -> int:
         samples=args.samples, perturbation=pert,
         mapping=str(args.mapping) if args.mapping else None, reference=args.reference, nominal=nominal, design=design,
         tde_order=args.tde, fmi_version=args.fmi_version)
+    from cosim.studies.analysis.hint import hint_before_running
+    from cosim.vessel.scenario import load_scenario
+    T = load_scenario(settings.scenarios[0]).step
+    # (the robust design is chosen for stability on these very plants: its summary says how it fares)
+    for pl in settings.plants if nominal != "robust" else ():
+        hint_before_running(pl, settings.controllers, nominal=nominal if nominal != "robust" else None,
+                            design=design, tde_order=args.tde, T=T, fmi_version=args.fmi_version,
+                            mapping=settings.mapping if str(pl).endswith(".fmu") else None, out=args.out)
     with make_executor(args.workers, args.dask) as ex:
         df, summary = compare(args.out, settings, ex, progress=not args.quiet, figures=not args.no_figures)
     best = best_per_fidelity(df)[["scenario", "plant", "best", "median", "margin", "lost"]]

@@ -40,7 +40,10 @@ def run(args) -> int:
         require("h5py", "--format hdf5")          # before the runs, not after them
     from cosim.vessel.scenario import load_scenario
     T = load_scenario(args.scenario).step
-    nominal, design = design_option(args, plant=args.plant, out=args.out, T=T)
+    nominal, design = design_option(args, plant=args.plant, out=args.out, T=T, controllers=specs)
+    from cosim.studies.analysis.hint import hint_before_running
+    hint_before_running(args.plant, specs, nominal=nominal, design=design, tde_order=args.tde, mapping=args.mapping,
+                        T=T, fmi_version=args.fmi_version, out=args.out)
     results = run_controllers(args.scenario, args.plant, specs, reference=args.reference, design=design,
                               nominal=nominal, tde_order=args.tde, fmi_version=args.fmi_version,
                               mapping=args.mapping, labels=unique_labels(specs, controller_label))

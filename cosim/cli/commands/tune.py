@@ -90,13 +90,19 @@ def run(args) -> int:
     require_optimizer(args.optimizer)
     from cosim.vessel.scenario import load_scenario
     T = load_scenario(args.scenario).step
-    nominal, design = design_option(args, plant=args.plant, out=args.out, T=T)
+    nominal, design = design_option(args, plant=args.plant, out=args.out, T=T, controllers=[args.controller])
     spec = LoopSpec.create(args.scenario, args.plant, mapping=args.mapping, disturbance=args.with_disturbance,
                            nominal=nominal, tde_order=args.tde, reference=args.reference, design=design,
                            fmi_version=args.fmi_version)
     # a bad scenario or plant fails here, in one line, before any worker starts
     spec.load_scenario()
     spec = spec.resolved()
+    # the law's Table 3 gains stand for the candidates: a design model that makes them unstable
+    # here will make most of the search diverge
+    from cosim.studies.analysis.hint import hint_before_running
+    hint_before_running(spec.plant, [args.controller], nominal=nominal, design=design, tde_order=args.tde,
+                        mapping=args.mapping, T=T, fmi_version=args.fmi_version, out=args.out,
+                        label=str(args.plant))
 
     total = _expected(settings)
     bar = tqdm(total=total, unit="eval", desc=f"{args.optimizer} {args.controller}", dynamic_ncols=True,

@@ -64,7 +64,7 @@ the input sensitivity S_i = u_p/d (whose inverse is the modulus margin) and of e
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import control as ct
 import numpy as np
@@ -72,7 +72,9 @@ import numpy as np
 from cosim.studies.analysis.linearize import _complex_list, signal_names
 from cosim.vessel.model import VesselParameters
 
-__all__ = ["controller_lti", "reference_block", "closed_loop_system", "LoopAnalysis", "analyze_loop",
+__all__ = ["Matrices", "controller_matrices", "controller_lti", "reference_block", "closed_loop_system", "loop_matrix",
+           "loop_radius", "relevant_radius",
+           "LoopAnalysis", "analyze_loop",
            "frequency_grid", "sensitivity_response"]
 
 _Z3 = np.zeros((3, 3))
@@ -91,24 +93,17 @@ def _law_terms(gains, T: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.
     raise ValueError(f"no linear form for control law {gains.law!r}")
 
 
-def controller_lti(gains, model, tde_order: int = 2, *, name: str = "ctrl") -> ct.StateSpace:
-    """The controller's linear part as a discrete LTI system (derivation in the module doc).
+class Matrices(NamedTuple):
+    """A discrete system's (A, B, C, D) without python-control's bookkeeping (the fast path)."""
 
-    Parameters
-    ----------
-    gains : DSTAGains | DSMRGains
-    model : controllers.DesignModel
-        Supplies A, B and T (eq. 7).
-    tde_order : 0, 1 or 2
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
 
-    Returns
-    -------
-    control.StateSpace
-        ``dt = T``; inputs ``r_plus[i] r[i] v[i] n1[i] n2[i]`` (v_d+, v_d(k), measured v,
-        |s|^(1/2) sgn s, sgn s), outputs ``tau[i]`` (N, N, N m), states ``v_m1[i] v_m2[i]
-        tau_m1[i] tau_m2[i]`` and, for the DSTA, ``zeta[i]``.
-    """
-    A, B, T = np.asarray(model.A), np.asarray(model.B), model.T
+
+def controller_matrices(gains, A: np.ndarray, B: np.ndarray, T: float, tde_order: int = 2) -> Matrices:
+    """The matrices of :func:`controller_lti` for the design pair's discrete (A, B) (the module doc)."""
     c1, c2 = TDE_COEFFICIENTS[int(tde_order)]
     Kp = np.diag(gains.K_p)
     Ks, E1, E2, K2, TO2 = _law_terms(gains, T)
@@ -132,10 +127,35 @@ def controller_lti(gains, model, tde_order: int = 2, *, name: str = "ctrl") -> c
     Bc[6:9, :] = D
     # tau(k-2)+ = tau(k-1)
     Ac[9:12, 6:9] = _I3
-    states = signal_names("v_m1") + signal_names("v_m2") + signal_names("tau_m1") + signal_names("tau_m2")
     if has_zeta:
         Ac[12:15, 12:15] = K2
         Bc[12:15, 12:15] = -TO2
+    return Matrices(Ac, Bc, C, D)
+
+
+def controller_lti(gains, model, tde_order: int = 2, *, name: str = "ctrl") -> ct.StateSpace:
+    """The controller's linear part as a discrete LTI system (derivation in the module doc).
+
+    Parameters
+    ----------
+    gains : DSTAGains | DSMRGains
+    model : controllers.DesignModel
+        Supplies A, B and T (eq. 7).
+    tde_order : 0, 1 or 2
+
+    Returns
+    -------
+    control.StateSpace
+        ``dt = T``; inputs ``r_plus[i] r[i] v[i] n1[i] n2[i]`` (v_d+, v_d(k), measured v,
+        |s|^(1/2) sgn s, sgn s), outputs ``tau[i]`` (N, N, N m), states ``v_m1[i] v_m2[i]
+        tau_m1[i] tau_m2[i]`` and, for the DSTA, ``zeta[i]``.
+    """
+    A, B, T = np.asarray(model.A), np.asarray(model.B), model.T
+    m = controller_matrices(gains, A, B, T, tde_order)
+    Ac, Bc, C, D = m.A, m.B, m.C, m.D
+    has_zeta = Ac.shape[0] == 15
+    states = signal_names("v_m1") + signal_names("v_m2") + signal_names("tau_m1") + signal_names("tau_m2")
+    if has_zeta:
         states += signal_names("zeta")
     inputs = (signal_names("r_plus") + signal_names("r") + signal_names("v") + signal_names("n1")
               + signal_names("n2"))
@@ -154,20 +174,89 @@ def reference_block(option: str, T: float) -> ct.StateSpace:
     raise ValueError(f"unknown reference option {option!r}")
 
 
-def closed_loop_system(plant: ct.StateSpace, controller: ct.StateSpace, reference: str) -> ct.StateSpace:
+def closed_loop_system(plant: ct.StateSpace, controller: ct.StateSpace, reference: str,
+                       estimator: ct.StateSpace | None = None) -> ct.StateSpace:
     """The loop of the module doc by :func:`control.interconnect`.
 
     ``plant``: inputs ``u_p[i]``, outputs ``v[i]``; ``controller``: :func:`controller_lti`.
     Returns the closed loop with inputs ``w d n1 n2`` and outputs ``e v tau u_p`` (3 each).
+
+    With an ``estimator`` (a plant that publishes its pose only: the mapping's velocity estimate,
+    :mod:`cosim.vessel.observer`), ``plant`` has outputs ``nu[i]`` (its true velocities) and
+    ``eta[i]`` (:func:`~cosim.studies.analysis.linearize.with_pose`), the estimator takes ``eta``
+    (and ``tau``, an observer) and gives the controller its ``v``; ``e`` is then the true error
+    r - nu.
     """
     T = controller.dt
     ref = reference_block(reference, T)
     u_sum = ct.summing_junction(inputs=["tau", "d"], output="u_p", dimension=3, name="u_sum")
-    e_sum = ct.summing_junction(inputs=["r", "-v"], output="e", dimension=3, name="e_sum")
+    blocks = [plant, controller, ref, u_sum]
+    if estimator is None:
+        blocks.append(ct.summing_junction(inputs=["r", "-v"], output="e", dimension=3, name="e_sum"))
+    else:
+        blocks += [estimator, ct.summing_junction(inputs=["r", "-nu"], output="e", dimension=3, name="e_sum")]
     ins = signal_names("w") + signal_names("d") + signal_names("n1") + signal_names("n2")
     outs = signal_names("e") + signal_names("v") + signal_names("tau") + signal_names("u_p")
-    return ct.interconnect([plant, controller, ref, u_sum, e_sum], inplist=ins, outlist=outs,
-                           inputs=ins, outputs=outs, name="loop")
+    return ct.interconnect(blocks, inplist=ins, outlist=outs, inputs=ins, outputs=outs, name="loop")
+
+
+def relevant_radius(A: np.ndarray, C: np.ndarray, tol: float = 1e-7) -> float:
+    """Spectral radius of A over the modes the outputs C see.
+
+    A loop through a pose has the pose's own integrators (z = 1): the position is not controlled,
+    and a translation of the vessel changes no velocity. Such a mode is invisible in the loop's
+    velocities and forces (Popov-Belevitch-Hautus: C w = 0 for its eigenvector w) and says nothing
+    about whether the velocity loop converges, so it is left out.
+    """
+    lam, W = np.linalg.eig(A)
+    keep = [abs(z) for z, w in zip(lam, W.T)
+            if not (abs(z - 1.0) < 1e-6 and np.linalg.norm(C @ w) <= tol * np.linalg.norm(w))]
+    return float(max(keep)) if keep else 0.0
+
+
+def loop_matrix(plant: ct.StateSpace, controller: ct.StateSpace, estimator: ct.StateSpace | None = None) -> np.ndarray:
+    """The closed loop's state matrix, assembled by hand: the same poles as :func:`closed_loop_system`
+    (``tests/test_closed_loop_analysis.py`` checks it) at a fraction of the cost, for the robust
+    design's search, which evaluates thousands of loops.
+
+    Blocks as in :func:`closed_loop_system`; the plant has no direct feedthrough (ZOH maps), the
+    controller's v input columns are 6:9 of :func:`controller_lti`'s inputs.
+    """
+    Ap, Bp, Cp = plant.A, plant.B, plant.C
+    Ac, Bc, Cc, Dc = controller.A, controller.B, controller.C, controller.D
+    Bcv, Dcv = Bc[:, 6:9], Dc[:, 6:9]
+    npl, nc = Ap.shape[0], Ac.shape[0]
+    if estimator is None:
+        # v = Cp xp; tau = Cc xc + Dcv v
+        Cv = Cp[:3]
+        top = np.hstack([Ap + Bp @ Dcv @ Cv, Bp @ Cc])
+        bottom = np.hstack([Bcv @ Cv, Ac])
+        return np.vstack([top, bottom])
+    # plant outputs [nu; eta]; estimator inputs [eta; tau] (tau only for an observer)
+    Ceta = Cp[3:6]
+    Ae, Be, Ce, De = estimator.A, estimator.B, estimator.C, estimator.D
+    ne = Ae.shape[0]
+    Bey, Bet = Be[:, :3], Be[:, 3:6] if Be.shape[1] > 3 else np.zeros((ne, 3))
+    Dey = De[:, :3]
+    # v = Ce xe + Dey Ceta xp;  tau = Cc xc + Dcv v
+    V = np.hstack([Dey @ Ceta, np.zeros((3, nc)), Ce])              # v as a function of [xp, xc, xe]
+    TAU = np.hstack([np.zeros((3, npl)), Cc, np.zeros((3, ne))]) + Dcv @ V
+    rows_p = np.hstack([Ap, np.zeros((npl, nc)), np.zeros((npl, ne))]) + Bp @ TAU
+    rows_c = np.hstack([np.zeros((nc, npl)), Ac, np.zeros((nc, ne))]) + Bcv @ V
+    rows_e = np.hstack([Bey @ Ceta, np.zeros((ne, nc)), Ae]) + Bet @ TAU
+    return np.vstack([rows_p, rows_c, rows_e])
+
+
+def loop_radius(plant: ct.StateSpace, controller: ct.StateSpace, estimator: ct.StateSpace | None = None) -> float:
+    """The spectral radius :func:`analyze_loop` reports, from :func:`loop_matrix` (fast)."""
+    A = loop_matrix(plant, controller, estimator)
+    if estimator is None:
+        return float(np.max(np.abs(np.linalg.eigvals(A))))
+    npl, nc = plant.A.shape[0], controller.A.shape[0]
+    # the loop's velocities and forces: the plant's nu and the controller's tau rows
+    Cnu = np.hstack([plant.C[:3], np.zeros((3, A.shape[0] - npl))])
+    Ctau = np.hstack([np.zeros((3, npl)), controller.C, np.zeros((3, A.shape[0] - npl - nc))])
+    return relevant_radius(A, np.vstack([Cnu, Ctau]))
 
 
 def frequency_grid(T: float, n: int = 400) -> np.ndarray:
@@ -229,7 +318,8 @@ class LoopAnalysis:
 
 def analyze_loop(plant: ct.StateSpace, gains, *, nominal: str = "paper", tde_order: int = 2,
                  reference: str = "preview", params: VesselParameters | None = None,
-                 frequency: bool = True, labels: dict | None = None, design=None) -> LoopAnalysis:
+                 frequency: bool = True, labels: dict | None = None, design=None,
+                 estimator=None) -> LoopAnalysis:
     """Interconnect ``plant`` with the controller's linear part and analyse the loop.
 
     Parameters
@@ -242,6 +332,9 @@ def analyze_loop(plant: ct.StateSpace, gains, *, nominal: str = "paper", tde_ord
         Source of the built-in design models; default Table 2.
     design : NominalModel, optional
         Any other design model (docs/design_models.md) instead of ``nominal``.
+    estimator : callable, optional
+        ``estimator(model) -> control.StateSpace``: the velocity estimate of a pose-only plant for
+        the controllers' design model (an observer runs it); ``plant`` then has outputs nu, eta.
     frequency : bool
         Also compute the sensitivity peaks (skipped for unstable loops).
     """
@@ -253,9 +346,9 @@ def analyze_loop(plant: ct.StateSpace, gains, *, nominal: str = "paper", tde_ord
     else:
         model = DesignModel.from_vessel(params or VesselParameters(), plant.dt, nominal)
     ctrl = controller_lti(gains, model, tde_order)
-    loop = closed_loop_system(plant, ctrl, reference)
+    loop = closed_loop_system(plant, ctrl, reference, None if estimator is None else estimator(model))
     poles = loop.poles()
-    rho = float(np.max(np.abs(poles)))
+    rho = relevant_radius(loop.A, loop.C) if estimator is not None else float(np.max(np.abs(poles)))
     S_peak = Ed_peak = None
     if frequency and rho < 1.0:
         om = frequency_grid(plant.dt, 200)

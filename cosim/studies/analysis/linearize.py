@@ -67,7 +67,7 @@ from cosim.vessel.names import INITIAL, NOMINAL_OPTIONS, NU, TAU, TAU_EXT, THRUS
 
 __all__ = [
     "NU", "TAU", "TAU_EXT", "PlantLinearization", "equilibrium_force_me", "me_linearize",
-    "cs_linearize", "linearize_plant", "design_mismatch", "lag_augmented", "signal_names",
+    "cs_linearize", "linearize_plant", "design_mismatch", "lag_augmented", "signal_names", "with_pose",
 ]
 
 
@@ -286,6 +286,29 @@ def lag_augmented(A: np.ndarray, B: np.ndarray, T_motor: float) -> ct.StateSpace
     Ca = np.hstack([np.eye(n), np.zeros((n, 3))])
     states = list(NU) + signal_names("tau_act")
     return ct.ss(Aa, Ba, Ca, 0, inputs=signal_names("u_p"), outputs=list(NU), states=states, name="plant_lag")
+
+
+def with_pose(plant: ct.StateSpace, nu0: Sequence[float] = (0.0, 0.0, 0.0)) -> ct.StateSpace:
+    """A discrete analysis plant (outputs ``v[i]``) with its pose: outputs ``nu[i]`` and ``eta[i]``.
+
+    The continuous model whose ZOH the plant is (matrix logarithm, :func:`continuous_from_discrete`)
+    is extended by the kinematics eta_dot = J(psi) nu linearised at psi = 0 and nu0,
+    d eta_dot = d nu + [-v0, u0, 0] d psi, and discretised again (ZOH). For the analysis of a loop
+    whose velocities are estimated from the pose.
+    """
+    T = plant.dt
+    n = plant.A.shape[0]
+    A, B = continuous_from_discrete(plant.A, plant.B, T)
+    Cv = plant.C[:3]
+    u0, v0 = float(nu0[0]), float(nu0[1])
+    K = np.zeros((3, 3))
+    K[0, 2], K[1, 2] = -v0, u0
+    Aa = np.block([[A, np.zeros((n, 3))], [Cv, K]])
+    Ba = np.vstack([B, np.zeros((3, 3))])
+    Ca = np.block([[Cv, np.zeros((3, 3))], [np.zeros((3, n)), np.eye(3)]])
+    dz = ct.c2d(ct.ss(Aa, Ba, Ca, 0), T, "zoh")
+    return ct.ss(dz.A, dz.B, dz.C, dz.D, dt=T, inputs=signal_names("u_p"),
+                 outputs=signal_names("nu") + signal_names("eta"), name="plant")
 
 
 def continuous_from_discrete(Phi: np.ndarray, Gam: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,202 @@
+"""The robust design model: one (M_hat, D_hat) and TDE order for a set of plants (``--nominal robust``).
+
+The TDE loop is nearly deadbeat, so a design model that fits one plant can make the loop unstable
+on another (the paper's ``paper`` model on F1-F3, ``full`` with TDE order 2 on F0). This search
+chooses the one design model, and the TDE order, that minimises the **worst closed-loop spectral
+radius** over a set of plants and the controllers to be run, with the python-control analysis of
+:mod:`cosim.studies.analysis.closed_loop` (its fast :func:`~.closed_loop.loop_radius`, which gives
+the same radius).
+
+The set of plants is given as their discrete linear models at rest (inputs ``u_p[i]``, outputs
+``v[i]``): our fidelities linearised (F3 with its motor lag), the samples of a Monte Carlo
+perturbation file, or identified models of external FMUs (:func:`plant_set`).
+
+Search space: M_hat symmetric positive definite with the structure of a surface vessel (surge
+decoupled; m11, m22, m33 > 0, the sway-yaw coupling m23 with |m23| < sqrt(m22 m33)), D_hat the same
+structure (d11, d22, d33 > 0, d23 = d32 with |d23| < sqrt(d22 d33)): 8 parameters, in logarithms
+(and tanh for the couplings). Nelder-Mead (``scipy.optimize``) from every plant's own model and the
+built-in ones, for each TDE order 0, 1, 2. The worst radius is a maximum of spectral radii, a
+non-smooth function: Nelder-Mead needs no gradient; several starts guard against its local minima.
+Where no design model brings the worst radius below 1, none exists within this structure: the
+result says so, with the minimal worst radius and the plant that limits it.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from cosim.studies.analysis.closed_loop import controller_matrices, loop_radius
+from cosim.vessel.nominal import NominalModel
+
+__all__ = ["RobustResult", "robust_design", "plant_set", "worst_radius"]
+
+TDE_ORDERS = (0, 1, 2)
+
+
+def _pair_from(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    m11, m22, m33, d11, d22, d33 = np.exp(np.clip(theta[[0, 1, 2, 4, 5, 6]], -30, 30))
+    m23 = math.tanh(theta[3]) * math.sqrt(m22 * m33)
+    d23 = math.tanh(theta[7]) * math.sqrt(d22 * d33)
+    M = np.array([[m11, 0, 0], [0, m22, m23], [0, m23, m33]])
+    D = np.array([[d11, 0, 0], [0, d22, d23], [0, d23, d33]])
+    return M, D
+
+
+def _theta_from(M: np.ndarray, D: np.ndarray) -> np.ndarray:
+    M = 0.5 * (M + M.T)
+    D = 0.5 * (D + D.T)
+    m = [max(M[i, i], 1e-9) for i in range(3)]
+    d = [max(D[i, i], 1e-9) for i in range(3)]
+    c_m = float(np.clip(M[1, 2] / math.sqrt(m[1] * m[2]), -0.999, 0.999))
+    c_d = float(np.clip(D[1, 2] / math.sqrt(d[1] * d[2]), -0.999, 0.999))
+    return np.array([math.log(m[0]), math.log(m[1]), math.log(m[2]), math.atanh(c_m),
+                     math.log(d[0]), math.log(d[1]), math.log(d[2]), math.atanh(c_d)])
+
+
+def _discrete(M: np.ndarray, D: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 7's (A, B) of a pair."""
+    Minv = np.linalg.inv(M)
+    return np.eye(3) - T * Minv @ D, T * Minv
+
+
+def worst_radius(M: np.ndarray, D: np.ndarray, tde: int, plants: Mapping[str, Any], gains: Sequence[Any],
+                 T: float) -> tuple[float, str]:
+    """(worst spectral radius over plants x gains, the plant where it is) for one design model."""
+    A, B = _discrete(M, D, T)
+    worst, where = -1.0, ""
+    for g in gains:
+        ctrl = controller_matrices(g, A, B, T, tde)
+        for label, P in plants.items():
+            r = loop_radius(P, ctrl)
+            if r > worst:
+                worst, where = r, label
+    return worst, where
+
+
+@dataclass
+class RobustResult:
+    """The robust design: the model, its worst radius, and what limits it.
+
+    Attributes
+    ----------
+    design : NominalModel
+        Label ``robust``, with its TDE order (``tde_order``).
+    worst : float
+        Worst closed-loop spectral radius over the plants and controllers (< 1: every loop converges).
+    limiting : str
+        The plant where the worst radius is.
+    per_plant : dict
+        Worst radius per plant (over the controllers) with the design.
+    per_order : dict
+        TDE order -> (the best worst radius with it, its limiting plant).
+    plants, controllers : the set searched over.
+    """
+
+    design: NominalModel
+    worst: float
+    limiting: str
+    per_plant: dict[str, float]
+    per_order: dict[int, tuple[float, str]]
+    plants: list[str]
+    controllers: list[str]
+    evaluations: int = 0
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def converges(self) -> bool:
+        return self.worst < 1.0
+
+    def summary(self) -> str:
+        """One sentence: does one robust design converge on every plant, and what limits it."""
+        where = ", ".join(self.plants)
+        if self.converges:
+            return (f"one design model converges on all of {where} with TDE order {self.design.tde_order}: "
+                    f"worst spectral radius {self.worst:.4g} (on {self.limiting})")
+        return (f"no design model of the searched structure makes every loop converge on all of {where}: the "
+                f"minimal worst spectral radius is {self.worst:.4g} (TDE order {self.design.tde_order}), limited by "
+                f"{self.limiting}")
+
+
+Pair = tuple[np.ndarray, np.ndarray]
+
+
+def robust_design(plants: Mapping[str, Any], gains: Sequence[Any], T: float, *, starts: Sequence[Pair] = (),
+                  controllers: Sequence[str] = (), orders: Sequence[int] = TDE_ORDERS, maxfev: int = 600) -> RobustResult:
+    """Search the design model and TDE order of the module doc.
+
+    Parameters
+    ----------
+    plants : label -> discrete plant (``u_p[i]`` -> ``v[i]``, dt = T)
+    gains : the controllers' gains (presets' or a gains file's)
+    starts : (M, D) pairs to start from (each plant's own model, the built-in ones)
+    controllers : their labels, for the result
+    """
+    from scipy.optimize import minimize
+    if not plants:
+        raise ValueError("robust design: no plant to design for")
+    starts = list(starts) or [(np.eye(3), np.eye(3))]
+    evaluations = 0
+    best: dict[int, tuple[float, np.ndarray, str]] = {}
+
+    for tde in orders:
+        def cost(theta: np.ndarray, tde: int = tde) -> float:
+            nonlocal evaluations
+            evaluations += 1
+            M, D = _pair_from(theta)
+            return worst_radius(M, D, tde, plants, gains, T)[0]
+
+        ranked = sorted(((cost(_theta_from(M0, D0)), _theta_from(M0, D0)) for M0, D0 in starts), key=lambda t: t[0])
+        found = ranked[0]
+        # refine the best few starts (the others rarely win and cost as much)
+        for _f0, x0 in ranked[:3]:
+            res = minimize(cost, x0, method="Nelder-Mead",
+                           options={"maxfev": maxfev, "xatol": 1e-4, "fatol": 1e-7, "initial_simplex": None})
+            if res.fun < found[0]:
+                found = (float(res.fun), res.x)
+        M, D = _pair_from(found[1])
+        w, where = worst_radius(M, D, tde, plants, gains, T)
+        best[tde] = (w, found[1], where)
+    tde = min(best, key=lambda k: best[k][0])
+    w, theta, where = best[tde]
+    M, D = _pair_from(theta)
+    per_plant = {lab: worst_radius(M, D, tde, {lab: P}, gains, T)[0] for lab, P in plants.items()}
+    prov = (("tool", "robust design"), ("plants", list(plants)), ("controllers", list(controllers)),
+            ("worst_radius", float(w)), ("limiting", where))
+    design = NominalModel(tuple(map(tuple, M)), tuple(map(tuple, D)), "robust", "robust design", int(tde),
+                          f"robust design over {', '.join(plants)}", prov)
+    return RobustResult(design, float(w), where, per_plant, {k: (v[0], v[2]) for k, v in best.items()},
+                        list(plants), list(controllers), evaluations)
+
+
+def plant_set(plants: Sequence[str], *, T: float = 0.01, fmi_version: int = 2, mapping: str | None = None,
+              out: str | None = None, perturbation=None, samples: int = 0) -> tuple[dict[str, Any], list[Pair]]:
+    """The plants' linear models at rest and the (M, D) starts for :func:`robust_design`.
+
+    Fidelity names are linearised; an external FMU is represented by its identified model; with a
+    Monte Carlo ``perturbation``, ``samples`` perturbed copies of each fidelity are added.
+    """
+    from cosim.studies.analysis.hint import plant_model
+    from cosim.vessel.model import VesselParameters
+    from cosim.vessel.names import FIDELITIES, NOMINAL_OPTIONS
+    out_plants: dict[str, Any] = {}
+    starts = [VesselParameters().nominal_model(o) for o in NOMINAL_OPTIONS]
+    for pl in plants:
+        label = str(pl).rsplit("/", 1)[-1].removesuffix(".fmu")
+        ext = str(pl).endswith(".fmu") and mapping is not None
+        P, _source = plant_model(pl, mapping=mapping if ext else None, T=T, fmi_version=fmi_version, out=out)
+        out_plants[label] = P
+        if ext:
+            from cosim.studies.designs import identified_design
+            d = identified_design(pl, out or ".", mapping=mapping, fmi_version=fmi_version, T=T)
+            starts.append((d.M, d.D))
+        if perturbation is not None and samples and pl in FIDELITIES:
+            from cosim.studies.analysis.linearize import linearize_plant
+            for i in range(1, samples + 1):
+                params, _seed = perturbation.sample(i)
+                lin = linearize_plant(pl, (0.0, 0.0, 0.0), T=T, fmi_version=fmi_version, parameters=params)
+                out_plants[f"{label}#{i}"] = lin.analysis_system()
+    return out_plants, starts

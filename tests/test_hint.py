@@ -1,0 +1,98 @@
+"""The hint before a doomed run, and the closed-loop analysis with a velocity estimator in the loop."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from external_fmus import MAPPINGS
+
+from controllers import DesignModel, make_controller
+from cosim.cli.main import main
+from cosim.studies.analysis.closed_loop import analyze_loop, controller_lti, loop_radius
+from cosim.studies.analysis.hint import stability_hint
+from cosim.studies.analysis.linearize import linearize_plant, with_pose
+from cosim.vessel.observer import PoseObserver, backward_difference_lti
+from cosim.vessel.plants import plant_fmu
+
+ESTIMATORS = {
+    "none": None,
+    "backward": lambda m: backward_difference_lti(m.T),
+    "observer": lambda m: PoseObserver(m.M_hat, m.D_hat, m.T).lti(),
+}
+
+
+@pytest.fixture(scope="module")
+def f2():
+    return linearize_plant("nonlinear", (0.0, 0.0, 0.0)).analysis_system()
+
+
+@pytest.mark.parametrize("estimator", list(ESTIMATORS))
+@pytest.mark.parametrize("nominal, tde", [("paper", 2), ("full", 1), ("full", 2), ("diagonal", 0)])
+def test_the_fast_loop_matrix_has_the_interconnected_loops_radius(f2, estimator, nominal, tde):
+    est = ESTIMATORS[estimator]
+    P = f2 if est is None else with_pose(f2)
+    for c in ("ga-dsta", "dsta", "dsmr"):
+        g = make_controller(c).gains
+        slow = analyze_loop(P, g, nominal=nominal, tde_order=tde, estimator=est, frequency=False).spectral_radius
+        model = DesignModel.from_vessel(None, 0.01, nominal)
+        fast = loop_radius(P, controller_lti(g, model, tde), None if est is None else est(model))
+        assert fast == pytest.approx(slow, rel=1e-9, abs=1e-12)
+
+
+def test_with_pose_keeps_the_velocities_and_integrates_them(f2):
+    # against an independent integration (scipy's RK45) of nu_dot = A_c nu + B_c u, eta_dot = nu
+    # (at rest, heading 0) with the force held over each sample
+    from scipy.integrate import solve_ivp
+
+    from cosim.studies.analysis.linearize import continuous_from_discrete
+    P = with_pose(f2)
+    Ac, Bc = continuous_from_discrete(f2.A, f2.B, 0.01)
+    rng = np.random.default_rng(0)
+    u = 20.0 * rng.standard_normal((50, 3))
+    b = np.zeros(P.A.shape[0])
+    x = np.zeros(6)
+    for k in range(50):
+        rhs = lambda t, z, f=u[k]: np.concatenate([Ac @ z[:3] + Bc @ f, z[:3]])  # noqa: E731
+        x = solve_ivp(rhs, (0.0, 0.01), x, rtol=1e-12, atol=1e-15).y[:, -1]
+        b = P.A @ b + P.B @ u[k]
+        y = P.C @ b
+        assert np.allclose(y[:3], x[:3], rtol=1e-8, atol=1e-13) and np.allclose(y[3:], x[3:], rtol=1e-8, atol=1e-13)
+
+
+def test_the_analysis_explains_positions_only_runs(f2):
+    # what tests/test_observer.py sees in the runs: the differenced pose diverges with the exact
+    # design model, the observer does not
+    P = with_pose(f2)
+    model = DesignModel.from_vessel(None, 0.01, "full")
+    for c in ("ga-dsta", "dsta", "dsmr"):
+        ctrl = controller_lti(make_controller(c).gains, model, 2)
+        assert loop_radius(P, ctrl, backward_difference_lti(0.01)) > 1.1
+        assert loop_radius(P, ctrl, PoseObserver(model.M_hat, model.D_hat, 0.01).lti()) < 1.0
+        assert loop_radius(f2, ctrl) < 1.0
+
+
+def test_a_doomed_design_model_gets_a_hint_with_the_stable_options():
+    hint = stability_hint("nonlinear", ["ga-dsta", "dsta", "dsmr"], nominal="paper")
+    assert hint is not None and set(hint.unstable) == {"ga-dsta", "dsta", "dsmr"}
+    assert all(r > 1.0 for r in hint.radii.values())
+    options = [o for o, _r in hint.alternatives]
+    assert "--nominal full --tde 2" in options and all(r < 1.0 for _o, r in hint.alternatives)
+    assert "spectral radius" in hint.text() and "Stable here: --nominal full" in hint.text()
+    assert stability_hint("nonlinear", ["ga-dsta", "dsta", "dsmr"], nominal="full") is None
+
+
+def test_the_hint_covers_the_velocity_estimator(tmp_path):
+    own = plant_fmu("nonlinear")
+    hint = stability_hint(own, ["dsta"], nominal="full", mapping=MAPPINGS / "positions_only.toml", out=tmp_path)
+    assert hint is not None and hint.radii["dsta"] > 1.0 and "identified model" in hint.text()
+    assert stability_hint(own, ["dsta"], nominal="full", mapping=MAPPINGS / "positions_only_observer.toml",
+                          out=tmp_path) is None
+
+
+def test_run_says_so_before_running(tmp_path, capsys, short_scenario):
+    assert main(["run", str(short_scenario), "--plant", "nonlinear", "--controllers", "dsta", "--nominal", "paper",
+                 "--no-figures", "--out", str(tmp_path / "a")]) == 0
+    err = capsys.readouterr().err
+    assert "warning: nonlinear: the linear loop at rest" in err and "--nominal full" in err
+    assert main(["run", str(short_scenario), "--plant", "nonlinear", "--controllers", "dsta", "--nominal", "full",
+                 "--no-figures", "--out", str(tmp_path / "b")]) == 0
+    assert "the linear loop" not in capsys.readouterr().err
