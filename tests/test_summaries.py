@@ -63,8 +63,14 @@ def test_cell_statistics_are_over_the_perturbed_samples_and_the_nominal_is_apart
 
 
 def test_a_controller_lost_in_every_run_is_not_judged_and_is_named():
-    cells = [("s1", "nonlinear", c) for c in ("ga-dsta", "dsta", "dsmr")]
+    cells = [("s1", p, c) for p in ("nonlinear", "linear") for c in ("ga-dsta", "dsta", "dsmr")]
     df = matrix(cells, samples=2, lost={("s1", "nonlinear", "dsta", "*")})
+    md = summary_markdown(df)
+    # beside judged cells, an unjudged one still reads "—", never "yes"
+    assert "| s1 | nonlinear | u_rmse | — (dsta lost every run (2)) | — |" in md
+    assert "| s1 | linear | u_rmse | ga-dsta < dsta < dsmr | yes |" in md
+    assert "holds in 4 of 4 (scenario, plant, metric) cells. Not judged in 4 cells" in md
+    df = df[df.plant == "nonlinear"]
     rk = paper_ranking(df)
     assert rk.holds.isna().all() and rk.note.str.contains("dsta lost every run").all()
     md = summary_markdown(df)

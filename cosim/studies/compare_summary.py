@@ -242,7 +242,7 @@ def summary_markdown(df: pd.DataFrame, settings: Any = None, seconds: float | No
     else:
         L += ["| scenario | plant | metric | our ranking (by median) | paper's holds |", "|---|---|---|---|---|"]
         for _, r in rk.iterrows():
-            holds = "—" if r.holds is None else ("yes" if r.holds else "no")
+            holds = "—" if pd.isna(r.holds) else ("yes" if r.holds else "no")
             L.append(f"| {r.scenario} | {r.plant} | {r.metric} | {r.ranking}{' (' + r.note + ')' if r.note else ''} | "
                      f"{holds} |")
         judged = rk[rk.holds.notna()]

@@ -65,7 +65,9 @@ def run(args) -> int:
     with make_executor(args.workers, args.dask) as ex:
         df, summary = compare(args.out, settings, ex, progress=not args.quiet, figures=not args.no_figures)
     best = best_per_fidelity(df)[["scenario", "plant", "best", "median", "margin", "lost"]]
+    pct = lambda x: "—" if x != x else f"{x:.2%}"           # noqa: E731 - a column format
+    best = best.assign(margin=best.margin.map(pct), lost=best.lost.map(pct))
     print(best.rename(columns={"median": "J" if not args.samples else "median J", "margin": "next higher by",
-                               "lost": "share lost"}).to_string(index=False, float_format=lambda x: f"{x:.4g}"))
+                               "lost": "runs lost"}).to_string(index=False, float_format=lambda x: f"{x:.4g}"))
     print(f"wrote {args.out / 'compare.csv'} and {summary}")
     return 0
