@@ -26,11 +26,12 @@ LOG_COLOUR = ("energy_fro", "cost_J", "chattering", "peak_tau", "peak_thrust_dem
 
 
 def _pair(ax, x, w, ours: Sequence[float], paper: Sequence[float] | None, colours, fmt="{:.3g}") -> None:
-    b = ax.bar(x - (w / 2 if paper is not None else 0), ours, w, color=colours, label="this work")
-    annotate_bars(ax, b, ours, fmt)
-    if paper is not None:
+    pair = paper is not None           # two bars per controller: upright values fit their width
+    b = ax.bar(x - (w / 2 if pair else 0), ours, w, color=colours, label="this work")
+    annotate_bars(ax, b, ours, fmt, fontsize=6.5 if pair else 7.0, vertical=pair)
+    if pair:
         bp = ax.bar(x + w / 2, paper, w, color="white", edgecolor=colours, hatch="///", label="paper")
-        annotate_bars(ax, bp, paper, fmt)
+        annotate_bars(ax, bp, paper, fmt, fontsize=6.5, vertical=True)
 
 
 def _names(d: Mapping) -> tuple[list[str], np.ndarray, list[str], list[str]]:
@@ -89,7 +90,7 @@ def bars_figure(rmse: Mapping[str, Sequence[float]], energy: Mapping[str, float]
     _pair(ax, x, w, [energy[n] for n in names], [paper_energy[n] for n in names] if paper_energy else None,
           colours)
     ax.set_xticks(x, labels, fontsize=7.5)
-    ax.set_title(r"energy $\|U\|_F$, eq. 47 (N, N m)", fontsize=9)
+    ax.set_title(r"energy $\|U\|_F$, eq. 47 (N, N m)", fontsize=9, pad=12)
     if paper_rmse:
         axes[0].legend(loc="upper left", fontsize=7)
     fig.suptitle(title, fontsize=9.5)

@@ -81,17 +81,18 @@ def order(values, preferred=CONTROLLER_ORDER) -> list:
 
 
 def annotate_bars(ax, bars, values: Sequence[float], fmt: str = "{:.3g}", fontsize: float = 7.0,
-                  tops: Sequence[float] | None = None) -> None:
+                  tops: Sequence[float] | None = None, vertical: bool = False) -> None:
     """Write each bar's value above it (below it for a negative one), above ``tops`` (e.g. the
-    error bar's end) when given; nan bars are left blank."""
+    error bar's end) when given, upright text for narrow bars with ``vertical``; nan bars are
+    left blank."""
     for i, (b, v) in enumerate(zip(bars, values)):
         if v is None or not np.isfinite(v):
             continue
         y = b.get_y() + b.get_height() if tops is None else tops[i]
         ax.annotate(fmt.format(v), (b.get_x() + b.get_width() / 2, y), xytext=(0, 2 if v >= 0 else -2),
                     textcoords="offset points", ha="center", va="bottom" if v >= 0 else "top",
-                    fontsize=fontsize)
-    ax.margins(y=0.12)
+                    fontsize=fontsize, rotation=90 if vertical else 0)
+    ax.margins(y=0.32 if vertical else 0.12)
 
 
 def save(fig: plt.Figure, path: str | Path) -> Path:

@@ -453,7 +453,7 @@ def paper_figure_specs(runs, out: Path) -> list:
         notes = {c: run_notes(row) for c, (row, _) in members.items() if run_notes(row)}
         specs.append((rf.tracking_figure, (series, f"Figs. {fig_no[0]}: tracking, {title}", notes),
                       confined(out, f"{tag}_tracking.png")))
-        specs.append((rf.jumps_figure, (series, f"Tracking error at the jumps, {title}", 0.4, 6, notes),
+        specs.append((rf.jumps_figure, (series, title, 0.4, 6, notes),
                       confined(out, f"{tag}_jumps.png")))
         specs.append((rf.path_figure, (series, f"North-East path, {title}", 8, notes), confined(out, f"{tag}_path.png")))
         rows = {c: row for c, (row, _) in members.items()}

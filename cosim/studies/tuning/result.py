@@ -167,12 +167,10 @@ def convergence_figure(history: Sequence[GenerationRecord], title: str):
     ok = best[np.isfinite(best)]
     if ok.size:
         change = (ok[-1] - ok[0]) / abs(ok[0]) if ok[0] else math.nan
-        a1.text(0.99, 0.97, f"best J {ok[0]:.7g} -> {ok[-1]:.7g}\n({change:+.4%} over {len(df) - 1} generations)",
-                transform=a1.transAxes, ha="right", va="top", fontsize=7.5,
-                bbox=dict(boxstyle="round,pad=0.25", fc="white", ec="0.7", alpha=0.9))
+        title += f"\nbest J {ok[0]:.7g} -> {ok[-1]:.7g} ({change:+.4%} over {len(df) - 1} generations)"
     a1.set_ylabel("cost J (eq. 42, weighted sum, -)")
-    a1.legend(loc="lower left")
-    a1.set_title(title)
+    a1.legend(loc="best")
+    a1.set_title(title, fontsize=9, pad=12)
     a2.plot(g, df["mean_distance"], "o-", color="#009E73", ms=3.5)
     a2.set_ylabel("mean distance between\nindividuals (unit cube)")
     a2.set_xlabel("generation")
