@@ -62,8 +62,11 @@ def _safe(text: str) -> str:
 
 
 def identified_design(plant: str | os.PathLike, out: str | os.PathLike, *, mapping: str | os.PathLike | None = None,
-                      fmi_version: int = 2, T: float = 0.01, progress=None) -> NominalModel:
-    """The plant's identified design model, from ``out/identified/`` or identified now and kept there."""
+                      fmi_version: int = 2, T: float = 0.01, progress=None, cached_only: bool = False) -> NominalModel | None:
+    """The plant's identified design model, from ``out/identified/`` or identified now and kept there.
+
+    ``cached_only``: None unless it was identified before (nothing runs the FMU).
+    """
     from cosim.studies.identify import run_identification
     from cosim.vessel.identification import IdentificationSettings
     key = cache_key(plant, mapping, fmi_version=fmi_version, T=T)
@@ -72,6 +75,8 @@ def identified_design(plant: str | os.PathLike, out: str | os.PathLike, *, mappi
     design = folder / "design.toml"
     if design.is_file():
         return load_design(design).relabel("identified")
+    if cached_only:
+        return None
     if progress is not None:
         progress(f"identifying {stem} (first use; kept in {folder})")
     command = (f"vessel-cosim identify --plant {plant}" + (f" --mapping {mapping}" if mapping else "")

@@ -8,10 +8,11 @@ diverge, and the hint says so, with the radius and the options that are stable t
 The plant's linear model: our FMUs (and any FMU with the plant interface) are linearised
 (:func:`~cosim.studies.analysis.linearize.linearize_plant`: the CS one-step map, F3 with its
 motor lag); a mapped external FMU is represented by its identified model (the ZOH of the
-identified M_hat nu_dot + D_hat nu = tau, from ``OUT/identified/``, identified on first use, as
-``--nominal identified`` does). A mapping whose velocities are estimated from the pose brings its
-estimator into the loop (the observer on the controllers' design model, or the difference of
-the pose), so the hint covers it too.
+identified M_hat nu_dot + D_hat nu = tau, from ``OUT/identified/``) when it has been identified
+(``--nominal identified``, ``identify``): the hint never runs an external FMU itself, since a
+vendor's FMU may fail or end its process, and the run must meet it first. A mapping whose
+velocities are estimated from the pose brings its estimator into the loop (the observer on the
+controllers' design model, or the difference of the pose), so the hint covers it too.
 """
 from __future__ import annotations
 
@@ -76,14 +77,20 @@ def _estimator(mapping) -> Callable[[Any], ct.StateSpace] | None:
 
 
 def plant_model(plant: str | os.PathLike, *, mapping=None, T: float = 0.01, fmi_version: int = 2,
-                out: str | os.PathLike | None = None) -> tuple[ct.StateSpace, str]:
-    """(discrete plant with inputs ``u_p[i]``, outputs ``v[i]``; where it came from) at rest."""
+                out: str | os.PathLike | None = None, identify: bool = True) -> tuple[ct.StateSpace, str] | None:
+    """(discrete plant with inputs ``u_p[i]``, outputs ``v[i]``; where it came from) at rest.
+
+    A mapped plant is its identified model: identified now if ``identify``, else only if cached
+    (None when not)."""
     if mapping is None:
         from cosim.studies.analysis.linearize import linearize_plant
         lin = linearize_plant(plant, (0.0, 0.0, 0.0), T=T, fmi_version=fmi_version)
         return lin.analysis_system(), "linearised"
     from cosim.studies.designs import identified_design
-    d = identified_design(plant, out if out is not None else ".", mapping=mapping, fmi_version=fmi_version, T=T)
+    d = identified_design(plant, out if out is not None else ".", mapping=mapping, fmi_version=fmi_version, T=T,
+                          cached_only=not identify)
+    if d is None:
+        return None
     sysc = ct.ss(-np.linalg.solve(d.M, d.D), np.linalg.inv(d.M), np.eye(3), 0)
     dz = ct.c2d(sysc, T, "zoh")
     return (ct.ss(dz.A, dz.B, dz.C, dz.D, dt=T, inputs=signal_names("u_p"), outputs=signal_names("v"),
@@ -109,7 +116,11 @@ def stability_hint(plant: str | os.PathLike, controllers: Sequence[Any], *, nomi
     ctrls = [make_controller(c, T=T, nominal=nominal, design=design, tde_order=tde_order) for c in controllers]
     names = [c if isinstance(c, str) else getattr(c, "law", "controller") for c in controllers]
     estimator = _estimator(mapping)
-    P, source = plant_model(plant, mapping=mapping, T=T, fmi_version=fmi_version, out=out)
+    model_of = plant_model(plant, mapping=mapping, T=T, fmi_version=fmi_version, out=out, identify=False)
+    if model_of is None:
+        LOG.debug(f"no stability hint for {plant}: not identified yet (--nominal identified or identify would)")
+        return None
+    P, source = model_of
     Pl = P if estimator is None else with_pose(P)
     radii = {n: loop_radius(Pl, controller_lti(c.gains, c.model, c.tde_order), None if estimator is None
                             else estimator(c.model)) for n, c in zip(names, ctrls)}
@@ -123,8 +134,10 @@ def stability_hint(plant: str | os.PathLike, controllers: Sequence[Any], *, nomi
     options: list[tuple[str, Any]] = [(f"--nominal {o}", DesignModel.from_vessel(None, T, o)) for o in NOMINAL_OPTIONS]
     if mapping is not None:
         from cosim.studies.designs import identified_design
-        d = identified_design(plant, out if out is not None else ".", mapping=mapping, fmi_version=fmi_version, T=T)
-        options.append(("--nominal identified", DesignModel.from_nominal(d, T)))
+        d = identified_design(plant, out if out is not None else ".", mapping=mapping, fmi_version=fmi_version, T=T,
+                              cached_only=True)
+        if d is not None:
+            options.append(("--nominal identified", DesignModel.from_nominal(d, T)))
     alts = []
     for text, model in options:
         for tde in TDE_ORDERS:

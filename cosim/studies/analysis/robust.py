@@ -187,7 +187,8 @@ def plant_set(plants: Sequence[str], *, T: float = 0.01, fmi_version: int = 2, m
     for pl in plants:
         label = str(pl).rsplit("/", 1)[-1].removesuffix(".fmu")
         ext = str(pl).endswith(".fmu") and mapping is not None
-        P, _source = plant_model(pl, mapping=mapping if ext else None, T=T, fmi_version=fmi_version, out=out)
+        P, _source = plant_model(pl, mapping=mapping if ext else None, T=T, fmi_version=fmi_version,  # type: ignore[misc]
+                                 out=out)
         out_plants[label] = P
         if ext:
             from cosim.studies.designs import identified_design
