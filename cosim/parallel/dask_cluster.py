@@ -16,6 +16,14 @@ from cosim.parallel.job import ExecutorError, Job, Progress, TaskFailure, Worker
 __all__ = ["DaskExecutor", "dask_setup"]
 
 
+def _script_is_rerun() -> bool:
+    """True when the caller's ``__main__`` is a script file that multiprocessing's spawn re-runs
+    in every child (not a module run with -m, a notebook, or code given with -c)."""
+    import sys
+    main = sys.modules.get("__main__")
+    return getattr(main, "__file__", None) is not None and getattr(getattr(main, "__spec__", None), "name", None) is None
+
+
 class DaskExecutor(Executor):
     """Tasks on a Dask ``distributed`` cluster.
 
@@ -69,7 +77,13 @@ class DaskExecutor(Executor):
                         preload=["cosim.parallel.dask_cluster"])
                     self.client = distributed.Client(self._cluster)
             except Exception as e:
-                raise ExecutorError(f"cannot start a Dask LocalCluster: {e}") from None
+                # distributed starts its worker processes with multiprocessing's spawn method,
+                # which re-runs the caller's __main__: a script needs the guard for it (the
+                # local executor does not, see cosim.parallel.local)
+                hint = ("; if this is a Python script without an `if __name__ == \"__main__\":` guard, add "
+                        "one (Dask's LocalCluster re-runs the script in its workers) or use the local executor "
+                        "(workers=N), which needs no guard" if _script_is_rerun() else "")
+                raise ExecutorError(f"cannot start a Dask LocalCluster: {str(e).rstrip('.')}{hint}") from None
         else:
             if not address.startswith(("tcp://", "tls://", "ucx://", "inproc://")):
                 raise ConfigError(f"--dask {address!r}: give 'local' or a scheduler address tcp://HOST:PORT")
