@@ -21,6 +21,8 @@ from cosim.vessel.names import FIDELITIES
 
 __all__ = ["bars_figure", "energy_bar_figure", "grouped_bar_figure", "heatmap_figure", "rmse_bar_figure"]
 
+#: metrics that exist only for thruster-driven plants (nan elsewhere)
+THRUSTER_METRICS = ("saturation_time", "peak_thrust_demand")
 #: metrics whose values span decades across cells: their heat-map colour is on a log scale
 LOG_COLOUR = ("energy_fro", "cost_J", "chattering", "peak_tau", "peak_thrust_demand")
 
@@ -138,7 +140,10 @@ def heatmap_figure(df: pd.DataFrame, metric: str) -> plt.Figure:
                 ok = sel & ~lost
                 n_lost, n = int((sel & lost).sum()), int(sel.sum())
                 n_sat = int((ok & stat.saturated.astype(bool)).sum()) if "saturated" in stat else 0
-                if ok.any():
+                if ok.any() and stat.loc[ok, metric].isna().all():
+                    # a metric that does not apply (thrust demand of a plant without thrusters)
+                    text[i][j] = "no thrusters" if metric in THRUSTER_METRICS else "n/a"
+                elif ok.any():
                     M[i, j] = float(stat.loc[ok, metric].median())
                     text[i][j] = (f"{M[i, j]:.3g}" + (f"\n{n_lost}/{n} lost" if n_lost else "")
                                   + (f"\n{n_sat}/{n} saturated" if n_sat else ""))
