@@ -6,9 +6,10 @@ Runs the command, samples with psutil the resident set size (RSS) of its whole p
 (the command plus its worker processes) every ``--interval`` seconds, and prints
 
 * the peak RSS of the tree and of the main process (MiB),
-* the tree's and the main process's RSS at 25 %, 50 %, 75 % and 100 % of the run, and the
-  growth of the main process from the first to the last quarter (a long run whose memory is
-  flat shows no growth beyond noise),
+* the tree's and the main process's RSS at 25 %, 50 %, 75 % and 100 % of the run, the growth of
+  the main process from the first to the last quarter, and its growth over the middle of the run
+  (the largest RSS in 60-80 % of the samples minus the largest in 10-30 %: start-up and the final
+  figures left out); a long run whose memory is flat shows no growth beyond noise,
 * the command's exit code and wall time.
 
 ``/usr/bin/time -v`` reports the largest single process only; this tool sums the tree, which
@@ -62,6 +63,10 @@ def watch(cmd: list[str], interval: float) -> dict:
         s = samples[min(len(samples) - 1, int(frac * (len(samples) - 1)))]
         return s[1] / MIB, s[2] / MIB
 
+    def window(lo: float, hi: float) -> float:
+        part = samples[int(lo * len(samples)):max(int(lo * len(samples)) + 1, int(hi * len(samples)))]
+        return max(s[2] for s in part)
+
     quarter = max(1, len(samples) // 4)
     first = [s[2] for s in samples[:quarter]]
     last = [s[2] for s in samples[-quarter:]]
@@ -72,6 +77,8 @@ def watch(cmd: list[str], interval: float) -> dict:
         "max_processes": max(s[3] for s in samples),
         "tree_main_MiB_at": {f"{int(f * 100)}%": [round(x, 1) for x in at(f)] for f in (0.25, 0.5, 0.75, 1.0)},
         "main_growth_first_to_last_quarter_MiB": round((max(last) - max(first)) / MIB, 1),
+        "main_growth_middle_MiB": round((window(0.6, 0.8) - window(0.1, 0.3)) / MIB, 1),
+        "series_s_tree_main_MiB": [[round(t, 1), round(a / MIB, 1), round(b / MIB, 1)] for t, a, b, _ in samples],
     }
 
 
@@ -85,11 +92,11 @@ def main(argv: list[str] | None = None) -> int:
     if not cmd:
         ap.error("give the command after --")
     res = watch(cmd, a.interval)
-    text = json.dumps(res, indent=1)
-    print(text)
+    series = res.pop("series_s_tree_main_MiB", [])
+    print(json.dumps(res, indent=1))
     if a.json:
         with open(a.json, "w") as fh:
-            fh.write(text + "\n")
+            fh.write(json.dumps({**res, "series_s_tree_main_MiB": series}) + "\n")
     return 0 if res["exit_code"] == 0 else 1
 
 
