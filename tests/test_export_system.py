@@ -139,3 +139,49 @@ def test_ports_that_leave_a_connection_dangling_are_refused(dp_loop, tmp_path, c
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1
     assert "no output port takes over connector dp.moment_yaw_kNm" in err and str(ports) in err
+
+
+from cosim.core.slave import Port, Slave  # noqa: E402
+
+
+class _SurgeError(Slave):
+    """A Python slave a script adds to a loaded system: e = u_d - u (direct feedthrough)."""
+
+    def __init__(self):
+        self.name = "monitor"
+        self.inputs = (Port("u_d", unit="m/s"), Port("u", unit="m/s"))
+        self.outputs = (Port("e", unit="m/s"),)
+        self.feedthrough = {"e": ("u_d", "u")}
+
+    def start(self, start_time):
+        self.y[0] = self.u[0] - self.u[1]
+
+    def step(self, t, dt):
+        self.y[0] = self.u[0] - self.u[1]
+
+
+def test_the_python_api_swaps_a_component_adds_a_slave_and_gives_the_command_lines_result(dp_loop, tmp_path):
+    """load_system + replace_with_controller + add/connect a Python slave, in a script: the same
+    tau as ``simulate --replace`` to the last bit, and the added slave sees the loop's signals."""
+    from cosim.studies.system_replace import replace_with_controller
+    from cosim.system import load_system
+    cli = _simulate(dp_loop, tmp_path / "cli", "--replace", "dp=dsta", "--ports", str(dp_loop / "dsta_ports.toml"),
+                    "--nominal", "full", "--reference", "causal")
+    m = load_system(dp_loop)
+    replace_with_controller(m, "dp", "dsta", dp_loop / "dsta_ports.toml", nominal="full", reference="causal")
+    m.add(_SurgeError())
+    m.connect("guidance.u_d", "monitor.u_d")
+    m.connect("vessel.u", "monitor.u")
+    try:
+        res = m.run(record=["dp.tau_X", "dp.tau_Y", "dp.tau_N", "vessel.u", "guidance.u_d", "monitor.e"])
+    finally:
+        m.terminate()
+    data = res.data
+    for c in ("dp.tau_X", "dp.tau_Y", "dp.tau_N", "vessel.u"):
+        np.testing.assert_array_equal(data[c].to_numpy(), cli[c].to_numpy(), err_msg=c)
+    # the added slave: e = u_d - u in SI (the reference FMU's u_d is m/s) at every sample; the
+    # last row holds feedthrough outputs from the last step (the master's recording convention)
+    e, want = data["monitor.e"].to_numpy(), (data["guidance.u_d"] - data["vessel.u"]).to_numpy()
+    np.testing.assert_allclose(e[:-1], want[:-1], rtol=0, atol=1e-15)
+    assert e[-1] == e[-2]
+    assert np.max(np.abs(data["monitor.e"])) > 0.01      # the loop moved: not a trivially zero error
