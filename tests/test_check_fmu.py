@@ -77,7 +77,9 @@ def test_unit_mismatch(capsys, sea_vessel_fmu, tmp_path):
     m.write_text(SEA.read_text().replace('{ var = "surge_speed_knots", unit = "kn" }',
                                          '{ var = "surge_speed_knots", unit = "m/s" }'))
     line = one_error(capsys, "check-fmu", sea_vessel_fmu, "--mapping", m)
-    assert "the mapping says 'surge_speed_knots' is in m/s, but the FMU declares kn (0.514444 m/s)" in line
+    assert ("the mapping says 'surge_speed_knots' is in m/s (m/s, SI), but the FMU declares kn, defined in its "
+            "UnitDefinitions as BaseUnit m=1 s=-1 factor=0.514444 offset=0 (1 kn = 0.514444 m/s); if its values "
+            "really are in m/s, add override_declared_unit = true to [outputs] u") in line
 
 
 def test_mapping_names_a_variable_that_does_not_exist(capsys, sea_vessel_fmu, tmp_path):
@@ -119,7 +121,7 @@ def test_run_with_a_bad_mapping_is_one_line(capsys, sea_vessel_fmu, tmp_path):
     sc = write_short_scenario(tmp_path, duration=0.1)
     line = one_error(capsys, "run", sc, "--plant", sea_vessel_fmu, "--mapping", m, "--controllers", "dsmr",
                      "--out", tmp_path / "out", "--no-figures")
-    assert "the mapping says 'yaw_rate_deg' is in rad/s, but the FMU declares deg/s" in line
+    assert "the mapping says 'yaw_rate_deg' is in rad/s (rad/s, SI), but the FMU declares deg/s, defined" in line
 
 
 def test_run_with_a_mapped_external_fmu(capsys, sea_vessel_fmu, tmp_path):

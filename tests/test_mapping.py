@@ -93,11 +93,14 @@ def _fmu_description():
 
 
 @pytest.mark.parametrize("change,message", [
-    ({"outputs": {"u": {"var": "u", "unit": "m/s"}}}, r"says 'u' is in m/s, but the FMU declares kn \(0\.514444 m/s\)"),
+    ({"outputs": {"u": {"var": "u", "unit": "m/s"}}},
+     r"says 'u' is in m/s \(m/s, SI\), but the FMU declares kn \(1 kn = 0\.514444 m/s, by its name\)"),
     ({"outputs": {"u": "uu"}}, r"names 'uu', which is not a variable of the FMU \(did you mean 'u'\?\)"),
     ({"outputs": {"u": "X"}}, "'X' is input .*not an output"),
     ({"outputs": {"psi": "v"}}, "unit m/s of 'v' is not an angle"),
-    ({"outputs": {"r": {"var": "r", "scale": 1.0}}}, "scale 1, offset 0 contradict the unit deg/s"),
+    ({"outputs": {"r": {"var": "r", "scale": 1.0}}},
+     r"scale 1, offset 0 \(to rad/s\) contradict the unit the FMU declares for 'r', deg/s \(1 deg/s = "
+     r"0\.0174533 rad/s, by its name\), which would be scale 0\.0174533"),
     ({"inputs": {"tau_Y": "X"}}, "both drive the FMU input 'X'"),
     ({"parameters": {"mass": 1.0}}, r"\[parameters\] mass: not a variable"),
 ])

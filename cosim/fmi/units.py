@@ -6,6 +6,11 @@ string (:func:`parse_unit`: ``"kn"``, ``"deg/s"``, ``"kN.m"``, ``"rpm"``, ``"m/s
 from an FMU's own ``UnitDefinitions`` (:func:`declared_unit`), which is authoritative for that
 FMU when it defines the name.
 
+A definition can be wrong: a vendor's ``deg`` defined as exactly 1 rad while its code computes
+in degrees. :func:`misdeclared` compares a declared unit with the unit of the same name here,
+and :func:`suspicious_units` lists every such definition of an FMU with the variables that use
+it (``vessel-cosim check-fmu`` flags them; a plant mapping can override a declaration).
+
 The radian is kept as an exponent so that ``deg`` is not mistaken for a pure number, but
 :func:`same_quantity` ignores it, as SI does (rad = 1): ``rpm`` and ``1/min`` are both
 frequencies, and they differ by their factors.
@@ -59,6 +64,21 @@ class Unit:
             return self.name or si or "1"
         off = f" {self.offset:+g}" if self.offset else ""
         return f"{self.name} ({self.factor:.6g}{off} {si or ''})".replace(" )", ")")
+
+    def definition(self) -> str:
+        """The map to SI in words: ``"1 deg = 0.0174533 rad"``, ``"x degF = 0.555556 x +255.372 K"``;
+        ``"m/s, SI"`` for an SI unit written as such."""
+        si = si_name(self.dims)
+        if self.factor == 1.0 and self.offset == 0.0 and self.name == (si or "1"):
+            return f"{self.name}, SI"
+        if self.offset:
+            return f"x {self.name} = {self.factor:.6g} x {self.offset:+.6g} {si}".rstrip()
+        return f"1 {self.name} = {self.factor:.6g} {si}".rstrip()
+
+    def base_unit(self) -> str:
+        """The definition as an FMI ``BaseUnit`` states it: ``"BaseUnit rad=1 factor=1 offset=0"``."""
+        exps = " ".join(f"{b}={e}" for b, e in zip(BASE, self.dims) if e) or "(no exponents)"
+        return f"BaseUnit {exps} factor={self.factor:.6g} offset={self.offset:.6g}"
 
 
 def _dims(**e: int) -> tuple[int, ...]:
@@ -139,25 +159,104 @@ def _split_exponent(tok: str, text: str) -> tuple[str, int]:
                       f"{' '.join(k for k in _SYMBOLS if k not in ('-', '°'))}")
 
 
-def declared_unit(model_description, variable) -> Unit | None:
-    """The unit an FMU declares for ``variable`` (fmpy ModelVariable), or None if none.
+def declared_name(variable) -> str | None:
+    """The unit name an FMU gives ``variable`` (fmpy ModelVariable): its own or its type's, or None."""
+    declared_type = getattr(variable, "declaredType", None)
+    return variable.unit or (declared_type.unit if declared_type is not None else None) or None
 
-    The FMU's ``UnitDefinitions`` entry (FMI 2.0/3.0 BaseUnit exponents, factor and offset) is
-    used when it defines the unit; otherwise the name is parsed (FMI 1.0 units are names only).
-    Returns None when the name is neither defined nor known (it cannot be checked).
-    """
-    name = variable.unit or (variable.declaredType.unit if getattr(variable, "declaredType", None) is not None else None)
-    if not name:
-        return None
+
+def unit_definition(model_description, name: str) -> Unit | None:
+    """The FMU's ``UnitDefinitions`` entry ``name`` (FMI 2.0/3.0 BaseUnit exponents, factor and
+    offset), or None when the FMU does not define it (FMI 1.0 units are names only)."""
     for u in getattr(model_description, "unitDefinitions", None) or ():
         if u.name == name and u.baseUnit is not None:
             b = u.baseUnit
             return Unit(name, tuple(int(getattr(b, k, 0) or 0) for k in BASE),
                         float(b.factor or 1.0), float(b.offset or 0.0))
+    return None
+
+
+def declared_unit(model_description, variable) -> Unit | None:
+    """The unit an FMU declares for ``variable`` (fmpy ModelVariable), or None if none.
+
+    The FMU's ``UnitDefinitions`` entry (:func:`unit_definition`) is used when it defines the
+    unit; otherwise the name is parsed (FMI 1.0 units are names only). Returns None when the
+    name is neither defined nor known (it cannot be checked).
+    """
+    name = declared_name(variable)
+    if not name:
+        return None
+    defined = unit_definition(model_description, name)
+    if defined is not None:
+        return defined
     try:
         return parse_unit(name)
     except ConfigError:
         return None
+
+
+#: relative tolerance within which two definitions of a unit agree: factors written with six
+#: significant digits (``factor="0.0174533"`` for deg) are the same unit
+AGREE_RTOL = 1e-5
+
+
+def agree(a: Unit, b: Unit) -> bool:
+    """:func:`equivalent` within :data:`AGREE_RTOL`: the same unit, however many digits were written."""
+    return equivalent(a, b, rtol=AGREE_RTOL)
+
+
+def misdeclared(declared: Unit) -> Unit | None:
+    """The unit of the same name here when ``declared`` (an FMU's definition) disagrees with it
+    (``deg`` defined as exactly 1 rad), else None (agrees, or a name not known here)."""
+    try:
+        usual = parse_unit(declared.name)
+    except ConfigError:
+        return None
+    return None if agree(declared, usual) else usual
+
+
+@dataclass(frozen=True)
+class SuspiciousUnit:
+    """An FMU's definition of a unit whose name is known here with another definition.
+
+    Attributes
+    ----------
+    declared : Unit
+        As the FMU's ``UnitDefinitions`` define it.
+    usual : Unit
+        The unit of that name here (:func:`parse_unit`).
+    variables : tuple of str
+        The FMU's variables declared in it.
+    """
+
+    declared: Unit
+    usual: Unit
+    variables: tuple[str, ...]
+
+    def describe(self) -> str:
+        """One line: the unit, both definitions and the variables using it."""
+        used = ", ".join(self.variables) if self.variables else "no variable"
+        return (f"{self.declared.name} is defined as {self.declared.base_unit()} ({self.declared.definition()}), "
+                f"but the usual {self.usual.name} is {self.usual.definition()}; used by {used}")
+
+
+def suspicious_units(model_description) -> list[SuspiciousUnit]:
+    """Every unit the FMU defines in its ``UnitDefinitions`` whose name is a unit known here
+    (:func:`parse_unit`) but whose exponents, factor or offset disagree with it (see
+    :func:`misdeclared`), with the variables declared in it; in the FMU's order."""
+    out = []
+    seen = set()
+    for u in getattr(model_description, "unitDefinitions", None) or ():
+        if u.name in seen:
+            continue
+        seen.add(u.name)
+        declared = unit_definition(model_description, u.name)
+        usual = misdeclared(declared) if declared is not None else None
+        if usual is None or declared is None:
+            continue
+        used = tuple(v.name for v in model_description.modelVariables if declared_name(v) == u.name)
+        out.append(SuspiciousUnit(declared, usual, used))
+    return out
 
 
 def same_quantity(a: Unit, b: Unit) -> bool:

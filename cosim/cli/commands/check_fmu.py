@@ -2,9 +2,10 @@
 
 Prints, in plain lines: the FMI version and interfaces, the platforms inside, the capability
 flags, the inputs, outputs and parameters with their types and units, which variables become
-ports and which do not (and why), and what the import will do (interface, integrator and events
+ports and which do not (and why), unit definitions that look wrong (a known unit name with
+another factor, offset or exponents), and what the import will do (interface, integrator and events
 for model exchange, process); with a mapping, what every mapped signal resolves to (variable,
-unit, scale) and what is missing; finally a short open-loop run
+unit, scale), every override of a declared unit and what is missing; finally a short open-loop run
 (default 1 s at 0.01 s, zero input) in a worker process, so that an FMU that crashes is reported
 instead of ending the check. Exit code 0 when the FMU is usable as a plant (as it is, or through
 the mapping), 2 when not; the reason is the one line on stderr.
@@ -84,6 +85,19 @@ def describe(info, out: list[str]) -> None:
         out.append(f"  not a port: {name}: {why}")
 
 
+def describe_suspicious(md, out: list[str]) -> list:
+    """The FMU's unit definitions that look wrong (:func:`cosim.fmi.units.suspicious_units`), one
+    line each with both definitions, the variables and the remedy; returns them."""
+    from cosim.fmi.units import suspicious_units
+    from cosim.vessel.mapping.schema import OVERRIDE_KEY
+    found = suspicious_units(md)
+    for s in found:
+        out.append(f"  unit definition looks wrong: {s.describe()}; if the FMU computes in {s.declared.name}, "
+                   f"map {'these' if len(s.variables) > 1 else 'it'} with unit = \"{s.declared.name}\" and "
+                   f"{OVERRIDE_KEY} = true (docs/plant_mapping.md)")
+    return found
+
+
 def describe_import(kind: str, isolated: bool, integrator: str, substeps: int, rtol: float) -> str:
     """What the import will do, in one line."""
     where = "in a worker process" if isolated else "in-process"
@@ -103,6 +117,8 @@ def describe_resolution(res, out: list[str]) -> None:
         section, name = key.split(" ", 1)
         conv = "" if (r.gain == 1.0 and r.bias == 0.0) else f", x {r.gain:.6g}" + (f" {r.bias:+.6g}" if r.bias else "")
         out.append(f"  {section:<9} {name:<14} <- {r.var}  [{r.unit_note}{conv}]")
+    for o in res.overrides:
+        out.append(f"  override of the declared unit: {o.describe()}")
     if m.velocity:
         out.append(f"  velocity: u v r estimated from x y psi ({m.velocity}"
                    + (f", time constant {m.time_constant:g} s" if m.velocity == "filtered" else "") + ")")
@@ -188,16 +204,21 @@ def check(path: Path, mapping_path: Path | None = None, duration: float = 1.0, s
     from cosim.fmi.importer import choose_kind, inspect_fmu
     out: list[str] = []
     problems: list[str] = []
+    from cosim.fmi.cs_slave import read_description
     info = inspect_fmu(path)            # an unreadable file raises: nothing else can be said
     describe(info, out)
+    md = read_description(path)
+    suspicious = describe_suspicious(md, out)
+    # variables that use a suspicious definition as it is (without a mapping: all of them)
+    trusting = {v for s in suspicious for v in s.variables}
     mapping = None
     if mapping_path is not None:
-        from cosim.fmi.cs_slave import read_description
         from cosim.vessel.mapping import load_mapping, resolve_mapping
         mapping = load_mapping(mapping_path)
-        res = resolve_mapping(mapping, read_description(path))
+        res = resolve_mapping(mapping, md)
         describe_resolution(res, out)
         problems += res.problems
+        trusting = {r.var for r in res.signals.values() if r.misdeclared is not None}
     else:
         ins = {v.name for v in info.by_causality("input")}
         outs = {v.name for v in info.by_causality("output")}
@@ -236,8 +257,12 @@ def check(path: Path, mapping_path: Path | None = None, duration: float = 1.0, s
                 out.append(f"recommendation: {advice}")
     else:
         out.append("open-loop run: skipped (fix the problems above first)")
-    out.append("result: usable" if not problems else
-               f"result: NOT usable ({len(problems)} problem{'s' * (len(problems) > 1)})")
+    warning = ""
+    if trusting:
+        warning = (f"; but {', '.join(sorted(trusting))} {'are' if len(trusting) > 1 else 'is'} in a unit whose "
+                   "definition looks wrong (see above)")
+    out.append(f"result: usable{warning}" if not problems else
+               f"result: NOT usable ({len(problems)} problem{'s' * (len(problems) > 1)}){warning}")
     return out, problems
 
 

@@ -3,6 +3,11 @@
 :func:`resolve_mapping` checks a :class:`~cosim.vessel.mapping.schema.PlantMapping` against an
 FMU's modelDescription and returns a :class:`Resolution` that lists every problem and note
 (``vessel-cosim check-fmu`` prints them).
+
+Units: a mapped variable's unit comes from the mapping, else from the FMU's declaration, else SI
+is assumed. Where both give one they must agree, unless the mapping says
+``override_declared_unit = true``: its unit is then used and the override recorded
+(:attr:`ResolvedSignal.override`, :attr:`Resolution.overrides`) for the reports.
 """
 from __future__ import annotations
 
@@ -11,12 +16,24 @@ import math
 from dataclasses import dataclass, field
 
 from cosim.core.errors import ConfigError
-from cosim.fmi.units import conversion, declared_unit, equivalent, parse_unit, same_quantity
+from cosim.fmi.units import (
+    AGREE_RTOL,
+    Unit,
+    agree,
+    conversion,
+    declared_name,
+    declared_unit,
+    misdeclared,
+    parse_unit,
+    same_quantity,
+    unit_definition,
+)
 from cosim.vessel.allocation import Thruster, ThrusterAllocator
 from cosim.vessel.mapping.schema import (
     _QUANTITY_NAME,
     EARTH_VELOCITY,
     INITIAL,
+    OVERRIDE_KEY,
     QUANTITY_UNIT,
     PlantMapping,
     SignalSpec,
@@ -26,11 +43,56 @@ from cosim.vessel.names import ETA, NU, TAU
 
 
 # -- against an FMU ---------------------------------------------------------------------------------
+def declaration(name: str, unit: Unit | None, defined: bool) -> str:
+    """What an FMU declares, in words: ``"deg, defined in its UnitDefinitions as BaseUnit rad=1
+    factor=1 offset=0 (1 deg = 1 rad)"``, ``"kn (1 kn = 0.514444 m/s, by its name)"``."""
+    if unit is None:
+        return f"{name!r} (a unit not known here)"
+    if defined:
+        return f"{name}, defined in its UnitDefinitions as {unit.base_unit()} ({unit.definition()})"
+    return f"{name} ({unit.definition()}, by its name)"
+
+
+@dataclass(frozen=True)
+class UnitOverride:
+    """A mapped variable whose unit the mapping sets against the FMU's declaration
+    (``override_declared_unit = true``).
+
+    Attributes
+    ----------
+    where, var : str
+        The mapping entry (``"[outputs] psi"``) and the FMU variable.
+    declared_name : str
+        The unit the FMU declares for ``var``.
+    declared : Unit or None
+        Its definition (None: a name not known here).
+    defined : bool
+        ``declared`` comes from the FMU's UnitDefinitions (else from its name).
+    used : str
+        What the mapping uses instead, in words (``"deg (1 deg = 0.0174533 rad)"``).
+    """
+
+    where: str
+    var: str
+    declared_name: str
+    declared: Unit | None
+    defined: bool
+    used: str
+
+    def describe(self) -> str:
+        """One line with both definitions, e.g. for ``check-fmu``."""
+        return (f"{self.where} {self.var!r}: the FMU declares "
+                f"{declaration(self.declared_name, self.declared, self.defined)}; the mapping's {self.used} is "
+                "used instead")
+
+
 @dataclass
 class ResolvedSignal:
     """A mapped variable checked against the FMU: ``value = gain * raw + bias`` in SI.
 
-    ``unit_note`` says where the unit came from (mapping, FMU, assumed SI).
+    ``unit_note`` says where the unit came from (mapping, FMU, assumed SI). ``override`` is set
+    when the mapping's unit replaces the FMU's declaration; ``misdeclared`` is the unit of the
+    declared name here when the FMU's definition, used as it is, disagrees with it.
     """
 
     spec: SignalSpec
@@ -38,6 +100,8 @@ class ResolvedSignal:
     gain: float
     bias: float
     unit_note: str
+    override: UnitOverride | None = None
+    misdeclared: Unit | None = None
 
 
 @dataclass
@@ -76,6 +140,11 @@ class Resolution:
     def get(self, section: str, key: str) -> ResolvedSignal | None:
         return self.signals.get(f"{section} {key}")
 
+    @property
+    def overrides(self) -> list[UnitOverride]:
+        """Every mapped variable whose unit the mapping sets against the FMU's declaration."""
+        return [r.override for r in self.signals.values() if r.override is not None]
+
 
 def _resolve_signal(res: Resolution, md, variables: dict, sig: SignalSpec, quantity: str,
                     causalities: tuple[str, ...]) -> ResolvedSignal | None:
@@ -100,47 +169,92 @@ def _resolve_signal(res: Resolution, md, variables: dict, sig: SignalSpec, quant
     target = parse_unit(QUANTITY_UNIT[quantity])
     what = _QUANTITY_NAME.get(QUANTITY_UNIT[quantity], QUANTITY_UNIT[quantity])
     declared = declared_unit(md, var)
-    declared_name = var.unit or (var.declaredType.unit if getattr(var, "declaredType", None) is not None else None)
-    if sig.scale is not None or sig.offset is not None:
+    dname = declared_name(var)
+    defined = dname is not None and unit_definition(md, dname) is not None
+    told = declaration(dname, declared, defined) if dname else ""
+    advice = f"{OVERRIDE_KEY} = true to {sig.where}"
+    by_scale = sig.scale is not None or sig.offset is not None
+    mapping_unit = parse_unit(sig.unit) if sig.unit is not None else None
+    used = ""
+    if by_scale:
         gain = sig.scale if sig.scale is not None else 1.0
         bias = sig.offset if sig.offset is not None else 0.0
-        note = f"scale {gain:g}, offset {bias:g} (mapping)"
-        if declared is not None:
+        used = f"scale {gain:.6g}, offset {bias:.6g} (to {QUANTITY_UNIT[quantity]})"
+    elif mapping_unit is not None:
+        used = f"{sig.unit} ({mapping_unit.definition()})"
+    override = None
+    if sig.override_declared_unit:
+        if not dname:
+            res.notes.append(f"{sig.where}: {OVERRIDE_KEY} = true, but the FMU declares no unit for {sig.var!r}: "
+                             "there is nothing to override")
+        elif declared is not None and _agrees(sig, mapping_unit, declared, target):
+            res.notes.append(f"{sig.where}: {OVERRIDE_KEY} = true, but the mapping's {used} agrees with the FMU's "
+                             f"{told}: there is nothing to override")
+        else:
+            override = UnitOverride(sig.where, sig.var, dname, declared, defined, used)
+    if by_scale:
+        note = f"scale {gain:g}, offset {bias:g} (mapping" + (", overriding the FMU's unit)" if override else ")")
+        if declared is not None and override is None and not sig.override_declared_unit:
             if not same_quantity(declared, target):
-                res.problems.append(f"{src}: {sig.where}: the FMU declares {sig.var!r} in {declared_name}, "
-                                    f"which is not {what} ({QUANTITY_UNIT[quantity]})")
+                res.problems.append(f"{src}: {sig.where}: the FMU declares {sig.var!r} in {told}, which is not "
+                                    f"{what} ({QUANTITY_UNIT[quantity]}); if the scale is right whatever the FMU "
+                                    f"declares, add {advice}")
                 return None
-            g, b = conversion(declared, target)
-            if not (math.isclose(g, gain, rel_tol=1e-9) and math.isclose(b, bias, rel_tol=1e-9, abs_tol=1e-12)):
-                res.problems.append(f"{src}: {sig.where}: scale {gain:g}, offset {bias:g} contradict the unit "
-                                    f"{declared_name} the FMU declares for {sig.var!r} (that would be scale "
-                                    f"{g:.6g}, offset {b:.6g})")
+            if not _agrees(sig, None, declared, target):
+                g, b = conversion(declared, target)
+                res.problems.append(f"{src}: {sig.where}: {used} contradict the unit the FMU declares for "
+                                    f"{sig.var!r}, {told}, which would be scale {g:.6g}, offset {b:.6g}; if the "
+                                    f"scale is right whatever the FMU declares, add {advice}")
                 return None
-        return ResolvedSignal(sig, sig.var, gain, bias, note)
-    if sig.unit is not None:
-        unit = parse_unit(sig.unit)
-        note = f"{sig.unit} (mapping)"
-        if declared is not None and not equivalent(unit, declared):
-            res.problems.append(f"{src}: {sig.where}: the mapping says {sig.var!r} is in {sig.unit}, but the "
-                                f"FMU declares {declared.describe()}")
+        return ResolvedSignal(sig, sig.var, gain, bias, note, override)
+    unusual = None
+    if mapping_unit is not None:
+        unit = mapping_unit
+        note = f"{sig.unit} (mapping" + (", overriding the FMU's unit)" if override else ")")
+        if declared is not None and not sig.override_declared_unit and not agree(unit, declared):
+            res.problems.append(f"{src}: {sig.where}: the mapping says {sig.var!r} is in {used}, but the FMU "
+                                f"declares {told}; if its values really are in {sig.unit}, add {advice}")
             return None
-        if declared is None and declared_name:
-            res.notes.append(f"{sig.where}: the FMU's unit {declared_name!r} of {sig.var!r} is unknown here; "
+        if declared is None and dname and not sig.override_declared_unit:
+            res.notes.append(f"{sig.where}: the FMU's unit {dname!r} of {sig.var!r} is unknown here; "
                              f"the mapping's {sig.unit} is used unchecked")
     elif declared is not None:
-        unit, note = declared, f"{declared_name} (declared by the FMU)"
-    elif declared_name:
-        res.problems.append(f"{src}: {sig.where}: the FMU declares {sig.var!r} in {declared_name!r}, a unit "
+        unit, note = declared, f"{dname} (declared by the FMU)"
+        unusual = misdeclared(declared) if defined else None
+        if unusual is not None:
+            note = f"{dname} (declared by the FMU: {declared.definition()}, which looks wrong)"
+            res.notes.append(f"{sig.where}: {sig.var!r} is read as the FMU declares it, in {told}, but the "
+                             f"usual {dname} is {unusual.definition()}; if the FMU computes in {dname}, write "
+                             f"unit = \"{dname}\" and {OVERRIDE_KEY} = true")
+    elif dname:
+        res.problems.append(f"{src}: {sig.where}: the FMU declares {sig.var!r} in {dname!r}, a unit "
                             f"not known here; give unit = \"...\" or scale = ... in the mapping")
         return None
     else:
         unit, note = target, f"{QUANTITY_UNIT[quantity]} (assumed: neither the FMU nor the mapping gives a unit)"
     if not same_quantity(unit, target):
-        res.problems.append(f"{src}: {sig.where}: unit {unit.name} of {sig.var!r} is not {what} "
-                            f"({QUANTITY_UNIT[quantity]})")
+        if unit is declared and defined:
+            res.problems.append(f"{src}: {sig.where}: the FMU declares {sig.var!r} in {told}, which is not {what} "
+                                f"({QUANTITY_UNIT[quantity]}); if its values really are {what}, give their unit "
+                                f"with unit = \"...\" and {OVERRIDE_KEY} = true")
+        else:
+            res.problems.append(f"{src}: {sig.where}: unit {unit.name} of {sig.var!r} is not {what} "
+                                f"({QUANTITY_UNIT[quantity]})")
         return None
     gain, bias = conversion(unit, target)
-    return ResolvedSignal(sig, sig.var, gain, bias, note)
+    return ResolvedSignal(sig, sig.var, gain, bias, note, override, unusual)
+
+
+def _agrees(sig: SignalSpec, mapping_unit: Unit | None, declared: Unit, target: Unit) -> bool:
+    """The mapping's unit, or its scale and offset, say what the FMU's declaration says."""
+    if mapping_unit is not None:
+        return agree(mapping_unit, declared)
+    if not same_quantity(declared, target):
+        return False
+    g, b = conversion(declared, target)
+    gain = sig.scale if sig.scale is not None else 1.0
+    bias = sig.offset if sig.offset is not None else 0.0
+    return math.isclose(g, gain, rel_tol=AGREE_RTOL) and math.isclose(b, bias, rel_tol=AGREE_RTOL, abs_tol=1e-12)
 
 
 def resolve_mapping(mapping: PlantMapping, model_description) -> Resolution:

@@ -63,11 +63,18 @@ def _body_sign(body: str) -> float:
 
 
 # -- the file -------------------------------------------------------------------------------------
+#: the key of a mapped variable that makes its unit (or scale/offset) win over the FMU's declaration
+OVERRIDE_KEY = "override_declared_unit"
+_SIGNAL_KEYS = ("var", "unit", "scale", "offset", OVERRIDE_KEY)
+
+
 @dataclass(frozen=True)
 class SignalSpec:
     """One mapped variable: ``var`` in ``unit`` (or ``value = scale * raw + offset``).
 
     ``where`` is the file position for messages, e.g. ``"[outputs] u"``.
+    ``override_declared_unit``: the mapping's unit (or scale/offset) is used even where the FMU
+    declares another (a user who knows the FMU better than its modelDescription).
     """
 
     where: str
@@ -76,6 +83,7 @@ class SignalSpec:
     unit: str | None = None
     scale: float | None = None
     offset: float | None = None
+    override_declared_unit: bool = False
 
 
 @dataclass(frozen=True)
@@ -187,9 +195,9 @@ def _signal(src: str, where: str, key: str, value) -> SignalSpec:
     if not isinstance(value, dict):
         raise ConfigError(f"{src}: {where} must be a variable name or a table "
                           f"{{ var = \"...\", unit = \"...\" }}, got {value!r}")
-    extra = set(value) - {"var", "unit", "scale", "offset"}
+    extra = set(value) - set(_SIGNAL_KEYS)
     if extra:
-        raise _unknown(f"{src}: {where}", sorted(extra)[0], {"var", "unit", "scale", "offset"})
+        raise _unknown(f"{src}: {where}", sorted(extra)[0], _SIGNAL_KEYS)
     var = value.get("var")
     if not isinstance(var, str) or not var:
         raise ConfigError(f"{src}: {where}: give the FMU variable as var = \"name\"")
@@ -212,7 +220,13 @@ def _signal(src: str, where: str, key: str, value) -> SignalSpec:
             raise ConfigError(f"{src}: {where}: scale must not be 0")
     if offset is not None:
         offset = _number(src, f"{where} offset", offset)
-    return SignalSpec(where, key, var, unit, scale, offset)
+    override = value.get(OVERRIDE_KEY, False)
+    if not isinstance(override, bool):
+        raise ConfigError(f"{src}: {where}: {OVERRIDE_KEY} must be true or false, got {values.describe(override)}")
+    if override and unit is None and scale is None and offset is None:
+        raise ConfigError(f"{src}: {where}: {OVERRIDE_KEY} = true needs the unit to use instead of the FMU's: "
+                          "give unit = \"...\" (or scale/offset) in the same table")
+    return SignalSpec(where, key, var, unit, scale, offset, override)
 
 
 def _signals(src: str, section: str, table, allowed: Sequence[str]) -> tuple[SignalSpec, ...]:
