@@ -178,3 +178,41 @@ def test_a_scheduled_execution_fmu_is_refused_with_the_reason(capsys, conformanc
     assert "interfaces: scheduled execution (not supported)" in out
     assert "not a port: tick: Clock variables are not supported" in out
     assert "offers only scheduled execution (FMI 3.0), which is not supported" in err
+
+
+def _reported(text: str) -> dict[str, float]:
+    """The values the test-run line reports, ``name = value`` pairs."""
+    import re
+    line = next(ln for ln in text.splitlines() if ln.startswith("open-loop run:"))
+    return {m[1]: float(m[2]) for m in re.finditer(r"([\w\[\],]+) = (-?[\d.e+-]+)", line.split(": ", 2)[-1])}
+
+
+def test_an_fmu_that_is_no_plant_is_still_run_and_said_to_be_a_usable_component(conformance_fmus):
+    """Not a vessel, so exit 2 as a plant; but the test run happens and its values are right:
+    arrays (FMI 3.0): x_dot = u - k x from x = 0, u = (1, 2, 3), k = 2 -> y(1 s) = u/k (1 - e^-2)."""
+    import math
+
+    from cosim.cli.commands.check_fmu import check
+    lines, problems = check(conformance_fmus[("arrays", 3, "both")], in_process=True)
+    text = "\n".join(lines)
+    assert "result: usable as a component of a system" in text and "NOT usable as a vessel plant" in text
+    assert len(problems) == 1 and "not usable as a plant without a mapping" in problems[0]
+    got = _reported(text)
+    for i, ui in enumerate((1.0, 2.0, 3.0), start=1):
+        assert math.isclose(got[f"y[{i}]"], ui / 2.0 * (1.0 - math.exp(-2.0)), rel_tol=2e-3), got   # 4 digits shown
+    # model exchange with state events, FMI 1.0: the bouncing ball's height after its first bounce
+    import numpy as np
+    from conformance_fmus import bouncing_ball_exact
+    lines, _ = check(conformance_fmus[("bouncing_ball", 1, "me")], in_process=True)
+    got = _reported("\n".join(lines))
+    h, v, bounces = bouncing_ball_exact(np.array([1.0]))
+    assert math.isclose(got["h"], float(h[0]), rel_tol=1e-3, abs_tol=1e-3) and got["bounces"] == float(bounces[0])
+
+
+def test_an_fmu_that_ends_the_run_itself_is_reported_as_such_not_as_a_fault(conformance_fmus):
+    from cosim.cli.commands.check_fmu import check
+    for key in (("terminate", 2, "both"), ("terminate", 3, "both"), ("terminate", 1, "me")):
+        lines, problems = check(conformance_fmus[key])          # in a worker process, as by default
+        text = "\n".join(lines)
+        assert "open-loop run: ok, ended by the FMU at t = 0.5 s" in text, (key, text)
+        assert len(problems) == 1 and "not usable as a plant" in problems[0], (key, problems)

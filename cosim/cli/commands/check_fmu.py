@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 from cosim.cli.options import add_mapping_option, positive_float
-from cosim.core.errors import CosimError
+from cosim.core.errors import CosimError, SimulationTerminated
 
 PLANT_INPUTS = ("tau_X", "tau_Y", "tau_N")
 PLANT_OUTPUTS = ("u", "v", "r")
@@ -133,8 +133,9 @@ def describe_resolution(res, out: list[str]) -> None:
 
 
 def open_loop(path: Path, mapping, duration: float, step: float, in_process: bool, out: list[str],
-              timeout: float | None = 60.0) -> None:
-    """Run the plant open loop with zero input; raises CosimError with the reason on failure."""
+              timeout: float | None = 60.0, plant: bool = True) -> None:
+    """Run the plant open loop with zero input (``plant=False``: any FMU, its inputs at their start
+    values); raises CosimError with the reason on failure."""
     from cosim.fmi.importer import open_fmu_slave
     from cosim.vessel.scenario import MAX_STEPS
     if not (step > 0 and math.isfinite(duration) and 1 <= duration / step <= MAX_STEPS):
@@ -159,22 +160,41 @@ def open_loop(path: Path, mapping, duration: float, step: float, in_process: boo
         slave = open_fmu_slave(path, name="plant", out_of_process=False if in_process else True,
                                timeout=None if in_process else timeout)
     import ctypes
+
+    import numpy as np
+
+    from cosim.core.slave import OBJECT_TYPES
     try:
         u = (ctypes.c_double * len(slave.inputs))()
         y = (ctypes.c_double * len(slave.outputs))()
+        if slave.has_object_ports:        # String, Binary, 64-bit integers: the object buffers
+            slave.bind_objects(np.empty(len(slave.inputs), dtype=object), np.empty(len(slave.outputs), dtype=object))
         slave.bind(u, y)
         slave.start(0.0)
-        for k in range(n):
-            slave.step(k * step, step)
+        ended: SimulationTerminated | None = None
+        try:
+            for k in range(n):
+                slave.step(k * step, step)
+        except SimulationTerminated as e:
+            if plant:        # a plant that ends the run would cut every scenario short there
+                raise
+            ended = e        # a component's own request: the end of a run, not a fault
         values = list(y)
     finally:
         slave.terminate()
-    bad = [p.name for p, v in zip(slave.outputs, values) if not math.isfinite(v)]
-    shown = ", ".join(f"{p.name} = {v:.4g}" for p, v in zip(slave.outputs, values))
+    reals = [(p, v) for p, v in zip(slave.outputs, values) if p.type not in OBJECT_TYPES]
+    inputs = "zero input" if plant else "the inputs at their start values"
+    bad = [p.name for p, v in reals if not math.isfinite(v)]
+    shown = ", ".join(f"{p.name} = {v:.4g}" for p, v in reals[:8]) + (f", ... ({len(reals)} in all)"
+                                                                       if len(reals) > 8 else "")
     if bad:
-        raise CosimError(f"{path}: the open-loop run with zero input made {', '.join(bad)} non-finite "
+        raise CosimError(f"{path}: the open-loop run with {inputs} made {', '.join(bad)} non-finite "
                          f"within {duration:g} s")
-    out.append(f"open-loop run: {n} steps of {step:g} s with zero input: ok "
+    if ended is not None:
+        out.append(f"open-loop run: ok, ended by the FMU at t = {ended.time:g} s ({ended.reason}; a run ends "
+                   f"there with its partial result); at that time: {shown}")
+        return
+    out.append(f"open-loop run: {n} steps of {step:g} s with {inputs}: ok "
                f"({time.perf_counter() - t0:.2f} s); at t = {n * step:g} s: {shown}")
 
 
@@ -212,6 +232,7 @@ def check(path: Path, mapping_path: Path | None = None, duration: float = 1.0, s
     # variables that use a suspicious definition as it is (without a mapping: all of them)
     trusting = {v for s in suspicious for v in s.variables}
     mapping = None
+    not_plant: str | None = None        # the FMU is no plant as it is, but may still be a component
     if mapping_path is not None:
         from cosim.vessel.mapping import load_mapping, resolve_mapping
         mapping = load_mapping(mapping_path)
@@ -227,8 +248,8 @@ def check(path: Path, mapping_path: Path | None = None, duration: float = 1.0, s
         if lack_in or lack_out:
             lacking = ", ".join(([f"inputs {' '.join(lack_in)}"] if lack_in else [])
                                 + ([f"outputs {' '.join(lack_out)}"] if lack_out else []))
-            problems.append(f"{path}: not usable as a plant without a mapping: it lacks {lacking}; "
-                            "write one (docs/plant_mapping.md) and pass --mapping")
+            not_plant = (f"{path}: not usable as a plant without a mapping: it lacks {lacking}; "
+                         "write one (docs/plant_mapping.md) and pass --mapping")
             out.append(f"plant interface: no (lacks {lacking})")
         else:
             out.append("plant interface: yes (tau_X tau_Y tau_N in, u v r out): usable without a mapping")
@@ -246,9 +267,13 @@ def check(path: Path, mapping_path: Path | None = None, duration: float = 1.0, s
         plats = ", ".join(p for p in info.platforms if p != "c-code") or "none"
         problems.insert(0, f"{path}: no binary for this platform ({info.platform_here}); the FMU has "
                            f"{plats}{' and C sources' if 'c-code' in info.platforms else ''}")
+    ran = False
     if not problems:
+        # an FMU that is no plant as it is still gets its test run: it may be a component of a
+        # system (vessel-cosim simulate, the Python API), whose inputs keep their start values
         try:
-            open_loop(path, mapping, duration, step, in_process, out, timeout)
+            open_loop(path, mapping, duration, step, in_process, out, timeout, plant=not_plant is None)
+            ran = True
         except CosimError as e:
             advice = recommendation(e, timeout)
             problems.append(str(e) + (f"; {advice}" if advice else ""))
@@ -261,8 +286,15 @@ def check(path: Path, mapping_path: Path | None = None, duration: float = 1.0, s
     if trusting:
         warning = (f"; but {', '.join(sorted(trusting))} {'are' if len(trusting) > 1 else 'is'} in a unit whose "
                    "definition looks wrong (see above)")
-    out.append(f"result: usable{warning}" if not problems else
-               f"result: NOT usable ({len(problems)} problem{'s' * (len(problems) > 1)}){warning}")
+    if not_plant is not None:
+        problems.append(not_plant)
+    if not problems:
+        out.append(f"result: usable{warning}")
+    elif ran and not_plant is not None and len(problems) == 1:
+        out.append(f"result: usable as a component of a system (vessel-cosim simulate, the Python API); "
+                   f"NOT usable as a vessel plant without a mapping{warning}")
+    else:
+        out.append(f"result: NOT usable ({len(problems)} problem{'s' * (len(problems) > 1)}){warning}")
     return out, problems
 
 
