@@ -45,7 +45,7 @@ TDE_CHOICES: tuple[int, ...] = (0, 1, 2)
 FMI_VERSIONS: tuple[int, ...] = (2, 3)
 LOG_LEVELS: tuple[str, ...] = ("debug", "info", "warning", "error")
 
-PLANT_HELP = f"plant fidelity ({', '.join(FIDELITIES)}) or PATH.fmu"
+PLANT_HELP = f"plant fidelity ({', '.join(FIDELITIES)}), PATH.fmu, or linear:DESIGN.toml (a design model as a plant)"
 
 
 # -- value types -----------------------------------------------------------------------------------

@@ -108,7 +108,15 @@ def make_plant(plant: str | Path, *, fmi_version: int = 2, parameters: Mapping[s
 
 
 def plant_label(plant: str | Path) -> str:
+    """How results name a plant: a fidelity name, an FMU's stem, or a design model's plant label
+    (``identified:<plant>`` or ``linear:<design label>``, :class:`cosim.vessel.linear_plant.LinearPlantModel`)."""
     p = str(plant)
+    from cosim.vessel.linear_plant import is_linear_plant, load_linear_plant
+    if is_linear_plant(p):
+        try:
+            return load_linear_plant(p).label
+        except ConfigError:
+            return p                      # the run that reads the file says what is wrong with it
     return Path(p).stem if p.endswith(".fmu") else p
 
 

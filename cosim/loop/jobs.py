@@ -28,8 +28,9 @@ class LoopSpec:
         Scenario TOML path or bundled name (``paper_s1``); loaded in the worker (a Scenario holds
         compiled expressions, which do not pickle).
     plant : str
-        Fidelity name or FMU path. :meth:`resolved` turns a name into the built FMU's path in the
-        calling process, so that workers never build FMUs concurrently.
+        Fidelity name, FMU path or ``linear:FILE.toml`` (a design model as a plant). :meth:`resolved`
+        turns a name into the built FMU's path in the calling process, so that workers never build
+        FMUs concurrently.
     mapping : str, optional
         Plant mapping TOML for an external FMU.
     plant_parameters : tuple of (name, value)
@@ -67,17 +68,26 @@ class LoopSpec:
         if sc.endswith(".toml") or os.sep in sc:
             sc = str(Path(sc).resolve())
         pl = str(plant)
+        from cosim.vessel.linear_plant import is_linear_plant, linear_plant_path, linear_plant_spec
         if pl.endswith(".fmu"):
             pl = str(Path(pl).resolve())
+        elif is_linear_plant(pl):
+            pl = linear_plant_spec(linear_plant_path(pl))
         return cls(scenario=sc, plant=pl, mapping=str(Path(mapping).resolve()) if mapping else None,
                    plant_parameters=tuple(sorted((str(k), float(v)) for k, v in (plant_parameters or {}).items())),
                    **kw)
 
     def resolved(self) -> LoopSpec:
-        """The same spec with a fidelity name replaced by its FMU path (built now if needed)."""
+        """The same spec with a fidelity name replaced by its FMU path (built now if needed); a
+        ``linear:FILE.toml`` plant keeps its spec (the worker reads the design file), its FMU built now."""
         if self.plant.endswith(".fmu"):
             return self
-        from cosim.vessel.plants import plant_fmu
+        from cosim.vessel.linear_plant import is_linear_plant
+        from cosim.vessel.plants import plant_fmu, plant_parameters
+        if is_linear_plant(self.plant):
+            plant_parameters(self.plant)          # the design file checked here, not in every worker
+            plant_fmu(self.plant, fmi_version=self.fmi_version)
+            return self
         return replace(self, plant=str(Path(plant_fmu(self.plant, fmi_version=self.fmi_version)).resolve()))
 
     @property

@@ -48,9 +48,10 @@ def _digest(path: Path) -> str:
 def cache_key(plant: str | os.PathLike, mapping: str | os.PathLike | None, *, fmi_version: int = 2,
               T: float = 0.01, points: Sequence[Sequence[float]] = IDENTIFY_AT) -> str:
     """sha256 of the FMU's bytes, the mapping's bytes and what the identification is asked for."""
-    from cosim.vessel.plants import plant_fmu
+    from cosim.vessel.plants import plant_files
     h = hashlib.sha256(_VERSION.encode())
-    h.update(_digest(plant_fmu(plant, fmi_version=fmi_version)).encode())
+    for f in plant_files(plant, fmi_version=fmi_version):   # a linear: plant's design file too
+        h.update(_digest(f).encode())
     if mapping is not None:
         h.update(_digest(Path(mapping)).encode())
     h.update(repr((float(T), [tuple(map(float, p)) for p in points])).encode())
@@ -70,7 +71,8 @@ def identified_design(plant: str | os.PathLike, out: str | os.PathLike, *, mappi
     from cosim.studies.identify import run_identification
     from cosim.vessel.identification import IdentificationSettings
     key = cache_key(plant, mapping, fmi_version=fmi_version, T=T)
-    stem = Path(str(plant)).stem if str(plant).endswith(".fmu") else str(plant)
+    from cosim.loop.closed_loop import plant_label
+    stem = plant_label(plant)
     folder = Path(out) / CACHE_FOLDER / f"{_safe(stem)}-{key[:16]}"
     design = folder / "design.toml"
     if design.is_file():
@@ -97,11 +99,12 @@ def robust_design_for(plants: Sequence[str], controllers: Sequence, out: str | o
     from controllers import make_controller
     from cosim.core.io import atomic_write_text
     from cosim.studies.analysis.robust import plant_set, robust_design
-    from cosim.vessel.plants import plant_fmu
+    from cosim.vessel.plants import plant_files
     gains = [make_controller(c).gains for c in controllers]
     h = hashlib.sha256(b"robust-1")
     for pl in plants:
-        h.update(_digest(plant_fmu(pl, fmi_version=fmi_version)).encode())
+        for f in plant_files(pl, fmi_version=fmi_version):
+            h.update(_digest(f).encode())
     if mapping is not None:
         h.update(_digest(Path(mapping)).encode())
     for g in gains:

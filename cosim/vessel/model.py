@@ -10,6 +10,11 @@ State nu = [u, v, r] (m/s, m/s, rad/s) in BODY; eta = [x, y, psi] (m, m, rad) in
 
     eta_dot = J(psi) nu                                   (paper eq. 1-2)
     M nu_dot + C(nu) nu + D(nu) nu = tau + tau_ext        (paper eq. 3)
+
+:class:`MatrixODE` is the matrix plant, the linear model of any vessel with M, D and a constant
+force f0 given as numbers (a design file or an identified model):
+
+    M nu_dot + D nu = tau + tau_ext + M a_ext + f0
 """
 from __future__ import annotations
 
@@ -264,3 +269,32 @@ class VesselODE:
     @property
     def n_states(self) -> int:
         return 9 if self.fidelity == "actuated" else 6
+
+
+@dataclass
+class MatrixODE(VesselODE):
+    """The matrix plant (``vessel_matrix.fmu``): M nu_dot + D nu = tau + tau_ext + M a_ext + f0.
+
+    ``M`` (kg, kg m, kg m^2) and ``D`` (kg/s, kg m/s, kg m^2/s) are full 3x3 matrices, rows and
+    columns (u, v, r), FRD; ``f0`` (N, N, N m) is the constant force of an identified model (the
+    force that holds its operating point, ``docs/design_models.md``). The kinematics are those of
+    every fidelity. The defaults are F1's M = M_RB + M_A and D = D_L of Table 2, so the default
+    matrix plant is F1.
+    """
+
+    M: np.ndarray = field(default_factory=lambda: VesselParameters().M)
+    D: np.ndarray = field(default_factory=lambda: VesselParameters().D_L)
+    f0: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    fidelity: str = "matrix"
+
+    def nu_dot(self, nu: np.ndarray, force: np.ndarray, psi: float = 0.0) -> np.ndarray:
+        return np.linalg.solve(np.asarray(self.M, float),
+                               force + np.asarray(self.f0, float) - np.asarray(self.D, float) @ nu)
+
+    @property
+    def mass_matrix(self) -> np.ndarray:
+        return np.asarray(self.M, float)
+
+    @property
+    def n_states(self) -> int:
+        return 6

@@ -39,6 +39,15 @@ REFERENCES_NEXT: tuple[str, str, str] = ("u_d_next", "v_d_next", "r_d_next")
 FIDELITIES: tuple[str, str, str, str] = ("nominal", "linear", "nonlinear", "actuated")
 #: fidelity name -> its short id
 FIDELITY_IDS: dict[str, str] = {name: f"F{i}" for i, name in enumerate(FIDELITIES)}
+#: the matrix plant: the linear model M nu_dot + D nu = tau + f0 of any vessel, with M, D and the
+#: constant force f0 as FMU parameters (one binary for every design or identified model)
+MATRIX_PLANT = "matrix"
+#: every plant FMU the project builds from its C model: the fidelity ladder and the matrix plant
+PLANT_MODELS: tuple[str, ...] = FIDELITIES + (MATRIX_PLANT,)
+#: ``linear:FILE.toml``: the matrix plant with the M_hat, D_hat (and f0) of a design file
+LINEAR_PLANT_PREFIX = "linear:"
+#: ``identified:P``: the matrix plant with the identified model of plant P (compare)
+IDENTIFIED_PLANT_PREFIX = "identified:"
 
 #: the built-in design models (M_hat, D_hat) of the paper's vessel (see docs/model.md)
 NOMINAL_OPTIONS: tuple[str, str, str] = ("paper", "diagonal", "full")

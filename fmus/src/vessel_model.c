@@ -25,6 +25,28 @@ void vessel_init_states(VesselModel *M)
 #endif
 }
 
+#if VESSEL_FIDELITY == VESSEL_MATRIX
+/* det and inverse (adjugate / det) of a 3x3 matrix stored row by row */
+static double matrix_det(const double *a)
+{
+    return a[0] * (a[4] * a[8] - a[5] * a[7]) - a[1] * (a[3] * a[8] - a[5] * a[6])
+         + a[2] * (a[3] * a[7] - a[4] * a[6]);
+}
+
+static void matrix_inverse(const double *a, double det, double *inv)
+{
+    inv[0] = (a[4] * a[8] - a[5] * a[7]) / det;
+    inv[1] = (a[2] * a[7] - a[1] * a[8]) / det;
+    inv[2] = (a[1] * a[5] - a[2] * a[4]) / det;
+    inv[3] = (a[5] * a[6] - a[3] * a[8]) / det;
+    inv[4] = (a[0] * a[8] - a[2] * a[6]) / det;
+    inv[5] = (a[2] * a[3] - a[0] * a[5]) / det;
+    inv[6] = (a[3] * a[7] - a[4] * a[6]) / det;
+    inv[7] = (a[1] * a[6] - a[0] * a[7]) / det;
+    inv[8] = (a[0] * a[4] - a[1] * a[3]) / det;
+}
+#endif
+
 const char *vessel_check_params(const VesselModel *M)
 {
     const VesselParams *p = &M->p;
@@ -37,6 +59,21 @@ const char *vessel_check_params(const VesselModel *M)
         /* M = M_RB + M_A (or diag(m, m, I_z) for F0) must be invertible and positive definite */
 #if VESSEL_FIDELITY == VESSEL_NOMINAL
         if (!(p->m > 0 && p->I_z > 0)) return "m and I_z must be positive";
+#elif VESSEL_FIDELITY == VESSEL_MATRIX
+        /* any invertible M (an identified one need not be symmetric); a condition number
+         * (infinity norm) above 1e12 leaves too few digits in M^-1 */
+        const double *a = p->Mmat;
+        double det = matrix_det(a), inv[9], na = 0.0, ni = 0.0;
+        int i;
+        if (!(det != 0.0)) return "the mass matrix M (M_11..M_33) is singular";
+        matrix_inverse(a, det, inv);
+        for (i = 0; i < 3; i++) {
+            double ra = fabs(a[3 * i]) + fabs(a[3 * i + 1]) + fabs(a[3 * i + 2]);
+            double ri = fabs(inv[3 * i]) + fabs(inv[3 * i + 1]) + fabs(inv[3 * i + 2]);
+            na = ra > na ? ra : na;
+            ni = ri > ni ? ri : ni;
+        }
+        if (!(na * ni < 1e12)) return "the mass matrix M (M_11..M_33) is singular (condition number above 1e12)";
 #else
         double m11 = p->m - p->X_udot, m22 = p->m - p->Y_vdot, m33 = p->I_z - p->N_rdot;
         double m23 = p->m * p->x_g - p->Y_rdot, m32 = p->m * p->x_g - p->N_vdot;
@@ -59,7 +96,29 @@ static double clip(double v, double lo, double hi) { return v < lo ? lo : (v > h
 /* Solve M nu_dot = b for the plant's own M (block structure: surge decoupled). */
 static void solve_M(const VesselParams *p, const double b[3], double nud[3])
 {
-#if VESSEL_FIDELITY == VESSEL_NOMINAL
+#if VESSEL_FIDELITY == VESSEL_MATRIX
+    /* Gaussian elimination with partial pivoting (M was checked to be well conditioned) */
+    double a[3][4];
+    int i, j, k;
+    for (i = 0; i < 3; i++) {
+        for (j = 0; j < 3; j++) a[i][j] = p->Mmat[3 * i + j];
+        a[i][3] = b[i];
+    }
+    for (k = 0; k < 3; k++) {
+        int piv = k;
+        for (i = k + 1; i < 3; i++) if (fabs(a[i][k]) > fabs(a[piv][k])) piv = i;
+        if (piv != k) for (j = 0; j < 4; j++) { double t = a[k][j]; a[k][j] = a[piv][j]; a[piv][j] = t; }
+        for (i = k + 1; i < 3; i++) {
+            double f = a[i][k] / a[k][k];
+            for (j = k; j < 4; j++) a[i][j] -= f * a[k][j];
+        }
+    }
+    for (i = 2; i >= 0; i--) {
+        double sum = a[i][3];
+        for (j = i + 1; j < 3; j++) sum -= a[i][j] * nud[j];
+        nud[i] = sum / a[i][i];
+    }
+#elif VESSEL_FIDELITY == VESSEL_NOMINAL
     nud[0] = b[0] / p->m;
     nud[1] = b[1] / p->m;
     nud[2] = b[2] / p->I_z;
@@ -77,7 +136,11 @@ static void solve_M(const VesselParams *p, const double b[3], double nud[3])
 /* M a for the plant's own M (a_ext is applied as M a_ext, docs/scenarios.md). */
 static void mul_M(const VesselParams *p, const double a[3], double f[3])
 {
-#if VESSEL_FIDELITY == VESSEL_NOMINAL
+#if VESSEL_FIDELITY == VESSEL_MATRIX
+    int i;
+    for (i = 0; i < 3; i++)
+        f[i] = p->Mmat[3 * i] * a[0] + p->Mmat[3 * i + 1] * a[1] + p->Mmat[3 * i + 2] * a[2];
+#elif VESSEL_FIDELITY == VESSEL_NOMINAL
     f[0] = p->m * a[0];
     f[1] = p->m * a[1];
     f[2] = p->I_z * a[2];
@@ -152,6 +215,10 @@ void vessel_derivatives(const VesselParams *p, const VesselInputs *in, const dou
     n[0] = -p->X_u * nu[0];
     n[1] = -p->Y_v * nu[1];
     n[2] = -p->N_r * nu[2];
+#elif VESSEL_FIDELITY == VESSEL_MATRIX
+    /* D nu minus the constant force f0 that the model adds (M nu_dot + D nu = tau + f0) */
+    for (i = 0; i < 3; i++)
+        n[i] = p->Dmat[3 * i] * nu[0] + p->Dmat[3 * i + 1] * nu[1] + p->Dmat[3 * i + 2] * nu[2] - p->f0[i];
 #elif VESSEL_FIDELITY == VESSEL_LINEAR
     n[0] = -p->X_u * nu[0];
     n[1] = -p->Y_v * nu[1] - p->Y_r * nu[2];

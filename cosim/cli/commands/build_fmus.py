@@ -4,12 +4,13 @@ from __future__ import annotations
 import time
 
 from cosim.cli.options import add_fmi_version_option, comma_list
-from cosim.vessel.names import FIDELITIES
+from cosim.vessel.names import PLANT_MODELS
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--plants", type=comma_list(str, FIDELITIES), default=list(FIDELITIES), metavar="P1,P2",
-                   help=f"comma list of fidelities to build (default: {','.join(FIDELITIES)})")
+    p.add_argument("--plants", type=comma_list(str, PLANT_MODELS), default=list(PLANT_MODELS), metavar="P1,P2",
+                   help=f"comma list of plant FMUs to build: the fidelities and the matrix plant "
+                        f"(default: {','.join(PLANT_MODELS)})")
     add_fmi_version_option(p, multiple=True)
     p.add_argument("--force", action="store_true", help="rebuild even the FMUs that are up to date")
 

@@ -124,7 +124,8 @@ def stability_hint(plant: str | os.PathLike, controllers: Sequence[Any], *, nomi
     Pl = P if estimator is None else with_pose(P)
     radii = {n: loop_radius(Pl, controller_lti(c.gains, c.model, c.tde_order), None if estimator is None
                             else estimator(c.model)) for n, c in zip(names, ctrls)}
-    lab = label or (os.path.basename(str(plant)) if str(plant).endswith(".fmu") else str(plant))
+    from cosim.loop.closed_loop import plant_label
+    lab = label or (os.path.basename(str(plant)) if str(plant).endswith(".fmu") else plant_label(plant))
     first = ctrls[0]
     chosen = f"design model '{first.nominal}' and TDE order {first.tde_order}"
     hint = Hint(lab, chosen, radii, source)

@@ -453,8 +453,10 @@ def linearize_plant(plant: str | Path, nu0: Sequence[float], *, T: float = 0.01,
     nu0 = np.asarray(nu0, dtype=float)
     if nu0.shape != (3,) or not np.all(np.isfinite(nu0)):
         raise ConfigError(f"operating point must be 3 finite numbers u0,v0,r0, got {nu0.tolist()}")
+    from cosim.vessel.plants import plant_parameters
     label = plant_label(plant)
-    params = dict(parameters or {})
+    # a linear:FILE plant's M, D, f0 reach the ME instance too (the CS one gets them from make_plant)
+    params = {**plant_parameters(plant), **dict(parameters or {})}
     notes: list[str] = []
     try:
         slave = make_plant(plant, fmi_version=fmi_version, mapping=mapping, parameters=params or None)

@@ -179,13 +179,14 @@ def plant_set(plants: Sequence[str], *, T: float = 0.01, fmi_version: int = 2, m
     Fidelity names are linearised; an external FMU is represented by its identified model; with a
     Monte Carlo ``perturbation``, ``samples`` perturbed copies of each fidelity are added.
     """
+    from cosim.loop.closed_loop import plant_label
     from cosim.studies.analysis.hint import plant_model
     from cosim.vessel.model import VesselParameters
     from cosim.vessel.names import FIDELITIES, NOMINAL_OPTIONS
     out_plants: dict[str, Any] = {}
     starts = [VesselParameters().nominal_model(o) for o in NOMINAL_OPTIONS]
     for pl in plants:
-        label = str(pl).rsplit("/", 1)[-1].removesuffix(".fmu")
+        label = plant_label(pl)
         ext = str(pl).endswith(".fmu") and mapping is not None
         P, _source = plant_model(pl, mapping=mapping if ext else None, T=T, fmi_version=fmi_version,  # type: ignore[misc]
                                  out=out)

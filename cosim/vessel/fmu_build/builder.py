@@ -34,7 +34,7 @@ from cosim.vessel.fmu_build.descriptions import (
 )
 from cosim.vessel.fmu_build.sources import C_HEADERS, C_SOURCES, GENERATED_HEADER, GLUE, GLUE_FMI1, source_dir
 from cosim.vessel.fmu_build.variables import KINDS, variables_for
-from cosim.vessel.names import FIDELITIES
+from cosim.vessel.names import PLANT_MODELS
 from cosim.vessel.resources import checkout_root, fmu_search_dirs, user_cache_dir
 
 
@@ -244,7 +244,7 @@ def build_fmus(names: Sequence[str] | None = None, force: bool = False,
                versions: Sequence[int] = (2, 3)) -> list[Path]:
     """Paths of current plant FMUs, building those that have none; in the order asked.
 
-    ``names`` are fidelities (default: all four); ``versions`` FMI major versions (2, 3). An FMU
+    ``names`` are plant FMUs: fidelities or ``matrix`` (default: all five); ``versions`` FMI major versions (2, 3). An FMU
     is taken from the first of :func:`cosim.vessel.resources.fmu_search_dirs` that holds a
     current one (see the module docstring); the others are compiled in parallel into
     :func:`build_dir` (one cmake configure and build each), all of them if ``force``. Raises
@@ -252,7 +252,7 @@ def build_fmus(names: Sequence[str] | None = None, force: bool = False,
     a C compiler is missing, or if the build fails.
     """
     global last_build_seconds
-    names = tuple(FIDELITIES if names is None else ([names] if isinstance(names, str) else names))
+    names = tuple(PLANT_MODELS if names is None else ([names] if isinstance(names, str) else names))
     for n in names:
         variables_for(n)   # validates the name
     for v in versions:

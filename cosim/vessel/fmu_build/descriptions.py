@@ -11,6 +11,7 @@ from xml.etree import ElementTree as ET
 from cosim.fmi.units import base_unit
 from cosim.vessel.fmu_build.sources import C_SOURCES, GLUE, source_files
 from cosim.vessel.fmu_build.variables import FIDELITY_CODE, KINDS, Variable, _dependencies, variables_for
+from cosim.vessel.names import MATRIX_PLANT
 
 
 # -- generated files -------------------------------------------------------------------------
@@ -91,7 +92,9 @@ def _unit_definitions(parent: ET.Element, vs: Sequence[Variable], extra: Iterabl
 def _common_attributes(name: str) -> dict[str, str]:
     return {
         "modelName": f"vessel_{name}",
-        "description": f"3-DOF surface vessel, fidelity {name} (vessel-cosim, docs/model.md)",
+        "description": ("3-DOF surface vessel, linear with parameters M, D, f0: M nu_dot + D nu = tau + f0 "
+                        "(vessel-cosim, docs/model.md)" if name == MATRIX_PLANT else
+                        f"3-DOF surface vessel, fidelity {name} (vessel-cosim, docs/model.md)"),
         "generationTool": "vessel-cosim (cosim.vessel.fmu_build)",
         "variableNamingConvention": "flat",
     }

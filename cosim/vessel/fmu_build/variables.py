@@ -15,13 +15,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from cosim.core.errors import FMUError
-from cosim.vessel.model import PARAMETER_NAMES, ThrusterLayout, VesselODE, VesselParameters
-from cosim.vessel.names import FIDELITIES
+from cosim.vessel.model import PARAMETER_NAMES, MatrixODE, ThrusterLayout, VesselODE, VesselParameters
+from cosim.vessel.names import FIDELITIES, MATRIX_PLANT, PLANT_MODELS
 
-"""Plant FMUs that can be built, by fidelity name (F0..F3)."""
-
-FIDELITY_CODE = {name: i for i, name in enumerate(FIDELITIES)}
-"""The value of the C preprocessor definition ``VESSEL_FIDELITY`` for each fidelity."""
+FIDELITY_CODE = {name: i for i, name in enumerate(PLANT_MODELS)}
+"""The value of the C preprocessor definition ``VESSEL_FIDELITY`` for each plant FMU (F0..F3, then
+the matrix plant)."""
 
 DEFAULT_SUBSTEPS = 4
 """RK4 sub-steps per communication step (``substeps``): the smallest count whose 40 s error
@@ -32,6 +31,8 @@ KINDS = ("ME", "CS")
 """FMI interfaces of the default FMUs: model exchange and co-simulation in one binary."""
 F3 = ("actuated",)
 F0_F2 = ("nominal", "linear", "nonlinear")
+MATRIX = (MATRIX_PLANT,)
+FORCE_DRIVEN = F0_F2 + MATRIX
 
 # -- the variable table ----------------------------------------------------------------------
 @dataclass(frozen=True)
@@ -52,7 +53,7 @@ class Variable:
     description: str
     kind: str                 # state | aux | input | param
     c: str                    # C field (see kind); for states the state index
-    fidelities: tuple[str, ...] = FIDELITIES
+    fidelities: tuple[str, ...] = PLANT_MODELS
     type: str = "Real"        # Real (Float64) | Integer (Int32)
     derivative_of: str | None = None
 
@@ -95,6 +96,12 @@ if set(_PARAM_INFO) != set(PARAMETER_NAMES) or set(_THRUSTER_INFO) != {
         f.name for f in dataclasses.fields(ThrusterLayout)}:
     raise ImportError("cosim.vessel.fmu_build: parameter tables disagree with cosim.vessel.model")
 
+#: units of the matrix plant's entries by the number of yaw indices (0, 1, 2): each adds a metre
+_MATRIX_UNITS = {"M": ("kg", "kg.m", "kg.m2"), "D": ("kg/s", "kg.m/s", "kg.m2/s")}
+#: the matrix plant's parameters, in FMU name order: M_11..M_33, D_11..D_33, f0_X f0_Y f0_N
+MATRIX_PARAMETERS: tuple[str, ...] = tuple(f"{s}_{i}{j}" for s in "MD" for i in (1, 2, 3) for j in (1, 2, 3)) + (
+    "f0_X", "f0_Y", "f0_N")
+
 _STATES = [  # name, unit, description, derivative unit
     ("u", "m/s", "surge velocity (BODY)", "m/s2"),
     ("v", "m/s", "sway velocity (BODY)", "m/s2"),
@@ -112,7 +119,7 @@ def _build_table() -> list[Variable]:
     v: list[Variable] = []
     for i, (name, unit, desc, _) in enumerate(_STATES):
         v.append(Variable(name, 1 + i, "output", "continuous", unit, None, desc, "state", str(i),
-                          FIDELITIES if i < 6 else F3))
+                          PLANT_MODELS if i < 6 else F3))
     for i, name in enumerate(("T_port", "T_stbd", "T_bow")):
         v.append(Variable(name, 10 + i, "output", "continuous", "N", None,
                           f"actual thrust of the {name[2:].replace('stbd', 'starboard')} thruster "
@@ -120,12 +127,12 @@ def _build_table() -> list[Variable]:
     for i, (name, _, _desc, dunit) in enumerate(_STATES):
         v.append(Variable(f"der({name})", 13 + i, "local", "continuous", dunit, None,
                           f"time derivative of {name}", "aux", f"dx[{i}]",
-                          FIDELITIES if i < 6 else F3, derivative_of=name))
+                          PLANT_MODELS if i < 6 else F3, derivative_of=name))
     for i, (name, unit, desc) in enumerate([
             ("tau_X", "N", "control force in surge"), ("tau_Y", "N", "control force in sway"),
             ("tau_N", "N.m", "control moment in yaw")]):
         v.append(Variable(name, 30 + i, "input", "continuous", unit, 0.0, desc, "input",
-                          f"in.{name}", F0_F2))
+                          f"in.{name}", FORCE_DRIVEN))
     for i, (name, desc) in enumerate([("n_port", "port thruster rpm command"),
                                       ("n_stbd", "starboard thruster rpm command"),
                                       ("n_bow", "bow thruster rpm command")]):
@@ -147,7 +154,7 @@ def _build_table() -> list[Variable]:
     for i, name in enumerate(PARAMETER_NAMES):
         desc, unit = _PARAM_INFO[name]
         v.append(Variable(name, 100 + i, "parameter", "fixed", unit, float(getattr(_P, name)),
-                          desc, "param", f"p.{name}"))
+                          desc, "param", f"p.{name}", FIDELITIES))
     for i, (name, unit, desc, _) in enumerate(_STATES[:6]):
         v.append(Variable(f"{name}0", 120 + i, "parameter", "fixed", unit, 0.0,
                           f"initial {desc}", "param", f"p.{name}0"))
@@ -155,6 +162,19 @@ def _build_table() -> list[Variable]:
         desc, unit = _THRUSTER_INFO[f.name]
         v.append(Variable(f.name, 130 + i, "parameter", "fixed", unit, float(getattr(_T, f.name)),
                           desc, "param", f"p.{f.name}", F3))
+    # the matrix plant: M, D row by row and f0; start values F1's (so the default matrix plant is F1)
+    for k, (sym, matrix, what) in enumerate((("M", _P.M, "mass matrix M (M_RB + M_A)"),
+                                              ("D", _P.D_L, "linear damping matrix D"))):
+        for i in range(3):
+            for j in range(3):
+                unit = _MATRIX_UNITS[sym][(i == 2) + (j == 2)]
+                v.append(Variable(f"{sym}_{i + 1}{j + 1}", 160 + 10 * k + 3 * i + j, "parameter", "fixed", unit,
+                                  float(matrix[i, j]) + 0.0, f"{what}, row {'uvr'[i]}, column {'uvr'[j]}",
+                                  "param", f"p.{sym}mat[{3 * i + j}]", MATRIX))
+    for i, (name, unit, dof) in enumerate((("f0_X", "N", "surge"), ("f0_Y", "N", "sway"), ("f0_N", "N.m", "yaw"))):
+        v.append(Variable(name, 180 + i, "parameter", "fixed", unit, 0.0,
+                          f"constant force in {dof} (M nu_dot + D nu = tau + f0; an identified model's force "
+                          "that holds its operating point)", "param", f"p.f0[{i}]", MATRIX))
     v.append(Variable("substeps", 150, "parameter", "fixed", None, DEFAULT_SUBSTEPS,
                       "RK4 sub-steps per co-simulation communication step", "param",
                       "p.substeps", type="Integer"))
@@ -166,19 +186,24 @@ VARIABLES: list[Variable] = _build_table()
 
 
 def variables_for(name: str) -> list[Variable]:
-    """The variables of fidelity ``name``'s FMU, in modelDescription order."""
-    if name not in FIDELITIES:
-        raise FMUError(f"unknown plant FMU {name!r}; choose one of {', '.join(FIDELITIES)}")
+    """The variables of plant FMU ``name``'s (a fidelity or the matrix plant), in modelDescription order."""
+    if name not in PLANT_MODELS:
+        raise FMUError(f"unknown plant FMU {name!r}; choose one of {', '.join(PLANT_MODELS)}")
     return [v for v in VARIABLES if name in v.fidelities]
 
 
 # -- dependencies, from the reference model --------------------------------------------------
 def _evaluate(name: str, values: dict[str, float]) -> dict[str, float]:
-    """Outputs and derivatives of fidelity ``name`` for the known values (reference model)."""
-    p = VesselParameters(**{k: values[k] for k in PARAMETER_NAMES})
-    th = ThrusterLayout(**{f.name: values.get(f.name, getattr(_T, f.name))
-                           for f in dataclasses.fields(ThrusterLayout)})
-    ode = VesselODE(name, p, th, values.get("current_speed", 0.0), values.get("current_dir", 0.0))
+    """Outputs and derivatives of plant FMU ``name`` for the known values (reference model)."""
+    ode: VesselODE
+    if name == MATRIX_PLANT:
+        M, D = (np.array([[values[f"{s}_{i}{j}"] for j in (1, 2, 3)] for i in (1, 2, 3)]) for s in "MD")
+        ode = MatrixODE(M=M, D=D, f0=np.array([values[k] for k in ("f0_X", "f0_Y", "f0_N")]))
+    else:
+        p = VesselParameters(**{k: values[k] for k in PARAMETER_NAMES})
+        th = ThrusterLayout(**{f.name: values.get(f.name, getattr(_T, f.name))
+                               for f in dataclasses.fields(ThrusterLayout)})
+        ode = VesselODE(name, p, th, values.get("current_speed", 0.0), values.get("current_dir", 0.0))
     states = [s[0] for s in _STATES[:ode.n_states]]
     x = np.array([values[s] for s in states])
     cmd = np.array([values[k] for k in (("n_port", "n_stbd", "n_bow") if name == "actuated"
@@ -203,6 +228,11 @@ def _operating_points(name: str) -> list[dict[str, float]]:
     points = []
     for n_level in (2000.0, 2950.0):
         vals = {v.name: float(v.start) for v in variables_for(name) if v.kind == "param"}
+        if name == MATRIX_PLANT:
+            # generic full matrices and a force: F1's start values have zeros that would hide
+            # dependencies (surge on sway) that other values of M and D have
+            for k in MATRIX_PARAMETERS:
+                vals[k] += float(rng.uniform(0.5, 2.0) * rng.choice((-1, 1)))
         for s, scale in zip([s[0] for s in _STATES], (2.0, 0.7, 0.3, 10.0, 5.0, 1.0)):
             vals[s] = float(rng.uniform(0.3, 1.0) * scale * rng.choice((-1, 1)))
         for s, sign in zip(("n_port_act", "n_stbd_act", "n_bow_act"), (1, -1, 1)):
@@ -226,7 +256,8 @@ def _dependencies(name: str) -> tuple[dict[str, list[str]], dict[str, list[str]]
     states = [v.name for v in vs if v.kind == "state"]
     inputs = [v.name for v in vs if v.kind == "input"]
     params = [v.name for v in vs
-              if v.kind == "param" and (v.name in _PARAM_INFO or v.name in _THRUSTER_INFO)]
+              if v.kind == "param" and (v.name in _PARAM_INFO or v.name in _THRUSTER_INFO
+                                        or v.name in MATRIX_PARAMETERS)]
     unknowns = [v.name for v in vs if v.causality == "output" or v.derivative_of]
     runtime: dict[str, set[str]] = {u: set() for u in unknowns}
     on_params: dict[str, set[str]] = {u: set() for u in unknowns}
