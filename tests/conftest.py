@@ -61,6 +61,13 @@ def vendor_fmus(tmp_path_factory) -> dict[str, Path]:
 
 
 @pytest.fixture(scope="session")
+def scaled_vessel_fmu(tmp_path_factory) -> Path:
+    """ScaledVessel.fmu (tests/fmu_sources/ScaledVessel.py): the paper's hull at another displacement."""
+    from external_fmus import build_scaled_vessel
+    return _once("scaled_vessel", tmp_path_factory, build_scaled_vessel)
+
+
+@pytest.fixture(scope="session")
 def faulty_fmu(tmp_path_factory) -> Path:
     return _once("faulty", tmp_path_factory, build_faulty)
 

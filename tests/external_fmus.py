@@ -9,6 +9,8 @@
   fmpy's CMake project like our plant FMUs.
 * :func:`edit_fmu`: a copy of an FMU with its modelDescription changed or its binaries moved
   (no binary for this platform, the only-once-per-process flag).
+* :func:`build_scaled_vessel`: ``tests/fmu_sources/ScaledVessel.py``, the paper's hull at another
+  displacement (parameter ``scale``) with two stern azimuths and a bow tunnel, units declared.
 * :func:`build_speed_pilot`: ``tests/fmu_sources/SpeedPilot.py`` exported with PythonFMU, a small
   autopilot in knots, deg/s and kN for the system tests, with units and output dependencies
   declared afterwards.
@@ -213,6 +215,24 @@ def build_vendor_vessel(out_dir: Path, variant: str = "earth") -> Path:
     return target
 
 
+#: units ScaledVessel declares
+SCALED_UNITS = {
+    "azi_port_thrust": "N", "azi_port_angle": "deg", "azi_stbd_thrust": "N", "azi_stbd_angle": "deg",
+    "tunnel_thrust": "N", "surge_speed": "m/s", "sway_speed": "m/s", "yaw_rate_deg": "deg/s", "pos_north": "m",
+    "pos_east": "m", "heading_deg": "deg", "init_surge": "m/s", "init_sway": "m/s", "init_yaw_rate_deg": "deg/s",
+}
+
+
+def build_scaled_vessel(out_dir: Path) -> Path:
+    """``ScaledVessel.fmu`` (PythonFMU, FMI 2.0 co-simulation) in ``out_dir``: see ScaledVessel.py;
+    its ``scale`` parameter (set by the mappings scaled_vessel_*.toml) chooses the vessel."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        built = _pythonfmu_build(SOURCES / "ScaledVessel.py", tmp)
+        return edit_fmu(built, out_dir / "ScaledVessel.fmu", description=lambda xml: declare_units(xml, SCALED_UNITS))
+
+
 def build_faulty(out_dir: Path) -> Path:
     """``faulty.fmu`` (FMI 2.0 co-simulation, C) in ``out_dir``: see faulty_fmi2.c."""
     import fmpy
@@ -245,7 +265,8 @@ def build_faulty(out_dir: Path) -> Path:
 
 if __name__ == "__main__":  # pragma: no cover - developer convenience
     out = Path(sys.argv[1] if len(sys.argv) > 1 else "fmus/build/external")
-    for f in (build_sea_vessel(out), build_faulty(out), *(build_vendor_vessel(out, v) for v in VENDOR_VARIANTS)):
+    for f in (build_sea_vessel(out), build_faulty(out), *(build_vendor_vessel(out, v) for v in VENDOR_VARIANTS),
+              build_scaled_vessel(out)):
         print(f)
 
 

@@ -201,3 +201,13 @@ def test_cli_failed_identification_exits_2_without_a_design_file(tmp_path, capsy
     err = capsys.readouterr().err.strip()
     assert "sway does not respond" in err and len(err.splitlines()) == 1
     assert not (out / "design.toml").exists()
+
+
+def test_cli_diverged_identification_exits_2_without_an_output_folder(tmp_path, capsys):
+    # F2 at 50 m/s: the hold loop and its three faster retries cannot hold the vessel there
+    out = tmp_path / "o"
+    assert main(["identify", "--plant", "nonlinear", "--at", "50,0,0", "--no-figures", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("vessel-cosim: error: identify nonlinear at nu0 = (50, 0, 0)")
+    assert "the experiment diverged" in err and " at t = " in err and "excitation RMS" in err
+    assert not out.exists()

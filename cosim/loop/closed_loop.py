@@ -299,6 +299,9 @@ class ClosedLoop:
                     cols[n] = d[f"{p}.{n}"].to_numpy()
                 for n, col in zip(TAU_DELIVERED, (T @ a.B.T).T):
                     cols[n] = col
+        elif f"{p}.saturated" in d:
+            # a mapped plant with [[thrusters]] allocates itself and says when a thruster is at its limit
+            cols["saturated"] = d[f"{p}.saturated"].to_numpy()
         return pd.DataFrame(cols, index=d.index)
 
     def _metrics(self, series: pd.DataFrame) -> Metrics:

@@ -32,6 +32,7 @@ import pandas as pd
 
 from cosim.core.errors import ConfigError
 from cosim.core.io import confined, safe_name
+from cosim.vessel.names import TAU_DELIVERED
 
 __all__ = ["FORMATS", "METRICS_CSV_COLUMNS", "OutputOptions", "figure_specs", "metrics_frame", "run_notes",
            "series_name", "unique_labels", "write_figures", "write_run_outputs"]
@@ -191,10 +192,13 @@ def _print_summary(df, results, out: Path, written, extra, pngs, options: Output
             m = r.metrics
             dur = len(r.series.index) - 1
             share = m.saturation_time / (dur * _step(r.series)) if dur > 0 else math.nan
+            # a mapped FMU's own allocation says when it saturates, not by how much, and draws no thrust figure
+            demand = (f"; the law commanded up to {m.peak_thrust_demand:.3g} x the thrust limit"
+                      if math.isfinite(m.peak_thrust_demand) else "")
+            figure = " (see the *_thrust.png figure)" if set(TAU_DELIVERED) <= set(r.series.columns) else ""
             print(f"vessel-cosim: warning: {r.controller} on {r.plant}: a thruster was at its limit "
-                  f"{m.saturation_time:.2f} s ({share:.0%} of the run); the law commanded up to "
-                  f"{m.peak_thrust_demand:.3g} x the thrust limit, so these metrics measure what the thrusters "
-                  "could deliver, not the control law (see the *_thrust.png figure)", file=sys.stderr)
+                  f"{m.saturation_time:.2f} s ({share:.0%} of the run){demand}, so these metrics measure what "
+                  f"the thrusters could deliver, not the control law{figure}", file=sys.stderr)
     what = "all signals" if options.record is None else ", ".join(options.record)
     every = "every sample" if options.output_interval is None else f"every {options.output_interval:g} s"
     print(f"wrote {out / 'metrics.csv'}, {len(written)} series in {out / 'series'} ({what}; {every})"

@@ -129,6 +129,29 @@ class VesselParameters:
         """Parameter values by their FMU names (docs/model.md FMU interface)."""
         return dataclasses.asdict(self)
 
+    def hull_scaled(self, k: float) -> VesselParameters:
+        """The same hull length with ``k`` times the displacement: beam and draft times sqrt(k).
+
+        A plausible vessel of another weight class (docs/design_models.md, "A vessel unlike the
+        paper's"): mass and yaw inertia grow with the displacement (m ~ L B T, I_z = m r_z^2 with
+        r_z ~ L), and so do the added masses (strip theory: sway added mass per metre ~ T^2, Y_rdot
+        and N_rdot its moments along the unchanged length; surge added mass ~ the displacement):
+        M = k M_0 exactly. The linear damping follows the wetted and lateral areas, L (B + 2T) and
+        L T, both ~ sqrt(k); the quadratic (cross-flow) drag in sway and yaw the lateral area,
+        ~ sqrt(k); the quadratic surge drag the frontal area B T, ~ k. x_g (a fraction of L) is
+        unchanged. The time constants M / D grow as sqrt(k): a heavier hull answers more slowly.
+        """
+        if not (math.isfinite(k) and k > 0.0):
+            from cosim.core.errors import ConfigError
+            raise ConfigError(f"hull scale must be a positive number, got {k!r}")
+        s = math.sqrt(k)
+        return self.replace(
+            m=k * self.m, I_z=k * self.I_z, X_udot=k * self.X_udot, Y_vdot=k * self.Y_vdot,
+            Y_rdot=k * self.Y_rdot, N_vdot=k * self.N_vdot, N_rdot=k * self.N_rdot,
+            X_u=s * self.X_u, Y_v=s * self.Y_v, Y_r=s * self.Y_r, N_v=s * self.N_v, N_r=s * self.N_r,
+            X_uu=k * self.X_uu, Y_vv=s * self.Y_vv, Y_rr=s * self.Y_rr, N_vv=s * self.N_vv,
+            N_rr=s * self.N_rr)
+
 
 
 PARAMETER_NAMES = tuple(f.name for f in dataclasses.fields(VesselParameters))
@@ -173,6 +196,56 @@ class ThrusterLayout:
     @property
     def T_max(self) -> np.ndarray:
         return np.array([self.T_max_stern, self.T_max_stern, self.T_max_bow])
+
+
+def plain_nu_dot(p: VesselParameters) -> Callable[[float, float, float, float, float, float],
+                                                  tuple[float, float, float]]:
+    """F2's body acceleration ``nu_dot(u, v, r, X, Y, N)`` in plain floats, for Python plant FMUs.
+
+    The same equations as :meth:`VesselODE.nu_dot` with fidelity ``nonlinear``
+    (M nu_dot + C_RB nu + C_A nu + (D_L + D_NL) nu = tau, FRD, SI), without numpy: the PythonFMU
+    test vessels call it sixteen times per step, where a numpy call's overhead dominates.
+    """
+    m, xg = p.m, p.x_g
+    mi = [[float(v) for v in row] for row in np.linalg.inv(p.M)]
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = mi
+
+    def nu_dot(u: float, v: float, r: float, X: float, Y: float, N: float) -> tuple[float, float, float]:
+        c = m * (xg * r + v)
+        a = p.Y_vdot * v + p.Y_rdot * r
+        b = p.X_udot * u
+        # C_RB nu + C_A nu + (D_L + D_NL) nu, row by row
+        n0 = -c * r + a * r - (p.X_u + p.X_uu * abs(u)) * u
+        n1 = m * u * r - b * r - (p.Y_v + p.Y_vv * abs(v)) * v - (p.Y_r + p.Y_rr * abs(r)) * r
+        n2 = c * u - m * u * v - a * u + b * v - (p.N_v + p.N_vv * abs(v)) * v - (p.N_r + p.N_rr * abs(r)) * r
+        f0, f1, f2 = X - n0, Y - n1, N - n2
+        return (a00 * f0 + a01 * f1 + a02 * f2, a10 * f0 + a11 * f1 + a12 * f2, a20 * f0 + a21 * f1 + a22 * f2)
+
+    return nu_dot
+
+
+def plain_rk4(nu_dot: Callable[[float, float, float, float, float, float], tuple[float, float, float]],
+              x: tuple[float, ...], force: tuple[float, float, float], dt: float,
+              substeps: int) -> tuple[float, ...]:
+    """Classical RK4 of [u, v, r, x, y, psi] (FRD/NED, SI) over ``dt`` s in ``substeps`` steps,
+    the force held: the Python plant FMUs' doStep, in plain floats (see :func:`plain_nu_dot`)."""
+    X, Y, N = force
+
+    def rhs(s: tuple[float, ...]) -> tuple[float, ...]:
+        u, v, r, _, _, psi = s
+        c, sn = math.cos(psi), math.sin(psi)
+        ud, vd, rd = nu_dot(u, v, r, X, Y, N)
+        return (ud, vd, rd, c * u - sn * v, sn * u + c * v, r)
+
+    n = max(1, int(substeps))
+    h = dt / n
+    for _ in range(n):
+        k1 = rhs(x)
+        k2 = rhs(tuple(a + 0.5 * h * b for a, b in zip(x, k1)))
+        k3 = rhs(tuple(a + 0.5 * h * b for a, b in zip(x, k2)))
+        k4 = rhs(tuple(a + h * b for a, b in zip(x, k3)))
+        x = tuple(a + (h / 6.0) * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4))
+    return x
 
 
 def J(psi: float) -> np.ndarray:

@@ -28,7 +28,7 @@ import time
 import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 
-from cosim.vessel.model import VesselODE, VesselParameters
+from cosim.vessel.model import VesselODE, VesselParameters, plain_nu_dot, plain_rk4
 
 KNOT = 1852.0 / 3600.0      # m/s per knot
 
@@ -49,32 +49,8 @@ X_STERN, Y_STERN, X_BOW = -1.1, 0.25, 1.0
 
 
 _P = VesselParameters()
-_MINV = [[float(v) for v in row] for row in np.linalg.inv(_P.M)]
-
-
-def nu_dot(u, v, r, X, Y, N):
-    """Body acceleration (m/s2, m/s2, rad/s2) of F2 for the total force (X, Y, N) in FRD."""
-    p = _P
-    c = p.m * (p.x_g * r + v)
-    a = p.Y_vdot * v + p.Y_rdot * r
-    b = p.X_udot * u
-    # C_RB nu + C_A nu + (D_L + D_NL) nu
-    n0 = -c * r + a * r - (p.X_u + p.X_uu * abs(u)) * u
-    n1 = p.m * u * r - b * r - (p.Y_v + p.Y_vv * abs(v)) * v - (p.Y_r + p.Y_rr * abs(r)) * r
-    n2 = c * u - p.m * u * v - a * u + b * v - (p.N_v + p.N_vv * abs(v)) * v - (p.N_r + p.N_rr * abs(r)) * r
-    f0, f1, f2 = X - n0, Y - n1, N - n2
-    m = _MINV
-    return (m[0][0] * f0 + m[0][1] * f1 + m[0][2] * f2,
-            m[1][0] * f0 + m[1][1] * f1 + m[1][2] * f2,
-            m[2][0] * f0 + m[2][1] * f1 + m[2][2] * f2)
-
-
-def rhs(x, X, Y, N):
-    """x_dot of [u, v, r, x, y, psi] (FRD/NED, SI) for the held force (X, Y, N)."""
-    u, v, r, _, _, psi = x
-    c, s = math.cos(psi), math.sin(psi)
-    ud, vd, rd = nu_dot(u, v, r, X, Y, N)
-    return (ud, vd, rd, c * u - s * v, s * u + c * v, r)
+#: body acceleration (m/s2, m/s2, rad/s2) of F2 for the total force (X, Y, N) in FRD
+nu_dot = plain_nu_dot(_P)
 
 
 class SeaVessel(Fmi2Slave):
@@ -169,18 +145,7 @@ class SeaVessel(Fmi2Slave):
                     open(marker, "w").close()
                 while True:
                     time.sleep(0.05)
-        X, Y, N = self._force()
-        n = max(1, int(self.substeps))
-        h = step_size / n
-        x = self.x
-        for _ in range(n):
-            k1 = rhs(x, X, Y, N)
-            k2 = rhs(tuple(a + 0.5 * h * b for a, b in zip(x, k1)), X, Y, N)
-            k3 = rhs(tuple(a + 0.5 * h * b for a, b in zip(x, k2)), X, Y, N)
-            k4 = rhs(tuple(a + h * b for a, b in zip(x, k3)), X, Y, N)
-            x = tuple(a + (h / 6.0) * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-                      for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4))
-        self.x = x
+        self.x = plain_rk4(nu_dot, self.x, self._force(), step_size, self.substeps)
         self._publish()
         return True
 

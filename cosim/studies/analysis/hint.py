@@ -29,7 +29,7 @@ from cosim.studies.analysis.closed_loop import controller_lti, loop_radius
 from cosim.studies.analysis.linearize import signal_names, with_pose
 from cosim.vessel.names import NOMINAL_OPTIONS, NU
 
-__all__ = ["Hint", "hint_before_running", "plant_model", "stability_hint", "warn"]
+__all__ = ["Hint", "hint_before_running", "pair_system", "plant_model", "stability_hint", "warn"]
 
 LOG = logging.getLogger("cosim.studies.hint")
 TDE_ORDERS = (0, 1, 2)
@@ -91,10 +91,16 @@ def plant_model(plant: str | os.PathLike, *, mapping=None, T: float = 0.01, fmi_
                           cached_only=not identify)
     if d is None:
         return None
-    sysc = ct.ss(-np.linalg.solve(d.M, d.D), np.linalg.inv(d.M), np.eye(3), 0)
-    dz = ct.c2d(sysc, T, "zoh")
-    return (ct.ss(dz.A, dz.B, dz.C, dz.D, dt=T, inputs=signal_names("u_p"), outputs=signal_names("v"),
-                  states=list(NU), name="plant"), "its identified model")
+    return pair_system(d.M, d.D, T), "its identified model"
+
+
+def pair_system(M, D, T: float) -> ct.StateSpace:
+    """M nu_dot + D nu = tau (SI, FRD) sampled with a held tau (ZOH, ``T`` s) as the analyses'
+    plant: inputs ``u_p[i]``, outputs ``v[i]``."""
+    M, D = np.asarray(M, float), np.asarray(D, float)
+    dz = ct.c2d(ct.ss(-np.linalg.solve(M, D), np.linalg.inv(M), np.eye(3), 0), T, "zoh")
+    return ct.ss(dz.A, dz.B, dz.C, dz.D, dt=T, inputs=signal_names("u_p"), outputs=signal_names("v"),
+                 states=list(NU), name="plant")
 
 
 def _worst(P: ct.StateSpace, gains_list: Sequence[Any], model, tde: int, estimator) -> float:
