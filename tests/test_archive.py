@@ -9,8 +9,8 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from cli_calls import one_error
 
-from cosim.cli.main import main
 from cosim.core.errors import FMUError
 from cosim.fmi.archive import (
     EXTRACT_PREFIX,
@@ -37,13 +37,6 @@ def ours() -> set[str]:
     return {n for n in os.listdir(tempfile.gettempdir()) if n.startswith(f"{EXTRACT_PREFIX}{os.getpid()}-")}
 
 
-def one_error(capsys, *args) -> str:
-    code = main([str(a) for a in args])
-    err = capsys.readouterr().err
-    assert code == 2, err
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and "Traceback" not in err, err
-    return lines[0]
 
 
 def test_our_fmu_extracts_and_is_removed(own_fmu):

@@ -3,9 +3,8 @@ stderr and exit code 2; a usable FMU exits 0 with a report on stdout."""
 from __future__ import annotations
 
 import pytest
+from cli_calls import cli, one_error
 from external_fmus import MAPPINGS, edit_fmu, write_short_scenario
-
-from cosim.cli.main import main
 
 SEA = MAPPINGS / "sea_vessel.toml"
 FAULTY_MAP = '''[parameters]
@@ -21,19 +20,8 @@ tau_N = "tau_N"
 '''
 
 
-def cli(capsys, *args):
-    code = main([str(a) for a in args])
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
-def one_error(capsys, *args) -> str:
-    code, out, err = cli(capsys, *args)
-    assert code == 2, (out, err)
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith("vessel-cosim: error: ")
-    return lines[0]
 
 
 def test_usable_external_fmu_with_its_mapping(capsys, sea_vessel_fmu):

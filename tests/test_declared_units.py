@@ -16,9 +16,9 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from cli_calls import cli, one_error
 from external_fmus import MAPPINGS
 
-from cosim.cli.main import main
 from cosim.core.errors import ConfigError
 from cosim.fmi.units import BASE, Unit, misdeclared, parse_unit, suspicious_units
 from cosim.loop.closed_loop import run_controllers
@@ -30,18 +30,8 @@ OVERRIDE = MAPPINGS / "vendor_deg_override.toml"
 DECLARED = MAPPINGS / "vendor_earth_velocity.toml"       # follows the FMU's declarations
 
 
-def cli(capsys, *args):
-    code = main([str(a) for a in args])
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
-def one_error(capsys, *args) -> str:
-    code, out, err = cli(capsys, *args)
-    assert code == 2, (out, err)
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("vessel-cosim: error: "), err
-    return lines[0]
 
 
 # -- descriptions without an FMU ----------------------------------------------------------------------

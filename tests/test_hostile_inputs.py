@@ -9,6 +9,7 @@ import json
 from pathlib import Path
 
 import pytest
+from cli_calls import one_error
 
 from cosim.cli.main import main
 
@@ -47,15 +48,6 @@ Omega_2 = [0.02, 0.02, 0.01]
 BIG_INT = "9" * 400          # a valid TOML integer far beyond the float range
 
 
-def one_error(capsys, *args) -> str:
-    code = main([str(a) for a in args])
-    out, err = capsys.readouterr()
-    assert code == 2, (code, out, err)
-    lines = err.strip().splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith("vessel-cosim: error: ")
-    assert "Traceback" not in err
-    return lines[0]
 
 
 def scenario(tmp_path, text: str) -> Path:

@@ -19,8 +19,9 @@ and ``scaled_vessel_0.1.toml``.
 """
 import math
 
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu import Fmi2Slave
 
+from cosim.export.pythonfmu_ports import register_real_ports
 from cosim.vessel.model import VesselParameters, plain_nu_dot, plain_rk4
 
 DEG = math.pi / 180.0
@@ -51,21 +52,7 @@ class ScaledVessel(Fmi2Slave):
         params = [("scale", 1.0, "displacement factor k: M times k, beam and draft times sqrt(k)"),
                   ("init_surge", 0.0, "initial surge speed, m/s"), ("init_sway", 0.0, "initial sway speed, m/s"),
                   ("init_yaw_rate_deg", 0.0, "initial yaw rate, deg/s")]
-        for name, desc in inputs:
-            setattr(self, name, 0.0)
-            self.register_variable(Real(name, causality=Fmi2Causality.input,
-                                        variability=Fmi2Variability.continuous, description=desc))
-        for name, desc in outputs:
-            setattr(self, name, 0.0)
-            self.register_variable(Real(name, causality=Fmi2Causality.output,
-                                        variability=Fmi2Variability.continuous, description=desc))
-        for name, start, desc in params:
-            setattr(self, name, start)
-            self.register_variable(Real(name, causality=Fmi2Causality.parameter,
-                                        variability=Fmi2Variability.fixed, description=desc))
-        self.substeps = 4
-        self.register_variable(Integer("substeps", causality=Fmi2Causality.parameter,
-                                       variability=Fmi2Variability.fixed, description="RK4 sub-steps per doStep"))
+        register_real_ports(self, inputs, outputs, params, substeps=4)
         self.x = (0.0,) * 6
 
     def exit_initialization_mode(self):

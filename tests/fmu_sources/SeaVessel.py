@@ -26,8 +26,9 @@ import os
 import time
 
 import numpy as np
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer
 
+from cosim.export.pythonfmu_ports import register_real_ports
 from cosim.vessel.model import VesselODE, VesselParameters, plain_nu_dot, plain_rk4
 
 KNOT = 1852.0 / 3600.0      # m/s per knot
@@ -85,22 +86,8 @@ class SeaVessel(Fmi2Slave):
                   ("init_west", "initial west position, m"),
                   ("init_heading_deg", "initial heading, deg (counter-clockwise)"),
                   ("fault_time", "time from which the fault mode acts, s")]
-        for name, desc in inputs:
-            setattr(self, name, 0.0)
-            self.register_variable(Real(name, causality=Fmi2Causality.input,
-                                        variability=Fmi2Variability.continuous, description=desc))
-        for name, desc in outputs:
-            setattr(self, name, 0.0)
-            self.register_variable(Real(name, causality=Fmi2Causality.output,
-                                        variability=Fmi2Variability.continuous, description=desc))
-        for name, desc in params:
-            setattr(self, name, 1.0 if name == "fault_time" else 0.0)
-            self.register_variable(Real(name, causality=Fmi2Causality.parameter,
-                                        variability=Fmi2Variability.fixed, description=desc))
-        self.substeps = 4
-        self.register_variable(Integer("substeps", causality=Fmi2Causality.parameter,
-                                       variability=Fmi2Variability.fixed,
-                                       description="RK4 sub-steps per doStep"))
+        register_real_ports(self, inputs, outputs,
+                            [(name, 1.0 if name == "fault_time" else 0.0, desc) for name, desc in params], substeps=4)
         self.fault = 0
         self.register_variable(Integer("fault", causality=Fmi2Causality.parameter,
                                        variability=Fmi2Variability.fixed,

@@ -20,8 +20,9 @@ Integrated with classical RK4 over ``substeps`` sub-steps of each doStep, inputs
 """
 import math
 
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu import Fmi2Slave
 
+from cosim.export.pythonfmu_ports import register_real_ports
 from cosim.vessel.model import VesselParameters
 
 DEG = math.pi / 180.0
@@ -71,21 +72,7 @@ class VendorVessel(Fmi2Slave):
                    ("yaw_rate_deg", "yaw rate, deg/s")]
         params = [("mass_scale", 1.0, "surge and sway mass factor"), ("inertia_scale", 1.0, "yaw inertia factor"),
                   ("init_speed", 0.0, "initial surge speed, m/s")]
-        for name, desc in inputs:
-            setattr(self, name, 0.0)
-            self.register_variable(Real(name, causality=Fmi2Causality.input,
-                                        variability=Fmi2Variability.continuous, description=desc))
-        for name, desc in outputs:
-            setattr(self, name, 0.0)
-            self.register_variable(Real(name, causality=Fmi2Causality.output,
-                                        variability=Fmi2Variability.continuous, description=desc))
-        for name, start, desc in params:
-            setattr(self, name, start)
-            self.register_variable(Real(name, causality=Fmi2Causality.parameter,
-                                        variability=Fmi2Variability.fixed, description=desc))
-        self.substeps = 4
-        self.register_variable(Integer("substeps", causality=Fmi2Causality.parameter,
-                                       variability=Fmi2Variability.fixed, description="RK4 sub-steps per doStep"))
+        register_real_ports(self, inputs, outputs, params, substeps=4)
         self.x = (0.0,) * 6
 
     def exit_initialization_mode(self):

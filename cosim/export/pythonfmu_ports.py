@@ -1,0 +1,36 @@
+"""Variables of a hand-written PythonFMU slave from plain lists: inputs, outputs, parameters.
+
+PythonFMU declares each variable with one ``register_variable`` call and reads its value from the
+attribute of the same name. A model written directly on ``pythonfmu.Fmi2Slave`` (as vendors'
+Python FMUs are, and our test vessels that play them) declares its continuous Real inputs and
+outputs, its fixed Real parameters and an Integer ``substeps`` the same way every time; this is
+that one way, so that such a model lists only names, start values and descriptions.
+"""
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+__all__ = ["register_real_ports"]
+
+
+def register_real_ports(slave: Any, inputs: Sequence[tuple[str, str]] = (), outputs: Sequence[tuple[str, str]] = (),
+                        parameters: Sequence[tuple[str, float, str]] = (), substeps: int | None = None) -> None:
+    """Declare ``(name, description)`` inputs and outputs (Real, continuous, start 0) and
+    ``(name, start, description)`` parameters (Real, fixed) on a PythonFMU ``slave``, each backed
+    by the attribute of its name; with ``substeps``, also the Integer parameter ``substeps``."""
+    from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
+    groups = ((inputs, Fmi2Causality.input, Fmi2Variability.continuous),
+              (outputs, Fmi2Causality.output, Fmi2Variability.continuous))
+    for entries, causality, variability in groups:
+        for name, desc in entries:
+            setattr(slave, name, 0.0)
+            slave.register_variable(Real(name, causality=causality, variability=variability, description=desc))
+    for name, start, desc in parameters:
+        setattr(slave, name, start)
+        slave.register_variable(Real(name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
+                                     description=desc))
+    if substeps is not None:
+        slave.substeps = substeps
+        slave.register_variable(Integer("substeps", causality=Fmi2Causality.parameter,
+                                        variability=Fmi2Variability.fixed, description="RK4 sub-steps per doStep"))
