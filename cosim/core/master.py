@@ -35,6 +35,9 @@ from cosim.core.errors import (
 from cosim.core.record import Layout, Record, SimulationResult
 from cosim.core.schedule import Conn, Group, is_ft_output, stepping_order
 from cosim.core.slave import Slave
+from cosim.core.steploop import CompiledLoop, Failed
+from cosim.core.steploop import enabled as compiled_loop_enabled
+from cosim.core.steploop import load as load_compiled_loop
 
 __all__ = ["Master", "SimulationResult", "METHODS"]
 
@@ -63,6 +66,11 @@ class Master:
         Gauss-Seidel (default) passes feedthrough outputs on within the same macro step, in the
         order the port-level feedthrough dictates; Jacobi exchanges every signal at the start of
         the macro step, which delays feedthrough signals by one step.
+    compiled_loop : bool
+        Let a run whose slaves are all in-process co-simulation FMUs with Float64 ports step in
+        C (:mod:`cosim.core.steploop`; the same record to the bit). False, or the environment
+        variable ``VESSEL_COSIM_STEPLOOP=0``, keeps every run on the Python loop.
+        :attr:`last_loop` says which loop the last run used (``"compiled"`` or ``"python"``).
 
     Examples
     --------
@@ -72,7 +80,7 @@ class Master:
     >>> result = m.run(40.0)
     """
 
-    def __init__(self, step_size: float, method: str = "gauss-seidel"):
+    def __init__(self, step_size: float, method: str = "gauss-seidel", compiled_loop: bool = True):
         if not (step_size > 0 and np.isfinite(step_size)):
             raise CosimError(f"master step size must be a positive number of seconds, got {step_size!r}")
         if method not in METHODS:
@@ -84,6 +92,8 @@ class Master:
         self.connections: list[_Conn] = []
         self._plan: _Plan | None = None
         self._runs = 0
+        self.compiled_loop = compiled_loop
+        self.last_loop = ""
 
     # -- building ------------------------------------------------------------------------------
     def add(self, slave: Slave, multiple: int = 1) -> Slave:
@@ -420,6 +430,8 @@ class _Run:
         oout = obus[: max(plan.n_out, 1)] if obus is not None else None
         steps = [(s.step if isinstance(s, Slave) else self.master._group_step(plan, s), m, c, oc, m * h)
                  for s, m, c, oc in plan.steps]
+        fast = self._compiled()
+        self.master.last_loop = "compiled" if fast is not None else "python"
         k = 0                                   # the next row to write
         while k <= n:
             buf, obuf = rec.new_chunk()
@@ -430,7 +442,9 @@ class _Run:
             while k < min(end, n):
                 b = min(k + self.check_every, end, n)
                 try:
-                    if oout is None:
+                    if fast is not None:
+                        self._fast_steps(fast, buf, base, k, b)
+                    elif oout is None:
                         self._steps(rows, outputs, bus, steps, base, k, b)
                     else:
                         self._steps_objects(rows, orows, outputs, oout, bus, obus, steps, base, k, b)
@@ -446,6 +460,33 @@ class _Run:
                 k = n + 1
             rec.commit(buf, obuf, k - base)
         return rec.result(self.t0, h)
+
+    def _compiled(self) -> CompiledLoop | None:
+        """The compiled loop for this run, when every slave can be stepped by it (else None)."""
+        plan = self.plan
+        if not (self.master.compiled_loop and compiled_loop_enabled()) or plan.obj_bus is not None:
+            return None
+        natives = []
+        for s, _m, _c, _oc in plan.steps:
+            native = s.native_step() if isinstance(s, Slave) else None
+            if native is None:
+                return None
+            natives.append(native)
+        loaded = load_compiled_loop()
+        if loaded is None:
+            return None
+        return CompiledLoop(*loaded, plan.bus, max(plan.n_out, 1), plan.pre,
+                            [(nat, m, c, m * self.h) for nat, (_s, m, c, _oc) in zip(natives, plan.steps)])
+
+    def _fast_steps(self, fast: CompiledLoop, buf: np.ndarray, base: int, k0: int, k1: int) -> None:
+        """:meth:`_steps` in C (:mod:`cosim.core.steploop`), raising what the Python loop raises."""
+        assert buf.dtype == np.float64 and buf.flags.c_contiguous
+        try:
+            fast.run(buf.ctypes.data, base, k0, k1, self.t0, self.h)
+        except Failed as stop:
+            if isinstance(stop.err, (RunError, CosimError)):
+                raise _Stopped(stop.err, stop.k) from stop.err
+            raise stop.err from None
 
     def _steps(self, rows, outputs, bus, steps, base, k0, k1) -> None:
         """The per-step loop for rows k0 .. k1-1 of the chunk starting at row ``base``."""

@@ -28,9 +28,12 @@ import ctypes
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from cosim.core.steploop import NativeStep
 
 DoubleArray = ctypes.Array  # a ctypes (c_double * n) array
 
@@ -171,6 +174,13 @@ class Slave(ABC):
         Optional (see :attr:`can_evaluate`); may be called several times before ``step(t, dt)``.
         """
         raise NotImplementedError(f"slave {self.name!r} cannot evaluate its outputs without a step")
+
+    def native_step(self) -> NativeStep | None:
+        """What the compiled stepping loop needs to make this slave's current step itself
+        (:mod:`cosim.core.steploop`), or None (the default): the master then steps in Python.
+
+        Asked after :meth:`start`; an answer describes exactly what :meth:`step` does now."""
+        return None
 
     def reset(self) -> None:
         """Return to the state after construction so that :meth:`start` can run again."""

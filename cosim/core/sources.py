@@ -1,12 +1,14 @@
 """Sampled signal sources (references, disturbances) as slaves."""
 from __future__ import annotations
 
+import ctypes
 from collections.abc import Mapping
 
 import numpy as np
 
 from cosim.core.errors import CosimError
 from cosim.core.slave import OBJECT_TYPES, Port, Slave
+from cosim.core.steploop import TABLE, NativeStep
 
 
 class TableSource(Slave):
@@ -74,6 +76,14 @@ class TableSource(Slave):
 
     def step(self, t: float, dt: float) -> None:
         self._write(int(round((t + dt - self._t0) / self.sample_time)))
+
+    def native_step(self) -> NativeStep | None:
+        """The row copy of :meth:`step` for the compiled loop (:mod:`cosim.core.steploop`)."""
+        if "step" in self.__dict__ or type(self).step is not TableSource.step or not self.outputs:
+            return None
+        return NativeStep(kind=TABLE, n_out=len(self.outputs), y=ctypes.addressof(self.y),
+                          table=self._table.ctypes.data, n_rows=self._n, t_start=self._t0,
+                          sample_time=self.sample_time, keep=(self._table,))
 
     def get_state(self):
         return None

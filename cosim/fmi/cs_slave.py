@@ -21,6 +21,7 @@ from typing import Any
 
 from cosim.core.errors import ConnectionError_, FMUError, SimulationTerminated
 from cosim.core.slave import Port, Slave
+from cosim.core.steploop import NativeStep, RaiseStop
 from cosim.fmi.access import Access, reader, writer
 from cosim.fmi.description import check_platform, feedthrough_of, read_description, read_xml_root
 from cosim.fmi.instance import FMILogging, FMUInstance, fmi2_callbacks
@@ -99,6 +100,7 @@ class FMUSlave(FMUInstance, Slave):
         self._access: Access | None = None
         self._writers: list[Callable] = []
         self._readers: list[Callable] = []
+        self._native: tuple[NativeStep, Callable] | None = None
         self.set_parameters(parameters or {})
 
     # -- configuration ---------------------------------------------------------------------------
@@ -152,6 +154,7 @@ class FMUSlave(FMUInstance, Slave):
         assert a is not None
         writers, readers = self._groups(a)
         self._writers, self._readers = writers, readers
+        self._native = None
         do, n_do = a.do_step()
         c = a.c
         fail = a.fail
@@ -194,7 +197,11 @@ class FMUSlave(FMUInstance, Slave):
         return flags, flags + 1, flags + 2, last
 
     def _inline_step(self, a: Access, do: Any, n_do: str) -> Callable[[float, float], None]:
-        """The step of an FMU whose ports are all Float64: set inputs, doStep, get outputs."""
+        """The step of an FMU whose ports are all Float64: set inputs, doStep, get outputs.
+
+        It also describes itself for the master's compiled loop (:meth:`native_step`): the same
+        three calls through the same pointers, and ``raise_stop`` raising what this closure
+        raises when one of them fails."""
         c, fail = a.c, a.fail
         set_, n_set = a.function("Set", "Float64")
         get, n_get = a.function("Get", "Float64")
@@ -206,6 +213,18 @@ class FMUSlave(FMUInstance, Slave):
         u = a.pointer(self.u, 0) if ni else a.ffi.NULL
         y = a.pointer(self.y, 0) if no else a.ffi.NULL
         niv, nov = len(in_vars), len(out_vars)             # value references (arrays: fewer)
+        names = (n_set, n_do, n_get)
+
+        def addr(p: Any) -> int:
+            return int(a.ffi.cast("uintptr_t", p))
+
+        def native(nvr_in: int, nvr_out: int, flags: Any, last: Any, raise_stop: RaiseStop) -> NativeStep:
+            return NativeStep(fmi=self.fmi, set=addr(set_), dostep=addr(do), get=addr(get), component=addr(c),
+                              in_vr=addr(in_vr), n_in_vr=nvr_in, n_in=ni, u=addr(u),
+                              out_vr=addr(out_vr), n_out_vr=nvr_out, n_out=no, y=addr(y),
+                              flags=addr(flags) if flags is not None else 0,
+                              last=addr(last) if last is not None else 0, raise_stop=raise_stop,
+                              keep=(a, in_vr, out_vr, flags, last))
         if self.fmi == 3:
             ev, term, early, last = self._fmi3_flags(a)
             terminated = self._terminated
@@ -224,6 +243,12 @@ class FMUSlave(FMUInstance, Slave):
                         fail(n_get, s, t)
                 if term[0]:
                     terminated(t, dt, last[0])
+
+            def raise_stop3(call: int, s: int, t: float, dt: float) -> None:
+                if call == 3:
+                    terminated(t, dt, last[0])
+                fail(names[call], s, t)
+            self._native = native(niv, nov, ev, last, raise_stop3), step3
             return step3
         discard = self._discarded
 
@@ -239,7 +264,20 @@ class FMUSlave(FMUInstance, Slave):
                 s = get(c, out_vr, no, y)
                 if s > 1:
                     fail(n_get, s, t)
+
+        def raise_stop12(call: int, s: int, t: float, dt: float) -> None:
+            if call == 1 and s == 2:
+                discard(n_do, s, t)
+            fail(names[call], s, t)
+        self._native = native(ni, no, None, None, raise_stop12), step12
         return step12
+
+    def native_step(self) -> NativeStep | None:
+        """The compiled loop's description of the all-Float64 step, while it is the step."""
+        native = self._native
+        if native is None or self.__dict__.get("step") is not native[1]:
+            return None
+        return native[0]
 
     def _terminated(self, t: float, dt: float, last: float) -> None:
         """FMI 3.0 terminateSimulation: the run ends at lastSuccessfulTime (when the FMU filled
@@ -310,6 +348,7 @@ class FMUSlave(FMUInstance, Slave):
     def terminate(self) -> None:
         self.step = FMUSlave.step.__get__(self)   # type: ignore[method-assign]  # drop the closure
         self._writers, self._readers = [], []
+        self._native = None
         if self._access is not None:
             self._access.close()
             self._access = None

@@ -23,10 +23,13 @@ and a few multiplications per step, measured in ``benchmarks/bench_system.py``.
 """
 from __future__ import annotations
 
-from collections.abc import Sequence
+import ctypes
+import dataclasses
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from cosim.core.slave import Slave
+from cosim.core.steploop import NativeStep
 
 
 class InputStage(Slave):
@@ -57,8 +60,15 @@ class InputStage(Slave):
         self.affine = tuple((int(i), float(a), float(b)) for i, a, b in affine)
         self.latches = tuple((int(i), int(p)) for i, p in latches)
         self.multiple = int(multiple)
-        self._held = [0.0] * len(self.latches)
-        self._calls = 0
+        # the latches' state in C memory, shared with the master's compiled loop
+        # (cosim.core.steploop), which steps this stage itself when it can
+        self._held = (ctypes.c_double * max(len(self.latches), 1))()
+        self._count = (ctypes.c_int64 * 1)()        # steps since start: the latch clock / multiple
+        self._stepper: Callable[[float, float], None] | None = None
+
+    @property
+    def _calls(self) -> int:
+        return int(self._count[0])
 
     def bind_objects(self, su, sy) -> None:
         self.su, self.sy = su, sy
@@ -83,15 +93,15 @@ class InputStage(Slave):
             u[i] = a * u[i] + b
 
     def start(self, start_time: float) -> None:
-        self._calls = 0
+        self._count[0] = 0
         self._map(0)
         self.inner.start(start_time)
         inner_step = self.inner.step          # an FMU slave builds its fast step at start
         if not self.affine and not self.latches:
             self.step = inner_step     # type: ignore[method-assign]  # the master binds it after start
+            self._stepper = inner_step
             return
-        u, affine, latches, m, held = self.u, self.affine, self.latches, self.multiple, self._held
-        calls = [0]
+        u, affine, latches, m, held, count = self.u, self.affine, self.latches, self.multiple, self._held, self._count
 
         if not latches:
             def step(t: float, dt: float) -> None:
@@ -100,9 +110,8 @@ class InputStage(Slave):
                 inner_step(t, dt)
         else:
             def step(t: float, dt: float) -> None:
-                k = calls[0] * m              # the base step counter: this slave steps every m
-                calls[0] += 1
-                self._calls = calls[0]
+                k = count[0] * m              # the base step counter: this slave steps every m
+                count[0] += 1
                 for j, (i, period) in enumerate(latches):
                     if k % period == 0:
                         held[j] = u[i]
@@ -112,6 +121,20 @@ class InputStage(Slave):
                     u[i] = a * u[i] + b
                 inner_step(t, dt)
         self.step = step       # type: ignore[method-assign]
+        self._stepper = step
+
+    def native_step(self) -> NativeStep | None:
+        """The inner FMU's compiled-loop step with this stage's maps and latches (see
+        :mod:`cosim.core.steploop`): the loop applies them as :meth:`step` does, on this
+        stage's own latch state."""
+        if self._stepper is None or self.__dict__.get("step") is not self._stepper:
+            return None
+        inner = self.inner.native_step()
+        if inner is None or inner.affine or inner.latches:
+            return None
+        return dataclasses.replace(inner, affine=self.affine, latches=self.latches,
+                                   held=ctypes.addressof(self._held), count=ctypes.addressof(self._count),
+                                   stage_multiple=self.multiple, keep=(*inner.keep, self._held, self._count))
 
     def step(self, t: float, dt: float) -> None:   # replaced at start
         self.inner.step(t, dt)

@@ -1,0 +1,176 @@
+/* The master's per-step loop for slaves that are in-process co-simulation FMUs with Float64 ports.
+ *
+ * Why by hand: no library offers an FMU stepping loop callable from Python that works on the
+ * master's own bus (a ctypes double array that the FMUs read and write in place, the record rows
+ * copied from it); libcosim and FMPy own their buses and their loops. This file does exactly
+ * what cosim/core/master.py's _Run._steps does for rows k0 .. k1-1, in the same order and with
+ * the same floating-point operations, so that the records are bit-identical: see
+ * cosim/core/steploop.py for the data it is given and for what Python does when it stops early.
+ *
+ * Built at first use into a plain shared library (no Python headers) and called through cffi's
+ * ABI mode, like the FMUs themselves. Compile with -ffp-contract=off: a fused multiply-add in
+ * a * u + b or t0 + k * h would round differently from Python's two operations.
+ */
+#include <math.h>
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <string.h>
+
+#pragma STDC FP_CONTRACT OFF
+
+/* FMI 1.0 and 2.0: fmi(2)SetReal / fmi(2)GetReal / fmi(2)DoStep; FMI 3.0: fmi3SetFloat64 ... */
+typedef int (*set12_t)(void *, const unsigned int *, size_t, const double *);
+typedef int (*get12_t)(void *, const unsigned int *, size_t, double *);
+typedef int (*do1_t)(void *, double, double, unsigned char);
+typedef int (*do2_t)(void *, double, double, int);
+typedef int (*set3_t)(void *, const uint32_t *, size_t, const double *, size_t);
+typedef int (*get3_t)(void *, const uint32_t *, size_t, double *, size_t);
+typedef int (*do3_t)(void *, double, double, bool, bool *, bool *, bool *, double *);
+
+enum { KIND_FMU = 0, KIND_TABLE = 1 };
+
+/* One slave of the stepping order (keep in step with the cdef in steploop.py). */
+typedef struct {
+    int64_t kind;             /* KIND_FMU, or KIND_TABLE: cosim.core.sources.TableSource */
+    int64_t multiple;         /* steps when k % multiple == 0 */
+    double dt;                /* multiple * h, computed in Python */
+    const int64_t *copies;    /* n_copies (dst, src) bus index pairs copied before the step */
+    int64_t n_copies;
+    /* the input stage: latches, then u[i] = a * u[i] + b */
+    const int64_t *latch_i;
+    const int64_t *latch_p;
+    double *held;
+    int64_t n_latch;
+    int64_t *count;           /* the stage's step counter (its latch clock), NULL without latches */
+    int64_t stage_multiple;
+    const int64_t *aff_i;
+    const double *aff_a;
+    const double *aff_b;
+    int64_t n_aff;
+    /* the FMU */
+    int64_t fmi;              /* 1, 2 or 3 */
+    void *set;
+    void *dostep;
+    void *get;
+    void *c;
+    const void *in_vr;
+    int64_t n_in_vr;
+    int64_t n_in;
+    double *u;
+    const void *out_vr;
+    int64_t n_out_vr;
+    int64_t n_out;
+    double *y;
+    bool *flags;              /* FMI 3.0: eventHandlingNeeded, terminateSimulation, earlyReturn */
+    double *last;             /* FMI 3.0: lastSuccessfulTime */
+    /* a table source: n_rows x n_out samples, row-major, sample i at t_start + i sample_time */
+    const double *table;
+    int64_t n_rows;
+    double t_start;
+    double sample_time;
+} cosim_slave;
+
+/* Where the loop stopped: step k, slave index, which call (0 set, 1 doStep, 2 get, 3 FMI 3.0
+ * terminateSimulation), the status it returned. */
+typedef struct {
+    int64_t k;
+    int64_t slave;
+    int64_t call;
+    int64_t status;
+} cosim_stop;
+
+int64_t cosim_steploop(double *bus, int64_t width, double *rows, int64_t base, int64_t k0, int64_t k1,
+                       double t0, double h, const int64_t *pre, int64_t n_pre,
+                       const cosim_slave *slaves, int64_t n_slaves, cosim_stop *stop)
+{
+    for (int64_t k = k0; k < k1; k++) {
+        const double t = t0 + (double)k * h;           /* from the step counter, never accumulated */
+        memcpy(rows + (k - base) * width, bus, (size_t)width * sizeof(double));
+        for (int64_t i = 0; i < n_pre; i++)
+            bus[pre[2 * i]] = bus[pre[2 * i + 1]];
+        for (int64_t j = 0; j < n_slaves; j++) {
+            const cosim_slave *s = &slaves[j];
+            if (!(s->multiple == 1 || k % s->multiple == 0))
+                continue;
+            for (int64_t i = 0; i < s->n_copies; i++)
+                bus[s->copies[2 * i]] = bus[s->copies[2 * i + 1]];
+            if (s->kind == KIND_TABLE) {
+                /* TableSource.step: the sample at t + dt, int(round(...)) (rint: half to even,
+                 * as Python's round), the last one held */
+                int64_t row = (int64_t)rint((t + s->dt - s->t_start) / s->sample_time);
+                if (row >= s->n_rows)
+                    row = s->n_rows - 1;
+                if (row < 0)                      /* Python's negative index (not reached) */
+                    row += s->n_rows;
+                if (s->n_out)
+                    memcpy(s->y, s->table + row * s->n_out, (size_t)s->n_out * sizeof(double));
+                continue;
+            }
+            double *u = s->u;
+            if (s->count != NULL) {
+                const int64_t kl = s->count[0] * s->stage_multiple;
+                s->count[0] += 1;
+                for (int64_t i = 0; i < s->n_latch; i++) {
+                    if (kl % s->latch_p[i] == 0)
+                        s->held[i] = u[s->latch_i[i]];
+                    else
+                        u[s->latch_i[i]] = s->held[i];
+                }
+            }
+            for (int64_t i = 0; i < s->n_aff; i++) {
+                const double p = s->aff_a[i] * u[s->aff_i[i]];
+                u[s->aff_i[i]] = p + s->aff_b[i];
+            }
+            int st;
+            int64_t call = 0;
+            if (s->fmi == 3) {
+                if (s->n_in) {
+                    st = ((set3_t)s->set)(s->c, (const uint32_t *)s->in_vr, (size_t)s->n_in_vr, u, (size_t)s->n_in);
+                    if (st > 1)
+                        goto failed;
+                }
+                call = 1;
+                st = ((do3_t)s->dostep)(s->c, t, s->dt, true, s->flags, s->flags + 1, s->flags + 2, s->last);
+                if (st > 1)
+                    goto failed;
+                call = 2;
+                if (s->n_out) {
+                    st = ((get3_t)s->get)(s->c, (const uint32_t *)s->out_vr, (size_t)s->n_out_vr, s->y, (size_t)s->n_out);
+                    if (st > 1)
+                        goto failed;
+                }
+                if (s->flags[1]) {
+                    call = 3;
+                    st = 0;
+                    goto failed;
+                }
+            } else {
+                if (s->n_in) {
+                    st = ((set12_t)s->set)(s->c, (const unsigned int *)s->in_vr, (size_t)s->n_in_vr, u);
+                    if (st > 1)
+                        goto failed;
+                }
+                call = 1;
+                st = s->fmi == 2 ? ((do2_t)s->dostep)(s->c, t, s->dt, 1)
+                                 : ((do1_t)s->dostep)(s->c, t, s->dt, 1);
+                if (st > 1)
+                    goto failed;
+                call = 2;
+                if (s->n_out) {
+                    st = ((get12_t)s->get)(s->c, (const unsigned int *)s->out_vr, (size_t)s->n_out_vr, s->y);
+                    if (st > 1)
+                        goto failed;
+                }
+            }
+            continue;
+        failed:
+            stop->k = k;
+            stop->slave = j;
+            stop->call = call;
+            stop->status = st;
+            return 1;
+        }
+    }
+    return 0;
+}

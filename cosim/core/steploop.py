@@ -1,0 +1,320 @@
+"""The compiled per-step loop: the master's steps in C when every slave is an FMU it can call.
+
+The Python loop of :class:`cosim.core.master._Run` costs a few microseconds per step of Python
+work per slave (the row copy, the connection copies, one closure call and three cffi calls per
+FMU). When every slave of a run can hand the master its FMU's function pointers (an in-process
+co-simulation FMU whose ports are all Float64, see :meth:`Slave.native_step`), possibly behind
+an input stage of linear maps and latches, the master runs its rows through ``cosim_steploop``
+in ``_steploop.c`` instead: the same operations in the same order, so the record is
+bit-identical, without the interpreter between them. Any other run keeps the Python loop.
+
+Why written by hand: no library provides an FMU stepping loop callable from Python that keeps
+the master's bus (the FMUs read and write it in place; the record is copied from it).
+
+Building: at the first run that can use it, the C file is compiled with the system's C compiler
+(``$CC``, else ``cc``, ``gcc``, ``clang``) into a plain shared library (no Python headers) and
+loaded with cffi's ABI mode. The library goes to the checkout's ``build/native`` folder, else
+to ``$XDG_CACHE_HOME/vessel-cosim/native``; its name carries a hash of the source and the
+compiler, so that a changed file is rebuilt. Without a compiler (or on any build error) the
+Python loop runs, and one INFO line says why.
+
+Off switch: ``VESSEL_COSIM_STEPLOOP=0`` in the environment, or ``Master(..., compiled_loop=False)``.
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import logging
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+__all__ = ["NativeStep", "FMU", "TABLE", "ENV", "enabled", "load", "build", "CompiledLoop", "Failed"]
+
+log = logging.getLogger(__name__)
+
+#: environment variable: "0" (or "off", "false", "no") turns the compiled loop off
+ENV = "VESSEL_COSIM_STEPLOOP"
+
+_SOURCE = Path(__file__).with_name("_steploop.c")
+
+_CDEF = """
+typedef struct {
+    int64_t kind; int64_t multiple; double dt; const int64_t *copies; int64_t n_copies;
+    const int64_t *latch_i; const int64_t *latch_p; double *held; int64_t n_latch;
+    int64_t *count; int64_t stage_multiple;
+    const int64_t *aff_i; const double *aff_a; const double *aff_b; int64_t n_aff;
+    int64_t fmi; void *set; void *dostep; void *get; void *c;
+    const void *in_vr; int64_t n_in_vr; int64_t n_in; double *u;
+    const void *out_vr; int64_t n_out_vr; int64_t n_out; double *y;
+    bool *flags; double *last;
+    const double *table; int64_t n_rows; double t_start; double sample_time;
+} cosim_slave;
+typedef struct { int64_t k; int64_t slave; int64_t call; int64_t status; } cosim_stop;
+int64_t cosim_steploop(double *bus, int64_t width, double *rows, int64_t base, int64_t k0, int64_t k1,
+                       double t0, double h, const int64_t *pre, int64_t n_pre,
+                       const cosim_slave *slaves, int64_t n_slaves, cosim_stop *stop);
+"""
+
+#: ``raise_stop(call, status, t, dt)``: raise the error the slave's Python step raises when its
+#: call ``call`` (0 set, 1 doStep, 2 get, 3 FMI 3.0 terminateSimulation) returned ``status``
+RaiseStop = Callable[[int, int, float, float], None]
+
+
+#: NativeStep.kind: an FMU's three calls, or a table source's row copy
+FMU, TABLE = 0, 1
+
+
+@dataclass(frozen=True)
+class NativeStep:
+    """What the compiled loop needs to step one slave: an FMU's calls and its input stage, or a
+    table source's samples.
+
+    Addresses are plain integers (``ffi.cast("uintptr_t", p)``, ``ctypes.addressof``); the
+    memory behind them is the slave's for as long as its step closure lives (``keep`` holds what
+    must stay alive).
+
+    Attributes
+    ----------
+    kind : int
+        :data:`FMU` or :data:`TABLE`.
+    fmi : int
+        FMI major version (the calling convention of the three functions).
+    set, dostep, get : int
+        The FMU's SetReal/SetFloat64, DoStep, GetReal/GetFloat64.
+    component : int
+        The instance pointer.
+    in_vr, n_in_vr, n_in, u : int
+        Input value references, their number, the number of values, the input buffer.
+    out_vr, n_out_vr, n_out, y : int
+        The same for the outputs (a table source: ``n_out`` and ``y`` only).
+    flags, last : int
+        FMI 3.0's doStep flags (bool[3]) and lastSuccessfulTime (double); 0 otherwise.
+    raise_stop : callable
+        Raises the error of a failed call, exactly as the slave's Python step does.
+    affine : tuple of (input index, a, b)
+        ``u[i] = a * u[i] + b`` before the step (an input stage's linear maps).
+    latches : tuple of (input index, period)
+        The stage's latches, with ``held`` (a double per latch) and ``count`` (the stage's step
+        counter, int64) as addresses of the stage's own state, and ``stage_multiple``.
+    table, n_rows, t_start, sample_time
+        A table source's samples (row-major doubles, ``n_rows`` x ``n_out``), its start time
+        and sample time (s).
+    """
+
+    kind: int = FMU
+    fmi: int = 0
+    set: int = 0
+    dostep: int = 0
+    get: int = 0
+    component: int = 0
+    in_vr: int = 0
+    n_in_vr: int = 0
+    n_in: int = 0
+    u: int = 0
+    out_vr: int = 0
+    n_out_vr: int = 0
+    n_out: int = 0
+    y: int = 0
+    flags: int = 0
+    last: int = 0
+    raise_stop: RaiseStop | None = None
+    keep: tuple[Any, ...] = ()
+    affine: tuple[tuple[int, float, float], ...] = ()
+    latches: tuple[tuple[int, int], ...] = ()
+    held: int = 0
+    count: int = 0
+    stage_multiple: int = 1
+    table: int = 0
+    n_rows: int = 0
+    t_start: float = 0.0
+    sample_time: float = 1.0
+
+
+def enabled() -> bool:
+    """False when the environment turns the compiled loop off."""
+    return os.environ.get(ENV, "").strip().lower() not in ("0", "off", "false", "no")
+
+
+# -- building and loading ------------------------------------------------------------------------
+_LOCK = threading.Lock()
+_LOADED: dict[str, Any] = {}          # "lib" -> (ffi, lib), or "error" -> the reason it is off
+
+
+def _compiler() -> list[str] | None:
+    cc = os.environ.get("CC", "").split()
+    for cand in ([cc] if cc else [["cc"], ["gcc"], ["clang"]]):
+        if shutil.which(cand[0]) is not None:
+            return cand
+    return None
+
+
+def _cache_dir() -> Path:
+    root = Path(__file__).resolve().parents[2]
+    if (root / "pyproject.toml").is_file() and (root / "cosim").is_dir() and os.access(root, os.W_OK):
+        return root / "build" / "native"
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "vessel-cosim" / "native"
+
+
+_FLAGS = ["-O2", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared"]
+_LIBS = ["-lm"]
+
+
+def _library_name(cc: list[str], source: bytes) -> str:
+    key = hashlib.sha256(source + " ".join(cc + _FLAGS).encode() + sys.platform.encode()).hexdigest()[:16]
+    ext = ".dll" if os.name == "nt" else ".dylib" if sys.platform == "darwin" else ".so"
+    return f"steploop-{key}{ext}"
+
+
+def build(out_dir: Path | None = None) -> Path:
+    """Compile ``_steploop.c`` (if its current library is not there yet); the library's path.
+
+    Raises OSError/RuntimeError with the reason when it cannot be built."""
+    cc = _compiler()
+    if cc is None:
+        raise RuntimeError("no C compiler found (set CC, or install cc/gcc/clang)")
+    source = _SOURCE.read_bytes()
+    out_dir = out_dir or _cache_dir()
+    lib = out_dir / _library_name(cc, source)
+    if lib.is_file():
+        return lib
+    out_dir.mkdir(parents=True, exist_ok=True)
+    # build beside, then rename: a parallel run never loads a half-written library
+    fd, tmp = tempfile.mkstemp(prefix=".steploop-", suffix=lib.suffix, dir=out_dir)
+    os.close(fd)
+    try:
+        proc = subprocess.run([*cc, *_FLAGS, "-o", tmp, str(_SOURCE), *_LIBS], stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True, timeout=120)
+        if proc.returncode != 0:
+            raise RuntimeError(f"{' '.join(cc)} failed: {proc.stdout.strip()[-500:]}")
+        os.replace(tmp, lib)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return lib
+
+
+def load() -> tuple[Any, Any] | None:
+    """``(ffi, lib)`` of the compiled loop, building it once per process; None when unavailable."""
+    with _LOCK:
+        if "lib" in _LOADED:
+            return _LOADED["lib"]
+        if "error" in _LOADED:
+            return None
+        try:
+            import cffi
+            path = build()
+            ffi = cffi.FFI()
+            ffi.cdef(_CDEF)
+            lib = ffi.dlopen(str(path))
+        except Exception as e:   # noqa: BLE001 - any failure means: the Python loop runs
+            _LOADED["error"] = str(e)
+            log.info("the compiled stepping loop is unavailable (%s); the master steps in Python", e)
+            return None
+        _LOADED["lib"] = (ffi, lib)
+        log.debug("compiled stepping loop: %s", path)
+        return _LOADED["lib"]
+
+
+# -- one run ------------------------------------------------------------------------------------
+class CompiledLoop:
+    """The C structures of one run: the slaves in stepping order, their copies, the 'pre' copies.
+
+    Parameters
+    ----------
+    bus : ctypes double array
+        The master's bus.
+    width : int
+        The record row length (the bus's output region, at least 1).
+    pre : pairs (dst, src)
+        Copies at the start of every step.
+    steps : sequence of (NativeStep, multiple, copies, dt)
+        The slaves in stepping order.
+    """
+
+    def __init__(self, ffi: Any, lib: Any, bus: ctypes.Array, width: int, pre: Sequence[tuple[int, int]],
+                 steps: Sequence[tuple[NativeStep, int, Sequence[tuple[int, int]], float]]):
+        self.ffi, self.lib = ffi, lib
+        self.natives = [st[0] for st in steps]
+        keep: list[Any] = []
+
+        def ints(values: Sequence[int]) -> Any:
+            arr = ffi.new("int64_t[]", list(values) or [0])
+            keep.append(arr)
+            return arr
+
+        def doubles(values: Sequence[float]) -> Any:
+            arr = ffi.new("double[]", list(values) or [0.0])
+            keep.append(arr)
+            return arr
+
+        def ptr(ctype: str, addr: int) -> Any:
+            return ffi.cast(ctype, addr)
+
+        self.bus = ffi.cast("double *", ctypes.addressof(bus))
+        self.width = width
+        self.pre = ints([v for pair in pre for v in pair])
+        self.n_pre = len(pre)
+        self.slaves = ffi.new("cosim_slave[]", max(len(steps), 1))
+        for j, (nat, m, copies, dt) in enumerate(steps):
+            s = self.slaves[j]
+            s.kind, s.multiple, s.dt = nat.kind, m, dt
+            s.copies, s.n_copies = ints([v for pair in copies for v in pair]), len(copies)
+            s.latch_i, s.latch_p = ints([i for i, _ in nat.latches]), ints([p for _, p in nat.latches])
+            s.n_latch = len(nat.latches)
+            s.held = ptr("double *", nat.held)
+            s.count = ptr("int64_t *", nat.count) if nat.latches else ffi.NULL
+            s.stage_multiple = nat.stage_multiple
+            s.aff_i = ints([i for i, _, _ in nat.affine])
+            s.aff_a = doubles([a for _, a, _ in nat.affine])
+            s.aff_b = doubles([b for _, _, b in nat.affine])
+            s.n_aff = len(nat.affine)
+            s.fmi = nat.fmi
+            s.set, s.dostep, s.get = ptr("void *", nat.set), ptr("void *", nat.dostep), ptr("void *", nat.get)
+            s.c = ptr("void *", nat.component)
+            s.in_vr, s.n_in_vr, s.n_in = ptr("void *", nat.in_vr), nat.n_in_vr, nat.n_in
+            s.u = ptr("double *", nat.u)
+            s.out_vr, s.n_out_vr, s.n_out = ptr("void *", nat.out_vr), nat.n_out_vr, nat.n_out
+            s.y = ptr("double *", nat.y)
+            s.flags, s.last = ptr("bool *", nat.flags), ptr("double *", nat.last)
+            s.table, s.n_rows = ptr("double *", nat.table), nat.n_rows
+            s.t_start, s.sample_time = nat.t_start, nat.sample_time
+        self.n_slaves = len(steps)
+        self.dts = [st[3] for st in steps]
+        self.stop = ffi.new("cosim_stop *")
+        self._keep = keep
+        self._call = lib.cosim_steploop
+
+    def run(self, rows_addr: int, base: int, k0: int, k1: int, t0: float, h: float) -> None:
+        """Rows k0 .. k1-1 (of the chunk at ``rows_addr`` whose first row is ``base``).
+
+        A failed call raises what the slave's Python step raises, as ``(error, k)`` through
+        :class:`Failed`."""
+        if self._call(self.bus, self.width, self.ffi.cast("double *", rows_addr), base, k0, k1, t0, h,
+                      self.pre, self.n_pre, self.slaves, self.n_slaves, self.stop):
+            st = self.stop
+            k, j = int(st.k), int(st.slave)
+            t = t0 + k * h
+            raise_stop = self.natives[j].raise_stop
+            try:
+                if raise_stop is not None:
+                    raise_stop(int(st.call), int(st.status), t, self.dts[j])
+            except Exception as err:
+                raise Failed(err, k) from err
+            raise Failed(RuntimeError(f"the compiled loop stopped at step {k} but slave {j} raised nothing"), k)
+
+
+class Failed(Exception):
+    """Internal: the compiled loop stopped at step ``k`` with the slave's error ``err``."""
+
+    def __init__(self, err: Exception, k: int):
+        super().__init__(str(err))
+        self.err, self.k = err, k
