@@ -1,4 +1,5 @@
-"""Build hooks: a wheel carries the scenarios, the plant FMUs' C sources and the FMUs built from them.
+"""Build hooks: a wheel carries the scenarios, the plant FMUs' C sources and the FMUs built from them,
+and the master's compiled stepping loop (``cosim/core/_native``, see :mod:`cosim.core.steploop`).
 
 Everything else is declared in pyproject.toml. The data stays at the top level of the repository
 (``scenarios/``, ``fmus/src``); building a wheel copies it into ``cosim/vessel/data/`` (see
@@ -26,7 +27,8 @@ HERE = Path(__file__).resolve().parent
 
 
 class BuildPyWithData(build_py):
-    """``build_py``, then the bundled data and the prebuilt plant FMUs into ``cosim/vessel/data``."""
+    """``build_py``, then the bundled data and the prebuilt plant FMUs into ``cosim/vessel/data``, and the
+    compiled stepping loop into ``cosim/core/_native``."""
 
     def run(self) -> None:
         super().run()
@@ -53,6 +55,17 @@ class BuildPyWithData(build_py):
         (data / "fmus" / "prebuilt").mkdir()
         for p in paths:
             shutil.copy2(p, data / "fmus" / "prebuilt" / p.name)
+        # the master's compiled stepping loop (cosim/core/steploop.py): optional, the master steps
+        # in Python without it
+        native = Path(self.build_lib) / "cosim" / "core" / "_native"
+        sys.path.insert(0, str(HERE))
+        try:
+            from cosim.core.steploop import build as build_steploop
+            build_steploop(native)
+        except (OSError, RuntimeError) as e:
+            print(f"warning: the compiled stepping loop was not built ({e}); the master will step in Python")
+        finally:
+            sys.path.remove(str(HERE))
 
 
 class BinaryDistribution(Distribution):

@@ -10,15 +10,20 @@ stage), and the first vessel starts moving (u0 = 1 m/s). It is written as an ``.
   loads, runs and writes ``results.csv``), Jacobi and Gauss-Seidel, and
 * through libcosim (libcosimpy, ``CosimExecution.from_ssp_file``), whose fixed-step algorithm is Jacobi,
 
-each for ``--steps`` steps of 0.01 s. Printed: the time per step of the run itself (FMU
-instantiation and initialisation included, loading and writing files excluded), the ratio
-ours / libcosim (target <= 0.5), and the largest difference between the two Jacobi runs.
-Each figure is the median of ``--repeat`` runs after one warm-up. Run:
-``python benchmarks/bench_system.py [--repeat 5] [--steps 10000]``.
+each for ``--steps`` steps of 0.01 s and for ``--short`` steps. Printed: the time per step of the
+whole long run (FMU instantiation and initialisation included in ours, loading and writing files
+excluded; libcosim instantiates its FMUs in ``from_ssp_file``, outside its timed run), the
+marginal cost of a step, (t_long - t_short) / (steps_long - steps_short), which leaves out what a
+run costs once whatever the master, the ratios ours / libcosim of both (target <= 0.5), and the
+largest difference between the two Jacobi runs. Each figure is the median of ``--repeat`` runs
+after one warm-up. ``VESSEL_COSIM_STEPLOOP=0`` measures our Python stepping loop instead of the
+compiled one (:mod:`cosim.core.steploop`). Run:
+``python benchmarks/bench_system.py [--repeat 7] [--steps 10000] [--short 1000]``.
 """
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import tempfile
 import zipfile
@@ -27,6 +32,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from cosim.core.steploop import ENV as STEPLOOP_ENV
 from cosim.fmi.cs_slave import read_description
 from cosim.fmi.units import declared_unit
 from cosim.studies.libcosim_run import run_file
@@ -83,39 +89,52 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--steps", type=int, default=10000)
+    ap.add_argument("--short", type=int, default=1000, help="steps of the short run (for the marginal cost)")
     args = ap.parse_args()
-    n = args.steps
+    n, n_short = args.steps, args.short
+    if not 0 < n_short < n:
+        ap.error("--short must be between 0 and --steps")
     with tempfile.TemporaryDirectory(prefix="bench_system_") as tmp:
         tmp = Path(tmp)
         ssp = write_system(tmp, n)
         cols = [f"vessel{i}.{v}" for i in range(len(FIDELITIES)) for v in ("u", "r")]
         results: dict[str, pd.DataFrame] = {}
 
-        def ours(alg):
+        def ours(alg, steps):
             def run():
-                r = simulate_system(ssp, tmp / alg, algorithm=alg, progress=False)
+                r = simulate_system(ssp, tmp / alg, stop=steps * T, algorithm=alg, progress=False)
                 results[alg] = r.result.data
                 return r.wall
             return run
 
-        def libcosim():
-            data, rec = run_file(ssp, cols, n * T, T)
-            results["libcosim"] = data
-            return rec.seconds
+        def libcosim(steps):
+            def run():
+                data, rec = run_file(ssp, cols, steps * T, T)
+                results["libcosim"] = data
+                return rec.seconds
+            return run
 
-        t_jac = median(ours("jacobi"), args.repeat)
-        t_gs = median(ours("gauss-seidel"), args.repeat)
-        t_lc = median(libcosim, args.repeat)
+        times: dict[str, tuple[float, float]] = {}
+        for name, make in (("jacobi", lambda k: ours("jacobi", k)), ("gauss-seidel", lambda k: ours("gauss-seidel", k)),
+                           ("libcosim", libcosim)):
+            short = median(make(n_short), args.repeat)
+            times[name] = (median(make(n), args.repeat), short)     # the long run last: its results are compared
         diff = max(float(np.nanmax(np.abs(results["jacobi"][c].to_numpy() - results["libcosim"][c].to_numpy())))
                    for c in cols)
         peak = max(float(np.nanmax(np.abs(results["libcosim"][c].to_numpy()))) for c in cols)
-    us = 1e6 / n
+    loop = "Python" if os.environ.get(STEPLOOP_ENV, "").strip().lower() in ("0", "off", "false", "no") else "compiled"
     print(f"system: {len(FIDELITIES)} vessel FMUs (5 FMI 2.0, 1 FMI 1.0), {2 * len(FIDELITIES)} connections "
-          f"with linear maps, {n} steps of {T} s; median of {args.repeat} runs")
-    print(f"  simulate, jacobi        {t_jac * us:7.2f} us/step  ({t_jac:.3f} s)")
-    print(f"  simulate, gauss-seidel  {t_gs * us:7.2f} us/step  ({t_gs:.3f} s)")
-    print(f"  libcosim (fixed step)   {t_lc * us:7.2f} us/step  ({t_lc:.3f} s)")
-    print(f"  ratio ours (jacobi) / libcosim = {t_jac / t_lc:.3f}  (target <= 0.5)")
+          f"with linear maps; {n} steps of {T} s (short run {n_short}); median of {args.repeat} runs; our {loop} loop")
+    print("                          whole run          marginal")
+    marginal = {}
+    for name, label in (("jacobi", "simulate, jacobi"), ("gauss-seidel", "simulate, gauss-seidel"),
+                        ("libcosim", "libcosim (fixed step)")):
+        long_, short = times[name]
+        marginal[name] = (long_ - short) / (n - n_short)
+        print(f"  {label:22s}  {long_ / n * 1e6:7.2f} us/step  {marginal[name] * 1e6:7.2f} us/step  ({long_:.3f} s)")
+    whole = times["jacobi"][0] / times["libcosim"][0]
+    print(f"  ratio ours (jacobi) / libcosim: whole run {whole:.3f}, marginal "
+          f"{marginal['jacobi'] / marginal['libcosim']:.3f}  (target <= 0.5)")
     print(f"  largest difference jacobi vs libcosim: {diff:.3g} (signals up to {peak:.3g})")
 
 

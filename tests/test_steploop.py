@@ -220,3 +220,15 @@ def test_without_a_compiler_the_python_loop_runs_and_says_so_once(ring, monkeypa
         m.terminate()
     notes = [r.getMessage() for r in caplog.records if r.name == "cosim.core.steploop"]
     assert len(notes) == 1 and "no C compiler" in notes[0] and "steps in Python" in notes[0]
+
+
+def test_a_progress_hook_keeps_the_compiled_loop(ring):
+    """simulate's progress bar is a hook, not a (Python) slave."""
+    seen: list[float] = []
+    m = load_system(ring)
+    try:
+        m.run(3.0, progress=seen.append)
+        assert m.last_loop == "compiled"
+    finally:
+        m.terminate()
+    assert len(seen) == 6 and seen == sorted(seen) and seen[-1] == pytest.approx(3.0)   # every 50 steps

@@ -305,7 +305,8 @@ class Master:
 
     # -- running ---------------------------------------------------------------------------------
     def run(self, stop_time: float, start_time: float = 0.0, record: Sequence[str] | None = None,
-            limits: Mapping[str, float] | None = None, check_every: int = 50) -> SimulationResult:
+            limits: Mapping[str, float] | None = None, check_every: int = 50,
+            progress: Callable[[float], None] | None = None) -> SimulationResult:
         """Run from ``start_time`` to ``stop_time`` (s) and return the recorded signals.
 
         Parameters
@@ -319,6 +320,9 @@ class Master:
         check_every : int
             Non-finite values and limits are checked on the record every this many steps; the
             reported time is still that of the first offending sample.
+        progress : callable, optional
+            ``progress(t)`` with the simulated time reached (s), called as often as the checks
+            (e.g. to move a progress bar; unlike a slave, it keeps the compiled loop).
 
         Returns
         -------
@@ -350,7 +354,7 @@ class Master:
                              [len(self._columns(plan, [c])) for c in (limits or {})])
         rec = Record(plan.layout, cols, n + 1, plan.n_out, plan.obj_bus is not None)
         self._start(plan, start_time)
-        run = _Run(self, plan, rec, n, start_time, h, max(1, int(check_every)), lim_cols, lim_vals)
+        run = _Run(self, plan, rec, n, start_time, h, max(1, int(check_every)), lim_cols, lim_vals, progress)
         return run.go()
 
     def _columns(self, plan: _Plan, names: Sequence[str]) -> list[int]:
@@ -412,8 +416,10 @@ class _Run:
     """One run of a compiled plan: the per-step loop over the chunks of the record."""
 
     def __init__(self, master: Master, plan: _Plan, rec: Record, n: int, t0: float, h: float,
-                 check_every: int, lim_cols: np.ndarray, lim_vals: np.ndarray):
+                 check_every: int, lim_cols: np.ndarray, lim_vals: np.ndarray,
+                 progress: Callable[[float], None] | None = None):
         self.master, self.plan, self.rec = master, plan, rec
+        self.progress = progress
         self.n, self.t0, self.h = n, t0, h
         self.check_every, self.lim_cols, self.lim_vals = check_every, lim_cols, lim_vals
         self.ft = set(plan.layout.ft_cols.tolist())
@@ -452,6 +458,8 @@ class _Run:
                     return self._stopped(stop, buf, obuf, base)
                 self._check(buf, base, k, b)
                 k = b
+                if self.progress is not None:
+                    self.progress(self.t0 + k * h)
             if k == n and end > n:              # the last row: states at t_N, feedthrough held
                 rows[n - base][...] = outputs
                 if orows is not None:

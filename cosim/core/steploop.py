@@ -11,12 +11,14 @@ bit-identical, without the interpreter between them. Any other run keeps the Pyt
 Why written by hand: no library provides an FMU stepping loop callable from Python that keeps
 the master's bus (the FMUs read and write it in place; the record is copied from it).
 
-Building: at the first run that can use it, the C file is compiled with the system's C compiler
-(``$CC``, else ``cc``, ``gcc``, ``clang``) into a plain shared library (no Python headers) and
-loaded with cffi's ABI mode. The library goes to the checkout's ``build/native`` folder, else
-to ``$XDG_CACHE_HOME/vessel-cosim/native``; its name carries a hash of the source and the
-compiler, so that a changed file is rebuilt. Without a compiler (or on any build error) the
-Python loop runs, and one INFO line says why.
+Building: a wheel carries the library, compiled when the wheel was built (``setup.py``, into
+``cosim/core/_native``). Elsewhere (a checkout, or a wheel from another source tree), the first
+run that can use it compiles the C file with the system's C compiler (``$CC``, else ``cc``,
+``gcc``, ``clang``) into a plain shared library (no Python headers, no setuptools at run time),
+in the checkout's ``build/native`` folder or else ``$XDG_CACHE_HOME/vessel-cosim/native``. The
+library is loaded with cffi's ABI mode, like the FMUs; its name carries a hash of the source and
+the compiler flags, so that a changed file is rebuilt. Without a compiler (or on any build
+error) the Python loop runs, and one INFO line says why.
 
 Off switch: ``VESSEL_COSIM_STEPLOOP=0`` in the environment, or ``Master(..., compiled_loop=False)``.
 """
@@ -44,6 +46,7 @@ log = logging.getLogger(__name__)
 ENV = "VESSEL_COSIM_STEPLOOP"
 
 _SOURCE = Path(__file__).with_name("_steploop.c")
+_PREBUILT = Path(__file__).with_name("_native")       # a wheel's copy (setup.py)
 
 _CDEF = """
 typedef struct {
@@ -168,8 +171,8 @@ _FLAGS = ["-O2", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared"]
 _LIBS = ["-lm"]
 
 
-def _library_name(cc: list[str], source: bytes) -> str:
-    key = hashlib.sha256(source + " ".join(cc + _FLAGS).encode() + sys.platform.encode()).hexdigest()[:16]
+def _library_name(source: bytes) -> str:
+    key = hashlib.sha256(source + " ".join(_FLAGS + _LIBS).encode() + sys.platform.encode()).hexdigest()[:16]
     ext = ".dll" if os.name == "nt" else ".dylib" if sys.platform == "darwin" else ".so"
     return f"steploop-{key}{ext}"
 
@@ -178,14 +181,17 @@ def build(out_dir: Path | None = None) -> Path:
     """Compile ``_steploop.c`` (if its current library is not there yet); the library's path.
 
     Raises OSError/RuntimeError with the reason when it cannot be built."""
+    source = _SOURCE.read_bytes()
+    name = _library_name(source)
+    if out_dir is None and (_PREBUILT / name).is_file():
+        return _PREBUILT / name
+    out_dir = out_dir or _cache_dir()
+    lib = out_dir / name
+    if lib.is_file():
+        return lib
     cc = _compiler()
     if cc is None:
         raise RuntimeError("no C compiler found (set CC, or install cc/gcc/clang)")
-    source = _SOURCE.read_bytes()
-    out_dir = out_dir or _cache_dir()
-    lib = out_dir / _library_name(cc, source)
-    if lib.is_file():
-        return lib
     out_dir.mkdir(parents=True, exist_ok=True)
     # build beside, then rename: a parallel run never loads a half-written library
     fd, tmp = tempfile.mkstemp(prefix=".steploop-", suffix=lib.suffix, dir=out_dir)

@@ -23,7 +23,6 @@ from cosim.core.errors import ConfigError
 from cosim.core.io import atomic_write_text
 from cosim.core.master import SimulationResult
 from cosim.core.outdir import check_output_folder
-from cosim.core.slave import Slave
 
 __all__ = ["SystemRun", "simulate_system"]
 
@@ -31,30 +30,24 @@ RESULTS = "results.csv"
 META = "results.json"
 
 
-class _Progress(Slave):
-    """A portless slave that moves a tqdm bar; stepped every ``multiple`` base steps (~1 % of the run)."""
+class _Progress:
+    """A tqdm bar moved by the master's ``progress`` hook (called every few dozen steps).
 
-    name = "__progress__"
+    Not a slave: a Python slave in the run would keep the master off its compiled loop
+    (:mod:`cosim.core.steploop`)."""
 
     def __init__(self, total: float, start_time: float) -> None:
-        self.inputs, self.outputs, self.feedthrough = (), (), {}
-        self.total, self.t0 = total, start_time
-        self.bar = None
-
-    def start(self, start_time: float) -> None:
         from tqdm import tqdm
+        self.total, self.t0 = total, start_time
         # shown only when the run lasts more than a second, and only on a terminal (disable=None)
         self.bar = tqdm(total=round(self.total, 9), unit="s", unit_scale=False, delay=1.0, disable=None,
                         leave=False, bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s simulated [{elapsed}<{remaining}]")
 
-    def step(self, t: float, dt: float) -> None:
-        if self.bar is not None:
-            self.bar.update(min(self.total, t + dt - self.t0) - self.bar.n)
+    def __call__(self, t: float) -> None:
+        self.bar.update(min(self.total, t - self.t0) - self.bar.n)
 
-    def terminate(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
-            self.bar = None
+    def close(self) -> None:
+        self.bar.close()
 
 
 @dataclass
@@ -118,18 +111,15 @@ def simulate_system(system: str | Path, out: str | Path, *, stop: float | None =
         if end <= start:
             raise ConfigError(f"--stop {end:g}: must be after the start time {start:g} s")
         n = int(round((end - start) / master.step_size))
-        bar = None
-        if progress and n >= 100:
-            bar = master.add(_Progress(end - start, start), multiple=max(1, n // 100))
+        bar = _Progress(end - start, start) if progress and n >= 100 else None
         load_seconds = time.perf_counter() - t_load
         t = time.perf_counter()
         try:
-            result = master.run(end, record=list(record) if record else None)
+            result = master.run(end, record=list(record) if record else None, progress=bar)
         finally:
             wall = time.perf_counter() - t
             if bar is not None:
-                master.remove(bar.name)
-                bar.terminate()
+                bar.close()
         notes = list(master.notes)
         files = _write(result, out, system=str(system), algorithm=algorithm, step=master.step_size,
                        start=start, stop=end, wall=wall, load=load_seconds, replaced=[r[:2] for r in replace])

@@ -16,7 +16,7 @@ a whole multiple of the base step. Connections carry their composed linear map (
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 from cosim.core.errors import AlgebraicLoopError, ConfigError, ConnectionError_, CosimError
@@ -128,7 +128,7 @@ class SystemMaster(Master):
     # -- running ----------------------------------------------------------------------------------
     def run(self, stop_time: float | None = None, start_time: float | None = None,
             record: Sequence[str] | None = None, limits: Mapping[str, float] | None = None,
-            check_every: int = 50) -> SimulationResult:
+            check_every: int = 50, progress: Callable[[float], None] | None = None) -> SimulationResult:
         """Run from ``start_time`` (default: the file's) to ``stop_time`` (default: the file's), s;
         the other parameters are :meth:`cosim.core.master.Master.run`'s."""
         start = self.start_time if start_time is None else float(start_time)
@@ -136,7 +136,8 @@ class SystemMaster(Master):
         if stop is None:
             where = self.description.path if self.description is not None else "the system"
             raise CosimError(f"{where}: no stop time (the file gives none); pass --stop or stop_time=")
-        return super().run(stop, start_time=start, record=record, limits=limits, check_every=check_every)
+        return super().run(stop, start_time=start, record=record, limits=limits, check_every=check_every,
+                           progress=progress)
 
     def terminate(self) -> None:
         try:
