@@ -5,7 +5,9 @@ The life cycle (load, instantiate, start values, initialise, reset, terminate, l
 getters and setters: value references are resolved once, and a step is, per type group of ports
 (:mod:`cosim.fmi.variables`), one set call before and one get call after ``doStep``, each a cffi
 call (:mod:`cosim.fmi.access`) whose status is checked inline. An FMU with only Float64 ports
-makes exactly three calls per step, with the FMU reading and writing the master's bus directly.
+makes exactly three calls per step, with the FMU reading and writing the master's bus directly;
+it also describes those calls to the master's compiled loop (:meth:`FMUSlave.native_step`,
+:mod:`cosim.core.steploop`), which then makes them itself.
 
 An FMU asking to end the simulation (FMI 2.0: ``fmi2DoStep`` returns Discard and
 ``fmi2Terminated`` is true; FMI 3.0: ``terminateSimulation``) raises
