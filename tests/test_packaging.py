@@ -113,6 +113,9 @@ def test_wheel_contents(installed):
     names = set(zipfile.ZipFile(installed.wheel).namelist())
     data = "cosim/vessel/data/"
     assert {"cosim/py.typed", "controllers/py.typed"} <= names
+    # the master's compiled stepping loop: its source, and the library built with the wheel
+    assert "cosim/core/_steploop.c" in names
+    assert any(n.startswith("cosim/core/_native/steploop-") for n in names)
     assert {f"{data}scenarios/paper_s1.toml", f"{data}scenarios/paper_s2.toml"} <= names
     assert {f"{data}fmus/src/{p.name}" for p in (ROOT / "fmus" / "src").iterdir()} <= names
     fmus = {f"{data}fmus/prebuilt/vessel_{n}{s}.fmu" for n in ("nominal", "linear", "nonlinear", "actuated")
@@ -147,6 +150,14 @@ def test_run_from_outside_the_checkout_uses_the_prebuilt_fmu(installed):
     assert m[["u_rmse", "v_rmse", "r_rmse", "energy_fro"]].gt(0).all(axis=None)
     # nothing was compiled: a build from an installed wheel can only go to the user cache
     assert not any(installed.cache.rglob("*.fmu"))
+
+
+def test_the_installed_master_loads_the_prebuilt_stepping_loop_without_a_compiler(installed, monkeypatch):
+    monkeypatch.setenv("CC", str(installed.work / "no-such-compiler"))
+    path = installed.python_json("import json; from cosim.core import steploop;"
+                                 "assert steploop.load() is not None; print(json.dumps(str(steploop.build())))")
+    assert Path(path).parent == installed.site / "cosim" / "core" / "_native"
+    assert not (installed.cache / "vessel-cosim" / "native").exists()
 
 
 def test_a_missing_extra_is_named_in_one_line(installed):
