@@ -20,7 +20,7 @@ FORBIDDEN = {"--fmi": "--fmi-version", "--output": "--out", "--outdir": "--out",
 #: options defined once in cosim/cli/options.py: the same help text in every command that has them
 SHARED = ("--workers", "--dask", "--quiet", "--no-figures", "--log-level", "--mapping")
 #: plural names take a comma list
-PLURAL = ("--plants", "--controllers", "--scenarios")
+PLURAL = ("--plants", "--controllers", "--scenarios", "--mappings")
 
 
 def _subparsers() -> dict[str, argparse.ArgumentParser]:

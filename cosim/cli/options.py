@@ -124,15 +124,25 @@ def _joined(values: Sequence[Any]) -> str:
 
 # -- option groups ---------------------------------------------------------------------------------
 def add_plant_options(p: argparse.ArgumentParser, default: str | Sequence[str] = "nonlinear",
-                      multiple: bool = False) -> None:
-    """``--plant`` (or ``--plants``, a comma list, with ``multiple``), ``--mapping``, ``--fmi-version``."""
+                      multiple: bool = False, matrix: bool = False) -> None:
+    """``--plant`` (or ``--plants``, a comma list, with ``multiple``), ``--mapping``, ``--fmi-version``.
+
+    ``matrix`` (compare): the entries may also be ``PATH.fmu=MAPPING.toml`` and ``identified:PLANT``,
+    and ``--mappings F1,F2`` gives one mapping per FMU entry without its own, in order."""
     if multiple:
         default = list(default) if not isinstance(default, str) else split_list(default)
+        extra = (", PATH.fmu=MAPPING.toml (an FMU with its own mapping), identified:PLANT (the identified linear "
+                 "model of PLANT as a plant, identified on first use into the output folder)") if matrix else ""
         p.add_argument("--plants", type=comma_list(), default=default, metavar="P1,P2",
-                       help=f"comma list of plants: {PLANT_HELP} (default: {_joined(default)})")
+                       help=f"comma list of plants: {PLANT_HELP}{extra} (default: {_joined(default)})")
     else:
         p.add_argument("--plant", default=default, metavar="PLANT", help=f"{PLANT_HELP} (default: {default})")
     add_mapping_option(p)
+    if matrix:
+        p.add_argument("--mappings", type=comma_list(Path), default=None, metavar="F1,F2",
+                       help="comma list of plant mapping TOML files (docs/plant_mapping.md), one per PATH.fmu plant "
+                            "without its own =MAPPING.toml, in their order; instead of --mapping, which serves them all "
+                            "(default: none)")
     add_fmi_version_option(p)
 
 

@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 
 from cosim.core.errors import ConfigError
-from cosim.loop.closed_loop import controller_label, plant_label
+from cosim.loop.closed_loop import controller_label
 from cosim.loop.jobs import ClosedLoopJob, LoopSpec, LoopTask
 from cosim.parallel import TaskFailure, make_executor
 from cosim.studies.compare_summary import (  # noqa: F401 - the summary's functions, part of this API
@@ -195,12 +195,18 @@ class MonteCarloJob(ClosedLoopJob):
 # -- running the matrix ----------------------------------------------------------------------------
 @dataclass
 class CompareSettings:
-    plants: Sequence[str] = ("nominal", "linear", "nonlinear", "actuated")
+    """What ``compare`` runs. ``plants`` are ``--plants`` entries (a fidelity, ``PATH.fmu``,
+    ``PATH.fmu=MAPPING.toml``, ``linear:DESIGN.toml``, ``identified:PLANT``) or the
+    :class:`~cosim.studies.compare_plants.MatrixPlant` s they resolve to; ``mapping`` is one mapping
+    for every FMU entry without its own, or a list of one per such entry
+    (:func:`~cosim.studies.compare_plants.matrix_plants`)."""
+
+    plants: Sequence[Any] = ("nominal", "linear", "nonlinear", "actuated")
     controllers: Sequence[str] = ("ga-dsta", "dsta", "dsmr")
     scenarios: Sequence[str] = ("paper_s1", "paper_s2")
     samples: int = 0
     perturbation: Perturbation | None = None
-    mapping: str | None = None
+    mapping: Any = None
     reference: str | None = None
     nominal: str | None = None
     tde_order: int | None = None
@@ -225,23 +231,24 @@ def run_matrix(settings: CompareSettings, executor=None, progress: bool = True) 
     # labels name the rows of compare.csv: two gains files g.toml in different folders, two
     # scenarios with one name, two FMUs with one stem must not share a label
     ctrl_labels = unique_labels(settings.controllers, controller_label)
-    plant_labels = unique_labels(settings.plants, plant_label)
+    plants = _resolved_plants(settings)
     sc_labels = unique_labels(settings.scenarios, lambda sc: load_scenario(sc).name)
     pert = settings.perturbation or Perturbation()
     own = executor is None
     executor = executor or make_executor()
     n_samples = settings.samples + 1 if settings.samples else 1
-    tasks = []
+    tasks, unperturbed = [], []
     for i in range(n_samples):
         params, seed = pert.sample(i)
         labels = {"sample": i, "disturbance_seed": -1 if seed is None else seed}
         for c, c_label in zip(settings.controllers, ctrl_labels):
-            tasks.append(LoopTask(c, tuple(sorted(params.items())),
-                                  tuple(sorted({**labels, "controller": c_label}.items()))))
+            lab = tuple(sorted({**labels, "controller": c_label}.items()))
+            tasks.append(LoopTask(c, tuple(sorted(params.items())), lab))
+            unperturbed.append(LoopTask(c, (), lab))
     jobs = []
     for sc, sc_label in zip(settings.scenarios, sc_labels):
-        for pl, pl_label in zip(settings.plants, plant_labels):
-            mapping = settings.mapping if str(pl).endswith(".fmu") else None
+        for mp in plants:
+            pl, pl_label, mapping = mp.plant, mp.label, mp.mapping
             nominal, design = settings.nominal, settings.design
             if nominal == "identified":
                 from cosim.studies.designs import identified_design
@@ -254,26 +261,41 @@ def run_matrix(settings: CompareSettings, executor=None, progress: bool = True) 
                                    reference=settings.reference, fmi_version=settings.fmi_version,
                                    design=design).resolved()
             # the label the user gave (a fidelity name or the FMU's stem), not the resolved path
+            # Table 2 parameters exist in our fidelities' FMUs only: the other plants' samples
+            # differ by their disturbance realisations (docs/compare.md)
             jobs.append(((sc_label, pl_label), MonteCarloJob(spec, keep_series=False,
                                                              disturbance_sigma=pert.disturbance_sigma,
-                                                             disturbance_tau=pert.disturbance_tau)))
+                                                             disturbance_tau=pert.disturbance_tau),
+                         tasks if mp.perturbable else unperturbed))
     total = len(jobs) * len(tasks)
     bar = tqdm(total=total, desc="compare", unit="run", disable=not progress)
     rows = []
     try:
-        for label, job in jobs:
+        for label, job, job_tasks in jobs:
             done0 = bar.n
 
             def tick(done, _total, _base=done0):
                 bar.update(_base + done - bar.n)
-            results = executor.map(job, tasks, progress=tick)
-            for task, r in zip(tasks, results):
+            results = executor.map(job, job_tasks, progress=tick)
+            for task, r in zip(job_tasks, results):
                 rows.append(_row(job, label, task, r))
     finally:
         bar.close()
         if own:
             executor.close()
     return _frame(rows)
+
+
+def _resolved_plants(settings: CompareSettings, progress=None) -> list:
+    """The matrix's plants (:func:`cosim.studies.compare_plants.matrix_plants`), identified ones
+    kept in ``settings.out``."""
+    from cosim.studies.compare_plants import matrix_plants
+    from cosim.vessel.scenario import load_scenario
+    if not list(settings.plants):
+        raise ConfigError("--plants: give at least one")
+    T = load_scenario(list(settings.scenarios)[0]).step if list(settings.scenarios) else 0.01
+    return matrix_plants(settings.plants, mapping=settings.mapping, out=settings.out, fmi_version=settings.fmi_version,
+                         T=T, progress=progress)
 
 
 def _row(job, label: tuple[str, str], task, r) -> dict[str, Any]:
@@ -335,11 +357,14 @@ def compare(out: str | Path, settings: CompareSettings, executor=None, progress:
     import dataclasses
     if settings.out is None:
         settings = dataclasses.replace(settings, out=str(out))
+    plants = _resolved_plants(settings)
+    settings = dataclasses.replace(settings, plants=plants, mapping=None)
     if settings.nominal == "robust":
         # one design model for the whole matrix: its plants (and perturbed samples) at rest
         from cosim.studies.designs import robust_design_for
         from cosim.vessel.scenario import load_scenario
-        design, result = robust_design_for(settings.plants, settings.controllers, out, mapping=settings.mapping,
+        design, result = robust_design_for([p.plant for p in plants], settings.controllers, out,
+                                           mapping=[p.mapping for p in plants], labels=[p.label for p in plants],
                                            fmi_version=settings.fmi_version, T=load_scenario(settings.scenarios[0]).step,
                                            perturbation=settings.perturbation, samples=settings.samples)
         settings = dataclasses.replace(settings, nominal=None, design=design, robust=result)

@@ -169,6 +169,23 @@ def _nominal_text(settings: Any) -> str:
     return settings.nominal or "paper (default)"
 
 
+def plants_section(settings: Any, samples: int = 0) -> list[str]:
+    """What each plant of the matrix is, when some are not our own fidelities as they are (an FMU
+    and its mapping, a design or identified model run as a plant); [] otherwise."""
+    plants = [p for p in getattr(settings, "plants", ()) if hasattr(p, "describe")]
+    if not any(p.kind != "fidelity" or p.mapping for p in plants):
+        return []
+    L = ["## Plants", "", "| plant | what it is |", "|---|---|"]
+    L += [f"| {p.label} | {p.describe()} |" for p in plants]
+    fixed = [p.label for p in plants if not p.perturbable]
+    pert = getattr(settings, "perturbation", None)
+    if samples and pert is not None and pert.parameters and fixed:
+        L += ["", f"The perturbed Table 2 parameters exist in our fidelities' own FMUs only: the samples of "
+                  f"{_list(fixed)} differ by their disturbance realisations"
+                  + ("" if pert.has_disturbance else " (none here, so their samples repeat the nominal run)") + "."]
+    return L + [""]
+
+
 def robust_section(robust: Any) -> list[str]:
     """The robust design's verdict: does one design model converge on every plant, what limits it."""
     get = (lambda k: robust[k]) if isinstance(robust, dict) else (lambda k: getattr(robust, k))
@@ -199,6 +216,7 @@ def summary_markdown(df: pd.DataFrame, settings: Any = None, seconds: float | No
                   + (f" and add a Gauss-Markov acceleration disturbance (sigma {pert.disturbance_sigma}, "
                      f"tau {pert.disturbance_tau} s)" if pert.has_disturbance else "")
                   + f" (perturbation file {pert.source}, seed {pert.seed}).", ""]
+        L += plants_section(settings, n)
     robust = getattr(settings, "robust", None) if settings is not None else None
     if robust is not None:
         L += robust_section(robust)

@@ -27,7 +27,8 @@ from cosim.core.errors import ConfigError
 from cosim.vessel.names import DERIVED_NOMINALS
 from cosim.vessel.nominal import NominalModel, load_design
 
-__all__ = ["CACHE_FOLDER", "ROBUST_FOLDER", "cache_key", "identified_design", "robust_design_for", "resolve_nominal"]
+__all__ = ["CACHE_FOLDER", "ROBUST_FOLDER", "cache_key", "identified_design", "identified_design_file", "robust_design_for",
+           "resolve_nominal"]
 
 ROBUST_FOLDER = "robust"
 
@@ -68,30 +69,57 @@ def identified_design(plant: str | os.PathLike, out: str | os.PathLike, *, mappi
 
     ``cached_only``: None unless it was identified before (nothing runs the FMU).
     """
+    design = identified_design_file(plant, out, mapping=mapping, fmi_version=fmi_version, T=T, progress=progress,
+                                    cached_only=cached_only)
+    return None if design is None else load_design(design).relabel("identified")
+
+
+def _identified_folder(plant: str | os.PathLike, out: str | os.PathLike, mapping, fmi_version: int, T: float) -> Path:
+    from cosim.loop.closed_loop import plant_label
+    key = cache_key(plant, mapping, fmi_version=fmi_version, T=T)
+    return Path(out) / CACHE_FOLDER / f"{_safe(plant_label(plant))}-{key[:16]}"
+
+
+def identified_design_file(plant: str | os.PathLike, out: str | os.PathLike, *,
+                           mapping: str | os.PathLike | None = None, fmi_version: int = 2, T: float = 0.01,
+                           progress=None, cached_only: bool = False) -> Path | None:
+    """``out/identified/<plant>-<key>/design.toml`` of the plant, identified now unless it is there
+    (``cached_only``: None then). The ``identified:PLANT`` plants of ``compare`` run this file."""
     from cosim.studies.identify import run_identification
     from cosim.vessel.identification import IdentificationSettings
-    key = cache_key(plant, mapping, fmi_version=fmi_version, T=T)
-    from cosim.loop.closed_loop import plant_label
-    stem = plant_label(plant)
-    folder = Path(out) / CACHE_FOLDER / f"{_safe(stem)}-{key[:16]}"
+    folder = _identified_folder(plant, out, mapping, fmi_version, T)
     design = folder / "design.toml"
     if design.is_file():
-        return load_design(design).relabel("identified")
+        return design
     if cached_only:
         return None
     if progress is not None:
-        progress(f"identifying {stem} (first use; kept in {folder})")
+        progress(f"identifying {folder.name.rsplit('-', 1)[0]} (first use; kept in {folder})")
     command = (f"vessel-cosim identify --plant {plant}" + (f" --mapping {mapping}" if mapping else "")
                + f" --out {folder}")
-    ident = run_identification(str(plant), folder, mapping=str(mapping) if mapping else None, points=IDENTIFY_AT,
-                               fmi_version=fmi_version, settings=IdentificationSettings(T=T), command=command)
-    return ident.nominal.relabel("identified")
+    run_identification(str(plant), folder, mapping=str(mapping) if mapping else None, points=IDENTIFY_AT,
+                       fmi_version=fmi_version, settings=IdentificationSettings(T=T), command=command)
+    return design
+
+
+def plant_mappings(plants: Sequence[str], mapping) -> list[str | None]:
+    """One mapping per plant: ``mapping`` is one file for every FMU plant (None: none), or already
+    a list with one entry (or None) per plant."""
+    if mapping is None or isinstance(mapping, (str, os.PathLike)):
+        return [str(mapping) if mapping is not None and str(pl).endswith(".fmu") else None for pl in plants]
+    mappings = [None if m is None else str(m) for m in mapping]
+    if len(mappings) != len(plants):
+        raise ConfigError(f"{len(mappings)} mappings for {len(plants)} plants")
+    return mappings
 
 
 def robust_design_for(plants: Sequence[str], controllers: Sequence, out: str | os.PathLike, *,
-                      mapping: str | os.PathLike | None = None, fmi_version: int = 2, T: float = 0.01,
-                      perturbation=None, samples: int = 0, progress=None):
-    """(the robust NominalModel, its RobustResult; from the cache: the result's ``robust.json`` as a dict)."""
+                      mapping=None, fmi_version: int = 2, T: float = 0.01,
+                      perturbation=None, samples: int = 0, progress=None, labels: Sequence[str] | None = None):
+    """(the robust NominalModel, its RobustResult; from the cache: the result's ``robust.json`` as a dict).
+
+    ``mapping``: one file for every FMU plant, or one entry per plant (:func:`plant_mappings`);
+    ``labels``: the plants' names in the result (default :func:`cosim.loop.closed_loop.plant_label`)."""
     import json
 
     from threadpoolctl import threadpool_limits
@@ -105,8 +133,9 @@ def robust_design_for(plants: Sequence[str], controllers: Sequence, out: str | o
     for pl in plants:
         for f in plant_files(pl, fmi_version=fmi_version):
             h.update(_digest(f).encode())
-    if mapping is not None:
-        h.update(_digest(Path(mapping)).encode())
+    mappings = plant_mappings(plants, mapping)
+    for m in mappings:
+        h.update(b"-" if m is None else _digest(Path(m)).encode())
     for g in gains:
         h.update(repr((g.law, g.to_vector().tolist())).encode())
     h.update(repr((float(T), samples, getattr(perturbation, "source", None))).encode())
@@ -119,7 +148,7 @@ def robust_design_for(plants: Sequence[str], controllers: Sequence, out: str | o
     if progress is not None:
         progress(f"choosing one robust design model for {', '.join(map(str, plants))} (kept in {folder})")
     with threadpool_limits(limits=1, user_api="blas"):       # hundreds of small eigenvalue problems
-        ps, starts = plant_set(plants, T=T, fmi_version=fmi_version, mapping=str(mapping) if mapping else None,
+        ps, starts = plant_set(plants, T=T, fmi_version=fmi_version, mapping=mappings, labels=labels,
                                out=str(out), perturbation=perturbation, samples=min(samples, 10))
         names = [c if isinstance(c, str) else getattr(c, "law", "controller") for c in controllers]
         result = robust_design(ps, gains, T, starts=starts, controllers=names)

@@ -19,7 +19,7 @@ from cosim.vessel.names import FIDELITIES
 
 
 def add_arguments(p) -> None:
-    add_plant_options(p, default=FIDELITIES, multiple=True)
+    add_plant_options(p, default=FIDELITIES, multiple=True, matrix=True)
     add_controllers_option(p)
     add_scenarios_option(p)
     add_controller_options(p)
@@ -49,19 +49,28 @@ def run(args) -> int:
     from cosim.vessel.names import DERIVED_NOMINALS
     # identified and robust are per matrix: each plant's own model, or one model for all of them
     nominal, design = (args.nominal, None) if args.nominal in DERIVED_NOMINALS else design_option(args)
+    from cosim.studies.compare_plants import matrix_plants
+    from cosim.vessel.scenario import load_scenario
+    if not args.scenarios:
+        raise ConfigError("--scenarios: give at least one")
+    T = load_scenario(args.scenarios[0]).step
+    # each plant with its own mapping and label; identified: plants are identified now (kept in --out)
+    if args.mapping is not None and args.mappings:
+        raise ConfigError("--mapping and --mappings: give one mapping for every FMU plant (--mapping) or one per "
+                          "FMU plant (--mappings), not both")
+    mapping = [str(m) for m in args.mappings] if args.mappings else (str(args.mapping) if args.mapping else None)
+    plants = matrix_plants(args.plants, mapping=mapping,
+                           out=args.out, fmi_version=args.fmi_version, T=T, progress=None if args.quiet else print)
     settings = CompareSettings(
-        plants=list(args.plants), controllers=list(args.controllers), scenarios=list(args.scenarios),
-        samples=args.samples, perturbation=pert,
-        mapping=str(args.mapping) if args.mapping else None, reference=args.reference, nominal=nominal, design=design,
+        plants=plants, controllers=list(args.controllers), scenarios=list(args.scenarios),
+        samples=args.samples, perturbation=pert, reference=args.reference, nominal=nominal, design=design,
         tde_order=args.tde, fmi_version=args.fmi_version)
     from cosim.studies.analysis.hint import hint_before_running
-    from cosim.vessel.scenario import load_scenario
-    T = load_scenario(settings.scenarios[0]).step
     # (the robust design is chosen for stability on these very plants: its summary says how it fares)
-    for pl in settings.plants if nominal != "robust" else ():
-        hint_before_running(pl, settings.controllers, nominal=nominal if nominal != "robust" else None,
+    for mp in plants if nominal != "robust" else ():
+        hint_before_running(mp.plant, settings.controllers, nominal=nominal if nominal != "robust" else None,
                             design=design, tde_order=args.tde, T=T, fmi_version=args.fmi_version,
-                            mapping=settings.mapping if str(pl).endswith(".fmu") else None, out=args.out)
+                            mapping=mp.mapping, out=args.out, label=mp.label)
     with make_executor(args.workers, args.dask) as ex:
         df, summary = compare(args.out, settings, ex, progress=not args.quiet, figures=not args.no_figures)
     best = best_per_fidelity(df)[["scenario", "plant", "best", "median", "margin", "lost"]]

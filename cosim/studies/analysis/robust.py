@@ -172,12 +172,14 @@ def robust_design(plants: Mapping[str, Any], gains: Sequence[Any], T: float, *, 
                         list(plants), list(controllers), evaluations)
 
 
-def plant_set(plants: Sequence[str], *, T: float = 0.01, fmi_version: int = 2, mapping: str | None = None,
-              out: str | None = None, perturbation=None, samples: int = 0) -> tuple[dict[str, Any], list[Pair]]:
+def plant_set(plants: Sequence[str], *, T: float = 0.01, fmi_version: int = 2, mapping=None,
+              out: str | None = None, perturbation=None, samples: int = 0,
+              labels: Sequence[str] | None = None) -> tuple[dict[str, Any], list[Pair]]:
     """The plants' linear models at rest and the (M, D) starts for :func:`robust_design`.
 
-    Fidelity names are linearised; an external FMU is represented by its identified model; with a
-    Monte Carlo ``perturbation``, ``samples`` perturbed copies of each fidelity are added.
+    Fidelity names (and ``linear:`` plants) are linearised; a mapped external FMU is represented by
+    its identified model; with a Monte Carlo ``perturbation``, ``samples`` perturbed copies of each
+    fidelity are added. ``mapping``: one file for every FMU plant or one entry per plant.
     """
     from cosim.loop.closed_loop import plant_label
     from cosim.studies.analysis.hint import plant_model
@@ -185,15 +187,16 @@ def plant_set(plants: Sequence[str], *, T: float = 0.01, fmi_version: int = 2, m
     from cosim.vessel.names import FIDELITIES, NOMINAL_OPTIONS
     out_plants: dict[str, Any] = {}
     starts = [VesselParameters().nominal_model(o) for o in NOMINAL_OPTIONS]
-    for pl in plants:
-        label = plant_label(pl)
-        ext = str(pl).endswith(".fmu") and mapping is not None
-        P, _source = plant_model(pl, mapping=mapping if ext else None, T=T, fmi_version=fmi_version,  # type: ignore[misc]
-                                 out=out)
+    from cosim.studies.designs import plant_mappings
+    mappings = plant_mappings(plants, mapping)
+    for i, (pl, m) in enumerate(zip(plants, mappings)):
+        label = labels[i] if labels is not None else plant_label(pl)
+        ext = m is not None
+        P, _source = plant_model(pl, mapping=m, T=T, fmi_version=fmi_version, out=out)  # type: ignore[misc]
         out_plants[label] = P
         if ext:
             from cosim.studies.designs import identified_design
-            d = identified_design(pl, out or ".", mapping=mapping, fmi_version=fmi_version, T=T)
+            d = identified_design(pl, out or ".", mapping=m, fmi_version=fmi_version, T=T)
             starts.append((d.M, d.D))
         if perturbation is not None and samples and pl in FIDELITIES:
             from cosim.studies.analysis.linearize import linearize_plant
