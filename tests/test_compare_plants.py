@@ -155,3 +155,19 @@ def test_mapping_and_mappings_together_are_refused(sea_vessel_fmu, short_scenari
                  "--controllers", "dsta", "--scenarios", str(short_scenario), "--out", str(tmp_path / "o"), "--quiet"])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "--mapping and --mappings" in err[0]
+
+
+def test_monte_carlo_perturbs_only_our_fidelities(design_file, short_scenario, tmp_path):
+    """Table 2 parameters exist only in F0-F3's FMUs: a linear: plant's samples repeat its nominal run."""
+    pert = tmp_path / "p.toml"
+    pert.write_text("seed = 3\n[parameters]\nX_udot = 0.3\nX_u = 0.3\n")
+    out = tmp_path / "mc"
+    assert main(["compare", "--plants", f"linear,linear:{design_file}", "--controllers", "dsta", "--scenarios",
+                 str(short_scenario), "--nominal", "full", "--samples", "2", "--perturb", str(pert), "--workers", "1",
+                 "--out", str(out), "--quiet", "--no-figures"]) == 0
+    df = pd.read_csv(out / "compare.csv")
+    ours, design = df[df.plant == "linear"], df[df.plant == "linear:f1-pair"]
+    assert len(ours) == len(design) == 3 and ours.u_rmse.nunique() == 3 and design.u_rmse.nunique() == 1
+    assert design.param_X_udot.isna().all() and ours.param_X_udot.notna().sum() == 2
+    assert np.isclose(design.u_rmse.iloc[0], ours[ours["sample"] == 0].u_rmse.iloc[0], rtol=1e-8)
+    assert "the samples of linear:f1-pair differ by their disturbance realisations" in (out / "summary.md").read_text()

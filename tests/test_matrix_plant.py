@@ -179,3 +179,7 @@ def test_run_on_a_linear_plant_and_its_errors(design_file, short_scenario, tmp_p
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "design file not found" in err[0] and str(missing) in err[0]
     assert not (tmp_path / "bad").exists()
+    code = main(["run", str(short_scenario), "--plant", "identified:linear", "--controllers", "dsta",
+                 "--out", str(tmp_path / "bad"), "--no-figures"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "linear:DIR/design.toml" in err[0]

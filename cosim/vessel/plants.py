@@ -17,7 +17,7 @@ from pathlib import Path
 from cosim.core.errors import ConfigError, FMUError
 from cosim.core.slave import Slave
 from cosim.vessel.model import ThrusterLayout
-from cosim.vessel.names import FIDELITIES, MATRIX_PLANT, PLANT_MODELS
+from cosim.vessel.names import FIDELITIES, IDENTIFIED_PLANT_PREFIX, MATRIX_PLANT, PLANT_MODELS
 
 
 def plant_fmu(plant: str | os.PathLike, fmi_version: int = 2) -> Path:
@@ -36,6 +36,10 @@ def plant_fmu(plant: str | os.PathLike, fmi_version: int = 2) -> Path:
         return path.resolve()
     if path.suffix.lower() == ".fmu":
         raise FMUError(f"plant FMU file {str(plant)!r} does not exist")
+    if str(plant).startswith(IDENTIFIED_PLANT_PREFIX):
+        raise FMUError(f"plant {str(plant)!r}: identified:PLANT plants are made by compare (its --out keeps the "
+                       "identification); elsewhere run `vessel-cosim identify --plant PLANT --out DIR` and give "
+                       "linear:DIR/design.toml")
     raise FMUError(f"unknown plant {str(plant)!r}: give one of {', '.join(FIDELITIES)}, "
                    "the path of an existing .fmu file, or linear:DESIGN.toml")
 
