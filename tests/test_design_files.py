@@ -185,3 +185,16 @@ def test_design_and_nominal_on_one_command_line_are_refused(tmp_path, capsys, sh
 def test_dsta_gains_are_unchanged_by_a_design():
     g = DSTAGains(K_p=(0.4,) * 3, K_1=(0.5,) * 3, K_2=(0.3,) * 3, Omega_1=(0.02,) * 3, Omega_2=(0.02,) * 3)
     assert make_controller(g, design=builtin_nominal("diagonal").relabel("d")).gains == g
+
+
+def test_a_huge_or_binary_design_file_is_refused_before_parsing(tmp_path):
+    from cosim.core.values import MAX_INPUT_BYTES
+    huge = tmp_path / "huge.toml"
+    with huge.open("wb") as fh:              # sparse: the size is what is checked, not the bytes read
+        fh.truncate(MAX_INPUT_BYTES + 1)
+    with pytest.raises(ConfigError, match=r"huge\.toml: \d+ bytes is too large for a design file"):
+        load_design(huge)
+    binary = tmp_path / "binary.toml"
+    binary.write_bytes(b"\xff\xfe\x00M_hat")
+    with pytest.raises(ConfigError, match=r"binary\.toml: not a UTF-8 text file"):
+        load_design(binary)

@@ -30,9 +30,9 @@ from typing import Any
 
 import numpy as np
 import tomli_w
-import tomllib
 
 from cosim.core.errors import ConfigError
+from cosim.core.values import read_toml
 from cosim.fmi.units import parse_unit, same_quantity
 from cosim.vessel.model import VesselParameters
 
@@ -323,16 +323,8 @@ def parse_design(doc: Mapping[str, Any], where: str, *, allow_options: bool = Tr
 def load_design(path: str | Path) -> NominalModel:
     """Read a design file (see the module doc); ConfigError naming the file and the field."""
     path = Path(path)
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: design file not found") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{path}: is a directory, not a design file") from None
-    except OSError as e:
-        raise ConfigError(f"{path}: cannot read the design file: {e.strerror or e}") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-        raise ConfigError(f"{path}: invalid TOML: {e}") from None
+    # the project's one reader of untrusted TOML: size limit, folder, encoding and nesting checked
+    doc = read_toml(path, "design file")
     return parse_design(doc, str(path), label=path.stem)
 
 
