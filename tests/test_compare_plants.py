@@ -136,6 +136,7 @@ def test_identified_plant_takes_its_fmus_mapping(vendor_fmus, tmp_path):
     ("{ven}={m2},{ven}={m3},identified:{ven}", None, "appears with 2 mappings; say which one"),
     ("identified:", None, "give the plant to identify"),
     ("warp", None, "unknown plant 'warp'"),
+    ("linear:{tmp}/design.toml={m1}", None, "a linear: plant has the plant interface itself; it takes no mapping"),
 ])
 def test_bad_plant_entries_are_one_line(sea_vessel_fmu, vendor_fmus, short_scenario, tmp_path, capsys,
                                         plants, mapping, needle):

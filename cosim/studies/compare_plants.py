@@ -106,6 +106,11 @@ def _base(plant: str, entry: str) -> tuple[str, str]:
                       "PATH.fmu=MAPPING.toml, linear:DESIGN.toml or identified:PLANT")
 
 
+def _linear_path(plant: str) -> Path:
+    from cosim.vessel.linear_plant import linear_plant_path
+    return Path(linear_plant_path(plant))
+
+
 @dataclass
 class _Parsed:
     entry: str
@@ -124,10 +129,11 @@ def _parse(entries: Sequence[str]) -> list[_Parsed]:
         body = text[len(IDENTIFIED_PLANT_PREFIX):].strip() if identified else text
         if identified and (not body or body.startswith(IDENTIFIED_PLANT_PREFIX)):
             raise ConfigError(f"--plants {text}: give the plant to identify, e.g. identified:vendor.fmu=vendor.toml")
+        if body.startswith(LINEAR_PLANT_PREFIX) and "=" in body and not _linear_path(body).is_file():
+            raise ConfigError(f"--plants {text}: a linear: plant has the plant interface itself; it takes no mapping "
+                              "(write linear:DESIGN.toml)")
         plant, mapping = (body, None) if body.startswith(LINEAR_PLANT_PREFIX) else split_entry(body)
         kind, opened = _base(plant, text)
-        if mapping is not None and kind == "linear":
-            raise ConfigError(f"--plants {text}: a linear: plant has the plant interface itself; it takes no mapping")
         out.append(_Parsed(text, kind, opened, _mapping_file(mapping, text) if mapping else None,
                            mapping is not None, identified))
     return out
