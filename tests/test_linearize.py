@@ -155,7 +155,7 @@ def test_actuated_plant_is_f2_plus_the_motor_lag():
 
 
 def test_design_mismatch_names_every_nominal_option():
-    from cosim.studies.analysis.linearize import design_mismatch
+    from cosim.studies.analysis.mismatch import design_mismatch
     m = design_mismatch(lin("linear", (1.0, 0.0, 0.0)))
     assert set(m) == {"cs_vs_c2d", "paper", "diagonal", "full"}
     # the 'full' nominal pair is F1's own (M, D_L): only Euler vs ZOH remains

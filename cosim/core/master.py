@@ -14,6 +14,12 @@ current chunk; the per-step loop touches only pre-bound locals. No array grows a
 looked up per step. Ports of the object types (Int64, UInt64, String, Binary) live in a second,
 object bus that exists only when some slave has such ports; only then does the loop copy and
 record it (a second loop, so that the all-real case pays nothing for it).
+
+Why one module of about 600 lines: the connection graph, its compilation into bus indices and
+the per-step loop are one algorithm whose invariants (bus layout, copy order, recording
+convention) each part relies on; the parts that stand alone are already their own modules
+(ordering: :mod:`cosim.core.schedule`, records: :mod:`cosim.core.record`, the compiled loop:
+:mod:`cosim.core.steploop`).
 """
 from __future__ import annotations
 

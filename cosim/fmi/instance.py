@@ -17,6 +17,10 @@ whose last entry ends every FMUError message (so that an FMU's reason for a Disc
 user) and nowhere else. :class:`FMILogging` (``enabled=True``, optional categories) passes every
 message through to Python's :mod:`logging` under ``cosim.fmi.<instance name>``;
 :func:`set_fmi_logging` makes that the default of the process and of its worker processes.
+
+Why one module of about 550 lines: it is the one place that makes the FMI calls every instance
+shares, for three FMI versions and two interfaces; split further, the version table and the
+calls it drives would sit apart from each other.
 """
 from __future__ import annotations
 

@@ -20,12 +20,12 @@ from cosim.studies.analysis.linearize import (
                         TAU_EXT,
                         PlantLinearization,
                         cs_linearize,
-                        design_mismatch,
                         equilibrium_force_me,
                         linearize_plant,
                         me_linearize,
 )
 from cosim.studies.analysis.lmi import GainSetLMI, LMIResult, lipschitz_from_series, solve_lmi, theorem1, theorem1_gains
+from cosim.studies.analysis.mismatch import design_mismatch
 
 __all__ = [
     "NU", "TAU", "TAU_EXT", "PlantLinearization", "linearize_plant", "me_linearize", "cs_linearize",

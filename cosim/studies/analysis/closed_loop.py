@@ -69,7 +69,7 @@ from typing import Any, NamedTuple
 import control as ct
 import numpy as np
 
-from cosim.studies.analysis.linearize import _complex_list, signal_names
+from cosim.studies.analysis.linearize import complex_list, signal_names
 from cosim.vessel.model import VesselParameters
 
 __all__ = ["Matrices", "controller_matrices", "controller_lti", "reference_block", "closed_loop_system", "loop_matrix",
@@ -313,7 +313,7 @@ class LoopAnalysis:
         return {**self.labels, "spectral_radius": self.spectral_radius, "margin": self.margin,
                 "stable": self.stable, "S_peak": self.S_peak, "Ed_peak": self.Ed_peak,
                 "modulus_margin": (1.0 / self.S_peak) if self.S_peak else None,
-                "poles": _complex_list(self.poles)}
+                "poles": complex_list(self.poles)}
 
 
 def analyze_loop(plant: ct.StateSpace, gains, *, nominal: str = "paper", tde_order: int = 2,

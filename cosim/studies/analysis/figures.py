@@ -54,7 +54,7 @@ def linearization_figure(lins: Sequence, params: VesselParameters | None = None)
     -M_hat^-1 D_hat; (b) ||Phi - A_d||_2 / T (1/s) and (c) ||Gamma - B_d||_2 / ||Gamma||_2 per
     operating point and nominal option, from the CS map.
     """
-    from cosim.studies.analysis.linearize import design_mismatch
+    from cosim.studies.analysis.mismatch import design_mismatch
 
     params = params or VesselParameters()
     fig, axes = plt.subplots(1, 3, figsize=(12.0, 4.4))

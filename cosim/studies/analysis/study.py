@@ -25,8 +25,9 @@ from cosim.core.errors import ConfigError
 from cosim.core.io import atomic_write_text, confined, safe_name
 from cosim.loop.closed_loop import plant_label
 from cosim.studies.analysis.closed_loop import analyze_loop
-from cosim.studies.analysis.linearize import format_mismatch, linearize_plant
+from cosim.studies.analysis.linearize import linearize_plant
 from cosim.studies.analysis.lmi import require_cvxpy
+from cosim.studies.analysis.mismatch import format_mismatch
 from cosim.studies.analysis.report import summary_markdown
 from cosim.vessel.model import VesselParameters
 from cosim.vessel.names import DERIVED_NOMINALS, FIDELITIES, NOMINAL_OPTIONS
