@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -120,6 +121,37 @@ def test_nan_output_stops_with_slave_signal_and_time():
     assert e.time == pytest.approx(0.37)
     assert "clk.t" in str(e) and "0.37" in str(e)
     assert len(e.partial.data) == 38 and math.isnan(e.partial["clk.t"][-1])
+
+
+def test_huge_finite_outputs_are_not_taken_for_a_divergence():
+    """Values near the largest double are finite and must not stop the run (nor warn); a NaN
+    among them still does."""
+    from cosim.core.slave import Port, Slave
+
+    class Huge(Slave):
+        def __init__(self, name, nan_at=math.inf):
+            self.name, self.inputs, self.outputs, self.feedthrough = name, (), (Port("y"),), {}
+            self.nan_at = nan_at
+
+        def start(self, start_time):
+            self.y[0] = 1e308
+
+        def step(self, t, dt):
+            self.y[0] = math.nan if t + dt >= self.nan_at - 1e-12 else 1e308
+
+    m = Master(T)
+    m.add(Huge("a"))
+    m.add(Huge("b"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")          # an overflow warning would be a test failure
+        res = m.run(1.0)
+    assert len(res.data) == 101 and (res["a.y"] == 1e308).all() and (res["b.y"] == 1e308).all()
+    m = Master(T)
+    m.add(Huge("a"))
+    m.add(Huge("b", nan_at=0.42))
+    with pytest.raises(DivergenceError) as err:
+        m.run(1.0)
+    assert (err.value.slave, err.value.signal) == ("b", "y") and err.value.time == pytest.approx(0.42)
 
 
 def test_limits_stop_a_run_that_leaves_its_bound():

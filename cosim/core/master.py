@@ -557,6 +557,11 @@ class _Run:
         # Raw rows: row k has states at t_k and feedthrough outputs at t_(k-1).
         blk = buf[a - base:b - base]
         fc = self.float_cols
+        # The usual case first, without the bookkeeping below: every float column finite (no
+        # fancy indexing when all columns are float) and every bounded signal within its bound
+        finite = bool(np.isfinite(blk if fc.size == blk.shape[1] else blk[:, fc]).all()) if fc.size else True
+        if finite and not (self.lim_cols.size and (np.abs(blk[:, self.lim_cols]) > self.lim_vals).any()):
+            return -1, -1, math.nan
         bad = np.zeros(blk.shape, dtype=bool)
         if fc.size:
             bad[:, fc] = ~np.isfinite(blk[:, fc])
