@@ -43,6 +43,7 @@ from external_fmus import build_scaled_vessel  # noqa: E402 - the PythonFMU vess
 
 from cosim.cli.main import main as vessel_cosim  # noqa: E402
 from cosim.core.io import atomic_write_text  # noqa: E402
+from cosim.vessel.identification.fit import entrywise_error  # noqa: E402
 from cosim.vessel.model import VesselParameters  # noqa: E402
 
 SCALES = (10.0, 0.1)
@@ -63,11 +64,6 @@ def rel(p: Path | str) -> str:
         return str(p.relative_to(Path.cwd()))
     except ValueError:
         return str(p)
-
-
-def entrywise(X: np.ndarray, ref: np.ndarray) -> float:
-    """max |X - ref| relative to the largest entry of ref."""
-    return float(np.max(np.abs(np.asarray(X) - ref)) / np.max(np.abs(ref)))
 
 
 @dataclass
@@ -138,7 +134,7 @@ def read_identified(folder: Path, params: VesselParameters) -> Identified:
     info = json.loads((case / "identification.json").read_text())
     q = info["points"][0]["quality"]
     M, D = np.asarray(d.M), np.asarray(d.D)
-    return Identified(M, D, entrywise(M, params.M), entrywise(D, params.D_L),
+    return Identified(M, D, entrywise_error(M, params.M), entrywise_error(D, params.D_L),
                       np.abs(np.diag(D) - np.diag(params.D_L)) / np.abs(np.diag(params.D_L)),
                       float(max(q["one_step_rel"])), float(max(q["free_run_rel"])), float(q["linearity"]),
                       float(info["seconds"]), case / "report.md")

@@ -17,16 +17,12 @@ from cosim.vessel.identification.excitation import MultisineDesign, multisine
 from cosim.vessel.identification.fit import (
     actuator_force,
     continuous_pair,
+    entrywise_error,
     fit_velocity,
     prediction_errors,
 )
 from cosim.vessel.model import VesselParameters
 from cosim.vessel.nominal import load_design
-
-
-def entrywise(X, ref) -> float:
-    """max |X - ref| relative to the largest entry of ref (the issue's measure)."""
-    return float(np.max(np.abs(X - ref)) / np.max(np.abs(ref)))
 
 
 def jacobian_pair(plant: str, nu0) -> tuple[np.ndarray, np.ndarray]:
@@ -62,7 +58,7 @@ def test_the_fit_recovers_a_linear_model_exactly(excitation):
     f0 = np.array([3.0, -1.0, 0.5])
     nu = _simulate(p.M, p.D_L, 0.01, excitation, f0=f0)
     M, D, f, _imag = continuous_pair(fit_velocity(nu, excitation), 0.01)
-    assert entrywise(M, p.M) < 1e-9 and entrywise(D, p.D_L) < 1e-9 and np.allclose(f, f0, atol=1e-7)
+    assert entrywise_error(M, p.M) < 1e-9 and entrywise_error(D, p.D_L) < 1e-9 and np.allclose(f, f0, atol=1e-7)
 
 
 def test_from_the_pose_alone_f1_is_recovered_as_from_its_velocities():
@@ -73,7 +69,7 @@ def test_from_the_pose_alone_f1_is_recovered_as_from_its_velocities():
     p = VesselParameters()
     ident = identify_plant(plant_fmu("linear"), mapping=MAPPINGS / "positions_only.toml")
     e = ident.points[0].experiment
-    assert ident.pose_only and entrywise(e.M, p.M) < 1e-4 and entrywise(e.D, p.D_L) < 1e-3
+    assert ident.pose_only and entrywise_error(e.M, p.M) < 1e-4 and entrywise_error(e.D, p.D_L) < 1e-3
 
 
 def test_an_actuator_lag_is_fitted_and_left_out_of_the_design_pair(excitation):
@@ -82,7 +78,7 @@ def test_an_actuator_lag_is_fitted_and_left_out_of_the_design_pair(excitation):
     plain = fit_velocity(nu, excitation)
     lagged = fit_velocity(nu, excitation, 0.05, 0.01)
     M, D, _f, _ = continuous_pair(lagged, 0.01)
-    assert entrywise(M, p.M) < 1e-3 and entrywise(D, p.D_L) < 1e-2
+    assert entrywise_error(M, p.M) < 1e-3 and entrywise_error(D, p.D_L) < 1e-2
     e_plain = prediction_errors(plain, nu, excitation, 0.01, free_run=False)["one_step_rel"]
     e_lag = prediction_errors(lagged, nu, excitation, 0.01, free_run=False)["one_step_rel"]
     assert np.all(e_lag < 1e-3 * e_plain)
@@ -103,8 +99,8 @@ def test_f1_recovers_M_and_D_L_within_1_percent():
     ident = identify_plant("linear")
     e = ident.points[0].experiment
     # the issue's bound is 1 %; a noise-free linear plant does far better (RK4 in the FMU: ~1e-10)
-    assert entrywise(e.M, p.M) < 0.01 and entrywise(e.D, p.D_L) < 0.01
-    assert entrywise(e.M, p.M) < 1e-6 and entrywise(e.D, p.D_L) < 1e-6
+    assert entrywise_error(e.M, p.M) < 0.01 and entrywise_error(e.D, p.D_L) < 0.01
+    assert entrywise_error(e.M, p.M) < 1e-6 and entrywise_error(e.D, p.D_L) < 1e-6
     q = ident.points[0].quality
     assert np.all(q["one_step_rel"] < 1e-6) and q["stable"] and q["cond"] < 100
 
@@ -114,7 +110,7 @@ def test_f2_agrees_with_the_jacobian_analyze_derives_within_2_percent(nu0):
     ident = identify_plant("nonlinear", points=[nu0])
     e = ident.points[0].experiment
     M, D = jacobian_pair("nonlinear", nu0)
-    assert entrywise(e.M, M) < 0.02 and entrywise(e.D, D) < 0.02
+    assert entrywise_error(e.M, M) < 0.02 and entrywise_error(e.D, D) < 0.02
     assert not ident.points[0].quality["stable"] if nu0[0] else ident.points[0].quality["stable"]
 
 
@@ -123,7 +119,7 @@ def test_f2_from_its_pose_alone_agrees_with_the_jacobian(own_fmu):
     assert ident.pose_only
     M, D = jacobian_pair("nonlinear", (2.0, 0.0, 0.0))
     e = ident.points[0].experiment
-    assert entrywise(e.M, M) < 0.02 and entrywise(e.D, D) < 0.02
+    assert entrywise_error(e.M, M) < 0.02 and entrywise_error(e.D, D) < 0.02
 
 
 def test_the_mapped_pythonfmu_vessel_is_identified_through_its_frames_and_thrusters(sea_vessel_fmu):
@@ -131,7 +127,7 @@ def test_the_mapped_pythonfmu_vessel_is_identified_through_its_frames_and_thrust
     ident = identify_plant(sea_vessel_fmu, mapping=MAPPINGS / "sea_vessel.toml")
     M, D = jacobian_pair("nonlinear", (0.0, 0.0, 0.0))
     e = ident.points[0].experiment
-    assert entrywise(e.M, M) < 0.02 and entrywise(e.D, D) < 0.02
+    assert entrywise_error(e.M, M) < 0.02 and entrywise_error(e.D, D) < 0.02
 
 
 def test_f3_fit_quality_says_how_far_a_linear_model_goes():
@@ -172,7 +168,7 @@ def test_cli_writes_a_design_file_a_report_and_a_figure(tmp_path, capsys):
     assert main(["identify", "--plant", "linear", "--at", "0,0,0", "--at", "1,0,0", "--out", str(out)]) == 0
     d0, d1 = load_design(out / "design.toml"), load_design(out / "design_P1.toml")
     p = VesselParameters()
-    assert entrywise(d0.M, p.M) < 1e-6 and entrywise(d1.D, p.D_L) < 1e-6 and d0.label == "identified"
+    assert entrywise_error(d0.M, p.M) < 1e-6 and entrywise_error(d1.D, p.D_L) < 1e-6 and d0.label == "identified"
     report = (out / "report.md").read_text()
     assert "vessel-cosim identify --plant linear --at 0,0,0 --at 1,0,0" in report
     assert "one-step error (held out)" in report and "Condition number" in report

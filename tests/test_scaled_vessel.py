@@ -22,6 +22,7 @@ from cosim.core.errors import ConfigError
 from cosim.loop.closed_loop import run_controllers
 from cosim.studies.analysis.closed_loop import controller_lti, loop_radius
 from cosim.studies.analysis.hint import pair_system
+from cosim.vessel.identification.fit import entrywise_error
 from cosim.vessel.model import VesselODE, VesselParameters, plain_nu_dot
 from cosim.vessel.nominal import NominalModel, load_design
 from cosim.vessel.scenario import load_scenario
@@ -33,11 +34,6 @@ P0 = VesselParameters()
 
 def mapping_for(k: float):
     return MAPPINGS / f"scaled_vessel_{k:g}.toml"
-
-
-def entrywise(X, ref) -> float:
-    """max |X - ref| relative to the largest entry of ref (the issue's measure)."""
-    return float(np.max(np.abs(np.asarray(X) - ref)) / np.max(np.abs(ref)))
 
 
 def rmse(row) -> np.ndarray:
@@ -150,7 +146,7 @@ def test_the_identified_model_is_the_vessel(identified_run):
     [design] = list((out / "identified").glob("*/design.toml"))
     d, p = load_design(design), P0.hull_scaled(k)
     # M = k M_0 within 1 %, D within 2 % of the vessel's Jacobian at rest (its D_L)
-    assert entrywise(d.M, p.M) < 0.01 and entrywise(d.D, p.D_L) < 0.02
+    assert entrywise_error(d.M, p.M) < 0.01 and entrywise_error(d.D, p.D_L) < 0.02
 
 
 @pytest.mark.slow

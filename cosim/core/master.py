@@ -447,10 +447,12 @@ class _Run:
         k = 0                                   # the next row to write
         while k <= n:
             buf, obuf = rec.new_chunk()
-            rows = list(buf)                    # one view per row, made before the loop
+            # one view per row, made before the loop, for the Python loop only (the compiled
+            # loop writes the chunk through its address)
+            rows = list(buf) if fast is None else []
             orows = list(obuf) if obuf is not None else None
             base = k
-            end = base + len(rows)              # rows base .. end-1 go in this chunk
+            end = base + len(buf)               # rows base .. end-1 go in this chunk
             while k < min(end, n):
                 b = min(k + self.check_every, end, n)
                 try:
@@ -467,7 +469,7 @@ class _Run:
                 if self.progress is not None:
                     self.progress(self.t0 + k * h)
             if k == n and end > n:              # the last row: states at t_N, feedthrough held
-                rows[n - base][...] = outputs
+                buf[n - base] = outputs
                 if orows is not None:
                     orows[n - base][...] = oout
                 self._check(buf, base, n, n + 1)

@@ -38,6 +38,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from cosim.core.cache import user_cache_dir
+
 __all__ = ["NativeStep", "FMU", "TABLE", "ENV", "enabled", "load", "build", "CompiledLoop", "Failed"]
 
 log = logging.getLogger(__name__)
@@ -163,8 +165,7 @@ def _cache_dir() -> Path:
     root = Path(__file__).resolve().parents[2]
     if (root / "pyproject.toml").is_file() and (root / "cosim").is_dir() and os.access(root, os.W_OK):
         return root / "build" / "native"
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "vessel-cosim" / "native"
+    return user_cache_dir("native")
 
 
 _FLAGS = ["-O2", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared"]

@@ -245,17 +245,12 @@ def suspicious_units(model_description) -> list[SuspiciousUnit]:
     (:func:`parse_unit`) but whose exponents, factor or offset disagree with it (see
     :func:`misdeclared`), with the variables declared in it; in the FMU's order."""
     out = []
-    seen = set()
-    for u in getattr(model_description, "unitDefinitions", None) or ():
-        if u.name in seen:
-            continue
-        seen.add(u.name)
-        declared = unit_definition(model_description, u.name)
+    for name in dict.fromkeys(u.name for u in getattr(model_description, "unitDefinitions", None) or ()):
+        declared = unit_definition(model_description, name)      # the first definition, as a lookup finds it
         usual = misdeclared(declared) if declared is not None else None
-        if usual is None or declared is None:
-            continue
-        used = tuple(v.name for v in model_description.modelVariables if declared_name(v) == u.name)
-        out.append(SuspiciousUnit(declared, usual, used))
+        if usual is not None and declared is not None:
+            used = tuple(v.name for v in model_description.modelVariables if declared_name(v) == name)
+            out.append(SuspiciousUnit(declared, usual, used))
     return out
 
 

@@ -180,7 +180,10 @@ def _assign_mappings(parsed: list[_Parsed], mapping: str | os.PathLike | Sequenc
 
 
 def _labels(parsed: list[_Parsed]) -> list[str]:
+    """Readable names, made unique as every label of the project is (the FMUs' or design files'
+    folders, then #2, #3: :func:`cosim.studies.run_outputs.unique_labels`)."""
     from cosim.loop.closed_loop import plant_label
+    from cosim.studies.run_outputs import unique_labels
     from cosim.vessel.linear_plant import linear_plant_path
 
     def base(p: _Parsed) -> str:
@@ -195,27 +198,7 @@ def _labels(parsed: list[_Parsed]) -> list[str]:
             return Path(p.plant)
         return linear_plant_path(p.plant) if p.kind == "linear" else None
 
-    labels = [base(p) for p in parsed]
-    # two FMUs (design files) with one stem in different folders: the folders tell them apart
-    for name in {n for n in labels if labels.count(n) > 1}:
-        idx = [i for i, n in enumerate(labels) if n == name]
-        files = [file(parsed[i]) for i in idx]
-        if any(f is None for f in files) or len(set(files)) == 1:
-            continue
-        for depth in range(1, 8):
-            cand = ["/".join(f.parent.parts[-depth:]) for f in files if f is not None]
-            if len(set(cand)) == len(set(files)):
-                for i, c in zip(idx, cand):
-                    labels[i] = f"{c}/{name}"
-                break
-    # what is still equal (the same plant given twice) gets #2, #3, ... in order
-    seen: dict[str, int] = {}
-    out = []
-    for name in labels:
-        k = seen.get(name, 0) + 1
-        seen[name] = k
-        out.append(name if k == 1 else f"{name}#{k}")
-    return out
+    return unique_labels(parsed, base, path=file)
 
 
 def matrix_plants(entries: Sequence[str | MatrixPlant], *, mapping=None, out: str | os.PathLike | None = None,

@@ -21,6 +21,7 @@ one command distinct, so that no run's files overwrite another's.
 from __future__ import annotations
 
 import math
+import os
 import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -103,21 +104,36 @@ def series_name(r: Any) -> str:
     return "_".join(safe_name(p) for p in parts) + f"_tde{int(_get(r, 'tde_order'))}.csv"
 
 
-def unique_labels(specs: Sequence, label: Callable[[object], str]) -> list[str]:
+def _spec_file(spec: object) -> Path | None:
+    """The file a spec names (a ``.toml`` or ``.fmu`` path), or None (a preset, a name, an object)."""
+    if isinstance(spec, (str, os.PathLike)) and Path(spec).suffix.lower() in (".toml", ".fmu"):
+        return Path(spec)
+    return None
+
+
+def unique_labels(specs: Sequence, label: Callable[[Any], str],
+                  path: Callable[[Any], Path | None] = _spec_file) -> list[str]:
     """``label(spec)`` for every spec, made distinct where two specs would share one.
 
     Two gains files ``a/g.toml`` and ``b/g.toml`` are both labelled ``g``: they become ``a/g``
-    and ``b/g`` (as many parent folders as it takes); what is still equal (the same spec given
-    twice) gets ``#2``, ``#3``... in order. Labels that were distinct are kept as they are.
+    and ``b/g`` (as many parent folders as it takes; ``path(spec)`` is the file a spec names, or
+    None for one that names none, such as a preset); what is still equal (the same spec given
+    twice, or specs that are not files) gets ``#2``, ``#3``... in order. Labels that were
+    distinct are kept as they are.
     """
     base = [str(label(s)) for s in specs]
     out = list(base)
     for name in {b for b in base if base.count(b) > 1}:
         idx = [i for i, b in enumerate(base) if b == name]
-        paths = [Path(str(specs[i])).absolute() for i in idx]
+        named = [path(specs[i]) for i in idx]
+        if any(f is None for f in named):
+            continue
+        files = [f.absolute() for f in named if f is not None]
+        if len(set(files)) == 1:                          # one file, given twice: the folder tells nothing
+            continue
         for depth in range(1, 8):
-            cand = ["/".join(p.parent.parts[-depth:] + (name,)) if len(p.parts) > 1 else name for p in paths]
-            if len(set(cand)) == len(set(paths)):        # distinct files, distinct labels
+            cand = ["/".join(f.parent.parts[-depth:] + (name,)) for f in files]
+            if len(set(cand)) == len(set(files)):         # distinct files, distinct labels
                 for i, c in zip(idx, cand):
                     out[i] = c
                 break
@@ -128,8 +144,6 @@ def unique_labels(specs: Sequence, label: Callable[[object], str]) -> list[str]:
         if k > 1:
             out[i] = f"{name}#{k}"
     return out
-
-
 
 
 def run_notes(row: Mapping[str, Any]) -> str:

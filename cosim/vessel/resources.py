@@ -15,8 +15,9 @@ installed package's folder may not be writable.
 """
 from __future__ import annotations
 
-import os
 from pathlib import Path
+
+from cosim.core import cache
 
 __all__ = ["DATA_DIR", "checkout_root", "fmu_search_dirs", "fmu_sources_dir", "prebuilt_fmus_dir",
            "scenarios_dir", "user_cache_dir"]
@@ -54,8 +55,7 @@ def prebuilt_fmus_dir() -> Path | None:
 
 def user_cache_dir() -> Path:
     """``$XDG_CACHE_HOME/vessel-cosim/fmus`` (default ``~/.cache/vessel-cosim/fmus``): rebuilt FMUs."""
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "vessel-cosim" / "fmus"
+    return cache.user_cache_dir("fmus")
 
 
 def fmu_search_dirs() -> list[Path]:

@@ -42,6 +42,7 @@ from cosim.vessel.identification.excitation import MultisineDesign, multisine
 from cosim.vessel.identification.fit import (
     DiscreteFit,
     continuous_pair,
+    entrywise_error,
     fit_pose,
     fit_velocity,
     prediction_errors,
@@ -324,8 +325,7 @@ def _choose_actuator(est: Record, val: Record, settings: IdentificationSettings)
 
 
 def _change(M1, D1, M2, D2) -> float:
-    return max(float(np.max(np.abs(M1 - M2)) / np.max(np.abs(M2))),
-               float(np.max(np.abs(D1 - D2)) / max(float(np.max(np.abs(D2))), 1e-300)))
+    return max(entrywise_error(M1, M2), entrywise_error(D1, D2))
 
 
 class _Diverged(IdentificationError):

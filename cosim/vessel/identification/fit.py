@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-__all__ = ["DiscreteFit", "actuator_force", "fit_velocity", "fit_pose", "continuous_pair", "prediction_errors",
+__all__ = ["DiscreteFit", "entrywise_error", "actuator_force", "fit_velocity", "fit_pose", "continuous_pair", "prediction_errors",
            "mean_velocity", "velocities_from_pose"]
 
 
@@ -58,6 +58,13 @@ class DiscreteFit:
     G: np.ndarray | None = None
     H: np.ndarray | None = None
     h: np.ndarray | None = None
+
+
+def entrywise_error(X: np.ndarray, ref: np.ndarray) -> float:
+    """max |X - ref| relative to the largest entry of ``ref``: how far an identified matrix is
+    from another, entry by entry, on the scale of the matrix (dimensionless)."""
+    ref = np.asarray(ref, float)
+    return float(np.max(np.abs(np.asarray(X, float) - ref))) / max(float(np.max(np.abs(ref))), 1e-300)
 
 
 def actuator_force(tau: np.ndarray, tc: float, T: float) -> np.ndarray:

@@ -194,7 +194,7 @@ def _resolve_signal(res: Resolution, md, variables: dict, sig: SignalSpec, quant
             override = UnitOverride(sig.where, sig.var, dname, declared, defined, used)
     if by_scale:
         note = f"scale {gain:g}, offset {bias:g} (mapping" + (", overriding the FMU's unit)" if override else ")")
-        if declared is not None and override is None and not sig.override_declared_unit:
+        if declared is not None and not sig.override_declared_unit:
             if not same_quantity(declared, target):
                 res.problems.append(f"{src}: {sig.where}: the FMU declares {sig.var!r} in {told}, which is not "
                                     f"{what} ({QUANTITY_UNIT[quantity]}); if the scale is right whatever the FMU "
