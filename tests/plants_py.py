@@ -132,3 +132,82 @@ class WavyPlant(Slave):
             nu = nxt
         self.nu, self.eta = nu, eta
         self._publish(t + dt)
+
+
+class ThrusterHullPlant(Slave):
+    """A hull driven through thruster models that lag and add noise, as vendors model thrusters:
+    what a plant mapping with ``delivered_force`` sees (``mapping()`` gives the mapping's tables,
+    ``description()`` the variables the mapping is resolved against).
+
+    Thrusters: two stern propellers at (-1, -+0.3) m pushing forward and a bow tunnel at (1, 0) m
+    pushing to starboard (FRD). Per step each one's delivered force moves ``rate`` of the way to
+    ``efficiency`` x its command, then gets N(0, ``noise``) N added (the noise stays in the state
+    the next step starts from), and the hull M nu_dot + D nu = B_thr f integrates the delivered
+    forces, held over the step, exactly (ZOH). Inputs ``F_port F_stbd F_bow`` (N), outputs ``u v r``
+    and the delivered ``D_port D_stbd D_bow`` (N). The noise is seeded: runs are reproducible.
+    """
+
+    POSITIONS = ((-1.0, -0.3, 0.0), (-1.0, 0.3, 0.0), (1.0, 0.0, 90.0))     # x, y (m), direction (deg)
+    NAMES = ("port", "stbd", "bow")
+    feedthrough: dict = {}
+
+    def __init__(self, M, D, T: float = 0.01, rate: float = 0.1, efficiency: float = 0.9, noise: float = 0.5,
+                 seed: int = 1, name: str = "inner"):
+        import math
+
+        import scipy.linalg
+        self.name = name
+        self.inputs = tuple(Port(f"F_{n}", "N") for n in self.NAMES)
+        self.outputs = (Port("u", "m/s"), Port("v", "m/s"), Port("r", "rad/s")) + tuple(
+            Port(f"D_{n}", "N") for n in self.NAMES)
+        self.M, self.D = np.asarray(M, float), np.asarray(D, float)
+        Ac, Bc = -np.linalg.solve(self.M, self.D), np.linalg.inv(self.M)
+        self.Ad = scipy.linalg.expm(Ac * T)
+        self.Bd = np.linalg.solve(Ac, self.Ad - np.eye(3)) @ Bc
+        cols = []
+        for x, y, a in self.POSITIONS:
+            c, s = math.cos(math.radians(a)), math.sin(math.radians(a))
+            cols.append((c, s, x * s - y * c))
+        self.B_thr = np.array(cols).T
+        self.rate, self.efficiency, self.noise, self.seed = rate, efficiency, noise, seed
+
+    @classmethod
+    def mapping(cls, delivered: bool = True) -> dict:
+        """The plant mapping's tables (FRD/NED, N), the delivered forces named or not."""
+        th = []
+        for n, (x, y, a) in zip(cls.NAMES, cls.POSITIONS):
+            t = {"name": n, "x": x, "y": y, "direction_deg": a, "force": f"F_{n}"}
+            if delivered:
+                t["delivered_force"] = f"D_{n}"
+            th.append(t)
+        return {"outputs": {"u": "u", "v": "v", "r": "r"}, "thrusters": th}
+
+    def description(self):
+        """The variables, as a model description's (what :func:`resolve_mapping` reads)."""
+        from types import SimpleNamespace
+        var = lambda p, c: SimpleNamespace(name=p.name, causality=c, unit=p.unit, type="Real", initial=None,  # noqa: E731
+                                           variability="continuous", declaredType=None)
+        return SimpleNamespace(modelVariables=[var(p, "input") for p in self.inputs] +
+                               [var(p, "output") for p in self.outputs], unitDefinitions=[])
+
+    def variable_names(self):
+        return [p.name for p in self.inputs + self.outputs]
+
+    def start(self, start_time: float) -> None:
+        self.rng = np.random.default_rng(self.seed)
+        self.nu, self.f = np.zeros(3), np.zeros(3)
+        self._publish()
+
+    def reset(self) -> None:
+        pass
+
+    def _publish(self) -> None:
+        y = self.y
+        y[0], y[1], y[2] = self.nu
+        y[3], y[4], y[5] = self.f
+
+    def step(self, t: float, dt: float) -> None:
+        cmd = np.array([self.u[0], self.u[1], self.u[2]])
+        self.f = self.f + self.rate * (self.efficiency * cmd - self.f) + self.rng.normal(0.0, self.noise, 3)
+        self.nu = self.Ad @ self.nu + self.Bd @ (self.B_thr @ self.f)
+        self._publish()

@@ -313,6 +313,27 @@ def test_delivered_thrusts_make_the_delivered_force(body):
     assert plant._alloc.core.azimuths[0].max_rate == pytest.approx(math.radians(30.0))
 
 
+@pytest.mark.parametrize("body", ["FRD", "FLU"])
+def test_a_fixed_thruster_that_reports_its_angle_delivers_along_it(body):
+    # a vendor's azimuth held at its angle by [parameters] turns there with its own dynamics and
+    # jitters about it: the delivered force follows the angle it reports, not its nominal direction
+    th = [dict(t) for t in DELIVERED["thrusters"]]
+    th[1]["delivered_angle"] = {"var": "dA2", "unit": "deg"}
+    data = {**DELIVERED, "thrusters": th, "frames": {"body": body}}
+    plant, inner, u, y = _plant(data, outputs=("a", "b", "c", "dF1", "dA1", "dn2", "dA2"), inputs=("F1", "A1", "n2"))
+    inner.values.update(dF1=0.08, dA1=30.0, dn2=-50.0, dA2=80.0)
+    plant.start(0.0)
+    s = -1.0 if body == "FLU" else 1.0
+    a, b = s * math.radians(30.0), s * math.radians(80.0)       # FRD: the FMU's angles, signed
+    F2 = -1e-3 * 50.0 ** 2
+    expect = [80 * math.cos(a) + F2 * math.cos(b), 80 * math.sin(a) + F2 * math.sin(b),
+              80 * (-2 * math.sin(a) - s * 0.5 * math.cos(a)) + F2 * (1.5 * math.sin(b))]
+    names = [p.name for p in plant.outputs]
+    np.testing.assert_allclose(y[len(names) - 3:], expect, rtol=1e-12, atol=1e-12)
+    # the allocation still uses the nominal direction (90 deg): the tunnel's command is along it
+    assert plant._alloc.thrusters[1].direction == pytest.approx(s * math.pi / 2)
+
+
 def test_delivered_entries_are_checked():
     def bad(change, match):
         th = [dict(t) for t in DELIVERED["thrusters"]]
@@ -321,7 +342,8 @@ def test_delivered_entries_are_checked():
             parse_mapping({**DELIVERED, "thrusters": th}, "m.toml")
     bad(lambda th: th[1].pop("delivered_rpm"), "tunnel: no delivered_force .* for all of them or none")
     bad(lambda th: th[0].pop("delivered_angle"), "needs both its delivered thrust .* and its delivered_angle")
-    bad(lambda th: th[1].update(delivered_angle="x"), "delivered_angle is an azimuth's")
+    bad(lambda th: (th[1].pop("delivered_rpm"), th[1].update(delivered_angle="x")),
+        "tunnel: delivered_angle needs the delivered thrust too")
     bad(lambda th: th[1].update(delivered_force="x"), "give the delivered thrust once")
     bad(lambda th: th[1].update(max_rate_deg=10.0), "max_rate_deg .* limits an azimuth's angle")
     bad(lambda th: th[0].update(k_reverse=1.0), "k_reverse .* applies to an rpm command")

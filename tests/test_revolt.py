@@ -8,7 +8,11 @@ the plant, checked against independent truth where the FMUs allow it.
   I_z = (m / 12) (L^2 + W^2) 1e-7 with L, W in cm, a linear yaw damping of 1.5 + 0.1 N m s) are
   what identification through the system must find;
 * the closed loop through the system steps the hull exactly as the hull FMU alone behind the
-  same allocation.
+  same allocation;
+* through the whole vessel (``revolt_free_yaw.toml``: the stern azimuths along their thrust lines
+  through the origin, the bow idle, yaw free) identification fitted on the force the thrusters
+  report delivered finds that same hull, and the three controllers track surge and sway with it;
+  mapped as the vendor built it (``revolt.toml``) they do not.
 """
 from __future__ import annotations
 
@@ -231,3 +235,83 @@ def test_a_mapping_that_does_not_fit_the_system_is_refused_in_one_line(capsys, t
     line = one_error(capsys, "run", "scenarios/gentle.toml", "--plant", REVOLT / "SystemStructure.ssd", "--mapping", bad,
                      "--controllers", "dsmr", "--out", tmp_path / "out")
     assert says in line and "bad.toml" in line
+
+
+# -- the whole vessel through its own thruster models ----------------------------------------------------
+FREE_YAW = REVOLT / "revolt_free_yaw.toml"
+
+
+def test_check_fmu_reports_the_free_yaw_mapping(capsys):
+    code, out, err = cli(capsys, "check-fmu", REVOLT / "SystemStructure.ssd", "--mapping", FREE_YAW, "--in-process")
+    assert code == 0, err
+    for line in ("thrusters port delivered_force <- ThrusterPort.OutputForce  [N (declared by the FMU)]",
+                 "thrusters port delivered_angle <- ThrusterPort.OutputAngle  [deg (mapping, overriding the FMU's unit)",
+                 "thruster  port: fixed at -8.74616 deg at x = -1.3 m, y = 0.2 m, max 2000 N",
+                 "note: [[thrusters]]: they cannot produce yaw (r), so it is a free DOF", "result: usable"):
+        assert line in out, line
+    assert re.search(r"open-loop run: 100 steps of 0.01 s with zero input: ok", out)
+
+
+def test_the_free_yaw_thrust_lines_pass_through_the_origin():
+    # the stern thrusters' directions make no moment about the origin in the hull's own torque formula
+    # (x F sin a + y_hull F cos a, port at y_hull = -0.2 m): their force noise cannot turn the hull
+    from cosim.vessel.mapping.schema import load_mapping
+    m = load_mapping(FREE_YAW)
+    for t in m.thrusters:
+        a = math.radians(t.direction_deg)
+        y_hull = -t.y                                   # the mapping mirrors y (see revolt.toml)
+        assert abs(t.x * math.sin(a) + y_hull * math.cos(a)) < 1e-6, t.name
+        assert m.parameters[t.force.var.replace("InputForce", "InputAngle")] == t.direction_deg
+    assert "ThrusterBow.InputForce" not in {t.force.var for t in m.thrusters}      # idle: exactly 0
+
+
+@pytest.fixture(scope="module")
+def identified_whole(tmp_path_factory):
+    from cosim.studies.identify import run_identification
+    out = tmp_path_factory.mktemp("ident_whole")
+    ident = run_identification(str(REVOLT / "SystemStructure.ssd"), out, mapping=str(FREE_YAW), figures=False)
+    return ident, out / "design.toml"
+
+
+def test_identification_through_the_whole_vessel_finds_the_hull(identified_whole):
+    ident, design = identified_whole
+    exp = ident.points[0].experiment
+    assert design.is_file()
+    # the thrusters lag and add noise; fitted on what they delivered, the hull of the source comes out,
+    # its yaw (free: not excited) from the moment the thrusters' angle jitter gives it
+    np.testing.assert_allclose(np.diag(exp.M), [MASS, MASS, I_Z], rtol=0.015)
+    assert exp.D[2, 2] == pytest.approx(YAW_DAMPING, rel=0.01)
+    assert exp.timing == "end" and exp.free == (2,)
+    assert max(exp.quality["one_step_rel"]) < 1e-3
+
+
+def test_the_three_controllers_track_surge_and_sway_through_the_whole_vessel(identified_whole):
+    from cosim.loop.closed_loop import run_controllers
+    _, design = identified_whole
+    runs = run_controllers("scenarios/gentle.toml", str(REVOLT / "SystemStructure.ssd"), ["ga-dsta", "dsta", "dsmr"],
+                           mapping=str(FREE_YAW), design=str(design), reference="causal")
+    for r in runs:
+        m, s = r.metrics, r.series
+        assert not r.diverged, (r.controller, r.message)
+        assert r.free_dofs == "r" and (s["tau_N"] == 0.0).all(), r.controller
+        # gentle asks for 0.5 m/s and 0.1 m/s: errors below 1 % of that (measured 1.2-2.9e-3, 0.5-1.2e-3)
+        assert m.u_rmse < 5e-3 and m.v_rmse < 2.5e-3, (r.controller, m)
+        assert m.saturation_time == 0.0, r.controller
+        # the free yaw is not turned by the thrusters' noise once they point along their lines (about
+        # 0.3 s after the start, which turns the heading): its rate stays small
+        late = s.index >= 3.0
+        assert np.sqrt(np.mean(s["r"][late] ** 2)) < 0.1, r.controller
+
+
+def test_mapped_as_the_vendor_built_it_the_controllers_lose_the_yaw():
+    # all three thruster models, the TDE fed what they deliver, the azimuths rate-limited: the bow's
+    # noise (25 N per step on a 1.3 m arm) and the stern's (10 N on 0.2 m) turn the 0.80 kg m^2 hull
+    from cosim.loop.closed_loop import run_controllers
+    from cosim.vessel.nominal import NominalModel
+    design = NominalModel(M_hat=((MASS, 0, 0), (0, MASS, 0), (0, 0, I_Z)), D_hat=((1, 0, 0), (0, 1, 0), (0, 0, YAW_DAMPING)),
+                          label="source")
+    runs = run_controllers("scenarios/gentle.toml", str(REVOLT / "SystemStructure.ssd"), ["ga-dsta", "dsta", "dsmr"],
+                           mapping=str(REVOLT / "revolt.toml"), design=design, reference="causal")
+    for r in runs:
+        assert r.tde_input == "delivered", r.controller
+        assert r.diverged and "plant.r" in r.message, r.controller

@@ -28,6 +28,17 @@ needs it: one continuous experiment per operating point nu0, in five phases.
 At every sample the experiment checks that the velocities stay finite and within bounds around
 their reference; leaving them is an :class:`IdentificationError` naming the DOF, its value, the
 time and the excitation amplitudes.
+
+**Thrusters that report what they deliver** (a mapping with ``delivered_force``, docs/plant_mapping.md):
+vendor thruster models lag behind the command and add noise of their own, so the fit regresses the
+velocities on the force the thrusters delivered, not on the one commanded (the noise is then
+excitation, not error), and the probe's rough B comes from the same regression over the doublets.
+A delivered output read after a step is either the force held over it (a system whose thruster
+models drive the hull's inputs) or the force at its end (a thrust that changes within the step):
+the fit takes the one (end, or the mean of start and end) that predicts the held-out record
+better. **Free DOFs** (the thrusters cannot produce them: :attr:`PlantRig.free`) get no probe, no
+hold loop and no excitation, and only their finiteness is guarded; their rows are fitted from the
+delivered force too, which a thruster's jitter about its direction excites.
 """
 from __future__ import annotations
 
@@ -106,13 +117,28 @@ class IdentificationSettings:
 
 @dataclass
 class Record:
-    """One record: nu (n + 1, 3), tau (n, 3) and pose (n + 1, 3) or None, from time t0."""
+    """One record: nu (n + 1, 3), the commanded tau (n, 3) and pose (n + 1, 3) or None, from time t0;
+    ``delivered`` (n + 1, 3): the delivered force the plant reported at each sample (after the step
+    before it; row 0 at t0), or None."""
 
     t0: float
     nu: np.ndarray
     tau: np.ndarray
     eta: np.ndarray | None
     saturated: bool
+    delivered: np.ndarray | None = None
+
+    def applied(self, timing: str = "") -> np.ndarray:
+        """The force that acted over each sample (n, 3): tau, or with a delivered force its value
+        at the sample's end (``timing = "end"``) or the mean of start and end (``"mean"``)."""
+        d = self.delivered
+        if d is None or not timing:
+            return self.tau
+        return d[1:] if timing == "end" else 0.5 * (d[:-1] + d[1:])
+
+
+#: how a delivered force read after each step is taken (:meth:`Record.applied`)
+DELIVERED_TIMINGS = ("end", "mean")
 
 
 @dataclass
@@ -136,13 +162,16 @@ class PointExperiment:
     quality: dict                    #: :func:`~cosim.vessel.identification.fit.prediction_errors` on validation
     lag_errors: dict[str, float]     #: held-out one-step error (mean relative) without and with the actuator lag
     notes: list[str] = field(default_factory=list)
+    #: the force fitted: "" the commanded tau; "end" / "mean" the delivered force (:meth:`Record.applied`)
+    timing: str = ""
+    free: tuple[int, ...] = ()       #: DOFs the thrusters cannot produce (indices), not excited
 
 
 class _Hold:
     """PI hold loop tau = tau_i + K_p (nu_ref - nu), tau_i += (T / T_i) K_p (nu_ref - nu)."""
 
     def __init__(self, M_r: np.ndarray, tc: float, T: float):
-        Kp = M_r / tc
+        Kp = M_r / tc          # a free DOF's row and column of M_r are zero: it is not held
         self.K = tuple(tuple(float(x) for x in row) for row in Kp)
         self.ki = T / (4.0 * tc)          # integral time 4 tc: well damped
         self.i = [0.0, 0.0, 0.0]
@@ -169,6 +198,8 @@ class _Runner:
     def __init__(self, rig: PlantRig, settings: IdentificationSettings, where: str):
         self.rig, self.s, self.where = rig, settings, where
         self.amplitude = np.zeros(3)
+        #: per DOF: held within its bounds (a free DOF is only checked to stay finite)
+        self.held = tuple(j not in rig.free for j in range(3))
 
     def run(self, n: int, ref: np.ndarray | None, hold: _Hold | None, excitation: np.ndarray | None,
             bound: np.ndarray, what: str) -> Record:
@@ -176,11 +207,14 @@ class _Runner:
         nu = np.empty((n + 1, 3))
         tau = np.empty((n, 3))
         eta = np.empty((n + 1, 3)) if rig.has_pose else None
+        dl = np.empty((n + 1, 3)) if rig.reports_delivered else None
         t0 = rig.time
         x = rig.nu()
         nu[0] = x
         if eta is not None:
             eta[0] = rig.eta()
+        if dl is not None:
+            dl[0] = rig.delivered()
         sat = False
         zero = (0.0, 0.0, 0.0)
         for k in range(n):
@@ -195,14 +229,16 @@ class _Runner:
             nu[k + 1] = x
             if eta is not None:
                 eta[k + 1] = rig.eta()
+            if dl is not None:
+                dl[k + 1] = rig.delivered()
             sat = sat or rig.saturated()
             self._guard(x, r, bound, what)
-        return Record(t0, nu, tau, eta, sat)
+        return Record(t0, nu, tau, eta, sat, dl)
 
     def _guard(self, x, ref, bound, what: str) -> None:
         for j in range(3):
             v = x[j]
-            if not (math.isfinite(v) and abs(v - ref[j]) <= bound[j]):
+            if not (math.isfinite(v) and (abs(v - ref[j]) <= bound[j] or not self.held[j])):
                 a = ("no excitation" if not np.any(self.amplitude)
                      else "excitation RMS " + _fmt3(self.amplitude, _TAU_UNITS))
                 raise _Diverged(
@@ -212,7 +248,8 @@ class _Runner:
 
 
 def _probe(runner: _Runner, settings: IdentificationSettings) -> tuple[np.ndarray, dict]:
-    """Phase 1: doublets per DOF at rest -> rough B (3 x 3) and the probe's amplitudes."""
+    """Phase 1: doublets per produced DOF at rest -> rough B (3 x 3; a free DOF's row and column
+    zero) and the probe's amplitudes."""
     rig, T = runner.rig, settings.T
     m = max(2, int(round(0.05 / T)))
     quiet = runner.run(m, None, None, None, np.full(3, np.inf), "the quiet start")
@@ -221,7 +258,9 @@ def _probe(runner: _Runner, settings: IdentificationSettings) -> tuple[np.ndarra
     B = np.zeros((3, 3))
     amplitudes = np.zeros(3)
     probe_start = rig.time
-    for j in range(3):
+    produced = [j for j in range(3) if j not in rig.free]
+    records = []
+    for j in produced:
         a = 1.0
         while True:
             doublet = np.zeros((3 * m, 3))
@@ -252,22 +291,40 @@ def _probe(runner: _Runner, settings: IdentificationSettings) -> tuple[np.ndarra
         # the first half of the doublet: the velocity change over m samples of force a
         B[:, j] = (rec.nu[m] - rec.nu[0]) / (m * a)
         amplitudes[j] = a
+        records.append(rec)
         # let it coast back a little (the doublet leaves it near where it started)
-        runner.run(m, None, None, None, np.full(3, np.inf), "the probe's pause")
+        records.append(runner.run(m, None, None, None, np.full(3, np.inf), "the probe's pause"))
+    if rig.reports_delivered and produced:
+        # the thrusters lag and add noise: B from the velocity change per sample against the force
+        # they delivered over it, over every doublet and pause (damping neglected over 0.05 s samples)
+        S = np.ix_(produced, produced)
+        dv = np.vstack([np.diff(r.nu, axis=0) for r in records])[:, produced]
+        f = np.vstack([r.applied("end") for r in records])[:, produced]
+        B = np.zeros((3, 3))
+        B[S] = np.linalg.lstsq(f, dv, rcond=None)[0].T
     # what the doublets found must be a vessel: T B^-1 is then a mass matrix, whose symmetric part is
     # positive definite. A DOF that the actuators cannot produce (a sway command that only turns the
     # vessel, as with a bow thruster that delivers nothing) breaks that; it is the DOF with the
     # largest share in the offending direction (scaled by the diagonal, so kg and kg m^2 compare).
-    S = 0.5 * (np.linalg.pinv(B) + np.linalg.pinv(B).T)
-    d = np.sqrt(np.maximum(np.abs(np.diag(S)), 1e-300))
-    w, V = np.linalg.eigh(S / np.outer(d, d))
+    Bs = B[np.ix_(produced, produced)]
+    Sm = 0.5 * (np.linalg.pinv(Bs) + np.linalg.pinv(Bs).T)
+    d = np.sqrt(np.maximum(np.abs(np.diag(Sm)), 1e-300))
+    w, V = np.linalg.eigh(Sm / np.outer(d, d))
     if w[0] <= 0.0:
-        j = int(np.argmax(np.abs(V[:, 0])))
+        j = produced[int(np.argmax(np.abs(V[:, 0])))]
         raise IdentificationError(
             f"{runner.where}: {DOF_NAMES[j]} does not respond on its own: doublets of "
             f"{_fmt3(amplitudes, _TAU_UNITS)} (from t = {probe_start:.2f} s) move the vessel as no mass matrix "
             f"would; the thrusters (or the mapping of tau_{'XYN'[j]}) cannot produce {DOF_NAMES[j]}")
     return B, {"amplitudes": amplitudes.tolist(), "floor": floor.tolist(), "B_rough": B.tolist()}
+
+
+def _rough_mass(B_r: np.ndarray, T: float, free: tuple[int, ...]) -> np.ndarray:
+    """M_r = T B_r^-1 on the produced DOFs; a free DOF's row and column are zero (it is not held)."""
+    S = [j for j in range(3) if j not in free]
+    M_r = np.zeros((3, 3))
+    M_r[np.ix_(S, S)] = T * np.linalg.inv(B_r[np.ix_(S, S)])
+    return M_r
 
 
 def _ramp(x0: np.ndarray, x1: np.ndarray, n: int) -> np.ndarray:
@@ -290,16 +347,31 @@ def _records(runner: _Runner, hold: _Hold, nu0: np.ndarray, base: dict[str, np.n
     return out
 
 
-def _fit(rec: Record, T: float, pose: bool, actuator_tc: float) -> DiscreteFit:
-    return fit_pose(rec.eta, rec.tau, T) if pose else fit_velocity(rec.nu, rec.tau, actuator_tc, T)
+def _fit(rec: Record, T: float, pose: bool, actuator_tc: float, timing: str = "") -> DiscreteFit:
+    tau = rec.applied(timing)
+    return fit_pose(rec.eta, tau, T) if pose else fit_velocity(rec.nu, tau, actuator_tc, T)
 
 
-def _quality(fit: DiscreteFit, rec: Record, T: float, pose: bool) -> dict:
+def _quality(fit: DiscreteFit, rec: Record, T: float, pose: bool, timing: str = "") -> dict:
     """Held-out fit quality; for a pose fit on the velocities the pose and the model imply."""
+    tau = rec.applied(timing)
     if pose:
-        nu = velocities_from_pose(fit, rec.eta, rec.tau, T)
-        return prediction_errors(fit, nu, rec.tau[:-1], T)
-    return prediction_errors(fit, rec.nu, rec.tau, T)
+        nu = velocities_from_pose(fit, rec.eta, tau, T)
+        return prediction_errors(fit, nu, tau[:-1], T)
+    return prediction_errors(fit, rec.nu, tau, T)
+
+
+def _choose_timing(est: Record, val: Record, T: float, pose: bool) -> str:
+    """How to take a delivered force read after each step (:data:`DELIVERED_TIMINGS`): the one whose
+    fit predicts the held-out record with the smaller one-step error (mean relative over the DOFs)."""
+    def err(timing: str) -> float:
+        fit = _fit(est, T, pose, 0.0, timing)
+        tau = val.applied(timing)
+        nu = velocities_from_pose(fit, val.eta, tau, T) if pose else val.nu
+        q = prediction_errors(fit, nu, tau[:-1] if pose else tau, T, free_run=False)
+        return float(np.mean(q["one_step_rel"]))
+    errors = [err(t) for t in DELIVERED_TIMINGS]
+    return DELIVERED_TIMINGS[int(np.argmin(errors))]
 
 
 def _choose_actuator(est: Record, val: Record, settings: IdentificationSettings) -> tuple[float, dict[str, float]]:
@@ -343,6 +415,7 @@ class _Excited:
     halvings: int
     actuator_tc: float
     lag_errors: dict[str, float]
+    timing: str = ""
 
 
 def _excite(runner: _Runner, hold: _Hold, nu0: np.ndarray, design: MultisineDesign, M_r: np.ndarray,
@@ -372,13 +445,18 @@ def _excite(runner: _Runner, hold: _Hold, nu0: np.ndarray, design: MultisineDesi
                                           f"{_fmt3(a, _TAU_UNITS)} (t = {rig.time:.2f} s)")
             a, bound, halvings = a / 2, bound / 2, halvings + 1
             continue
-        tc, lag_errors = (0.0, {}) if pose else _choose_actuator(recs["est"], recs["val"], settings)
-        fit = _fit(recs["est"], T, pose, tc)
+        if rig.reports_delivered:
+            # the force the thrusters delivered: their lag is not in it (no actuator to fit)
+            timing, tc, lag_errors = _choose_timing(recs["est"], recs["val"], T, pose), 0.0, {}
+        else:
+            timing = ""
+            tc, lag_errors = (0.0, {}) if pose else _choose_actuator(recs["est"], recs["val"], settings)
+        fit = _fit(recs["est"], T, pose, tc, timing)
         pair = continuous_pair(fit, T)
-        M2, D2, _f2, _i2 = continuous_pair(_fit(recs["est2"], T, pose, tc), T)
+        M2, D2, _f2, _i2 = continuous_pair(_fit(recs["est2"], T, pose, tc, timing), T)
         change = _change(pair[0], pair[1], M2, D2)
         if change <= settings.linearity_tol or halvings >= settings.max_halvings:
-            return _Excited(recs, fit, pair, a, change, halvings, tc, lag_errors)
+            return _Excited(recs, fit, pair, a, change, halvings, tc, lag_errors, timing)
         a, bound, halvings = a / 2, bound / 2, halvings + 1
 
 
@@ -387,7 +465,7 @@ def _attempt(rig: PlantRig, nu0: np.ndarray, settings: IdentificationSettings, w
     T = settings.T
     runner = _Runner(rig, settings, where)
     B_r, probe = _probe(runner, settings)
-    M_r = T * np.linalg.inv(B_r)
+    M_r = _rough_mass(B_r, T, rig.free)
     hold = _Hold(M_r, hold_tc, T)
 
     # 2. approach and settle
@@ -428,11 +506,19 @@ def _attempt(rig: PlantRig, nu0: np.ndarray, settings: IdentificationSettings, w
     if hold_tc != settings.hold_time_constant:
         notes.append(f"the hold loop needed a time constant of {hold_tc:.3g} s to keep the plant at its "
                      "operating point (it is unstable there)")
+    if ex.timing:
+        notes.append("fitted with the force the thrusters report delivered ("
+                     + ("its value after each step: the force held over it" if ex.timing == "end" else
+                        "the mean of its values before and after each step") + "), not the commanded one")
+    if rig.free:
+        notes.append(f"{', '.join(DOF_NAMES[j] for j in rig.free)}: the thrusters cannot produce it (a free DOF): "
+                     "not excited nor held; its row is fitted from the force the thrusters happened to give it")
     est = ex.records["est"]
     rms = np.sqrt(np.mean((est.nu - est.nu.mean(axis=0)) ** 2, axis=0))
-    quality = _quality(ex.fit, ex.records["val"], T, rig.pose_only)
+    quality = _quality(ex.fit, ex.records["val"], T, rig.pose_only, ex.timing)
     return PointExperiment(nu0, est, ex.records["val"], ex.fit, M, D, f0, imag, ex.amplitude.copy(), rms,
-                           ex.change, ex.halvings, probe, est.tau.mean(axis=0), quality, ex.lag_errors, notes)
+                           ex.change, ex.halvings, probe, est.tau.mean(axis=0), quality, ex.lag_errors, notes,
+                           ex.timing, tuple(rig.free))
 
 
 def run_point(rig: PlantRig, nu0, settings: IdentificationSettings, where: str) -> PointExperiment:

@@ -5,7 +5,10 @@ F3 through the same thrust allocation the closed loop inserts (``n_port n_stbd n
 an external FMU through its plant mapping (frames, units, thrusters and the FMU's own quirks
 included). What is read back per sample: the body velocities nu (the plant's ``u v r``: measured,
 rotated from earth-frame velocities or estimated from the pose by the mapping), the pose eta when
-there is one, and whether a thruster is saturated.
+there is one, whether a thruster is saturated, and, when the plant's mapping names what its
+thrusters deliver (``tau_X_delivered ...``), that force: vendor thruster models lag and add noise,
+and the hull is identified from the force it received, not from the one commanded. The DOFs the
+plant's thrusters cannot produce (its ``free_dofs``) are not commanded.
 """
 from __future__ import annotations
 
@@ -17,7 +20,7 @@ import numpy as np
 from cosim.core.errors import ConfigError
 from cosim.core.slave import Slave
 from cosim.vessel.allocation import ThrustAllocation
-from cosim.vessel.names import ETA, INITIAL, NU, TAU, THRUSTER_INPUTS
+from cosim.vessel.names import ETA, INITIAL, NU, TAU, TAU_DELIVERED, THRUSTER_INPUTS
 from cosim.vessel.plants import layout_from
 
 __all__ = ["PlantRig"]
@@ -71,9 +74,14 @@ class PlantRig:
         self._nu = tuple(outs.index(n) for n in NU)
         self._eta = tuple(outs.index(n) for n in ETA) if set(ETA) <= set(outs) else ()
         self._sat = outs.index("saturated") if "saturated" in outs else -1
+        mapping = getattr(slave, "mapping", None)
+        #: the delivered force (a mapped plant whose thrusters report it): the force the fit uses
+        self._del = tuple(outs.index(n) for n in TAU_DELIVERED) \
+            if mapping is not None and set(TAU_DELIVERED) <= set(outs) else ()
+        #: indices (0 u, 1 v, 2 r) of the DOFs the plant's thrusters cannot produce: never commanded
+        self.free = tuple(NU.index(d) for d in (getattr(slave, "free_dofs", ()) or ()))
         if hasattr(slave, "estimate_by_differences"):
             slave.estimate_by_differences()     # an observer needs the model this identifies
-        mapping = getattr(slave, "mapping", None)
         #: the plant's u v r are estimated from its pose by the mapping: the fit then uses the pose
         self.pose_only = bool(mapping is not None and getattr(mapping, "velocity", None))
         names = set(slave.variable_names()) if hasattr(slave, "variable_names") else set()
@@ -84,6 +92,11 @@ class PlantRig:
     @property
     def has_pose(self) -> bool:
         return bool(self._eta)
+
+    @property
+    def reports_delivered(self) -> bool:
+        """The plant reports the force its thrusters delivered (:meth:`delivered`)."""
+        return bool(self._del)
 
     def start(self, nu0: np.ndarray | None = None) -> None:
         """Start (again) at rest, or at nu0 when the plant's initial velocities can be set."""
@@ -119,6 +132,12 @@ class PlantRig:
 
     def eta(self) -> tuple[float, float, float]:
         y, (i, j, m) = self._y, self._eta
+        return (y[i], y[j], y[m])
+
+    def delivered(self) -> tuple[float, float, float]:
+        """The generalised force the plant's thrusters report delivered, read after the last step
+        (N, N, N m); only when :attr:`reports_delivered`."""
+        y, (i, j, m) = self._y, self._del
         return (y[i], y[j], y[m])
 
     def saturated(self) -> bool:

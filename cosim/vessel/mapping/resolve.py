@@ -335,9 +335,15 @@ def resolve_mapping(mapping: PlantMapping, model_description) -> Resolution:
                                 "force; map either the generalised force or the thrusters")
         else:
             try:
-                _allocator(mapping)
+                free = _allocator(mapping).free_dofs
             except ConfigError as e:
                 res.problems.append(f"{src}: {e}")
+            else:
+                if free:
+                    names = " and ".join(f"{_DOF_NAMES[d]} ({d})" for d in free)
+                    what = "it is a free DOF" if len(free) == 1 else "these are free DOFs"
+                    res.notes.append(f"[[thrusters]]: they cannot produce {names}, so {what} (not controlled, "
+                                     "its force 0; docs/controllers.md)")
     else:
         missing = [k for k in TAU if k not in have_in]
         if len(missing) == len(TAU):
@@ -379,6 +385,9 @@ def thruster_limits(t) -> tuple[float, float | None]:
         if not t.azimuth:
             lo = max(-t.max_force if lo is None else lo, -reverse)
     return hi, lo
+
+
+_DOF_NAMES = {"u": "surge", "v": "sway", "r": "yaw"}
 
 
 def _allocator(mapping: PlantMapping, T: float = 0.01) -> ThrusterAllocator:

@@ -110,7 +110,7 @@ class ThrusterSpec:
     max_rate_deg: float = math.inf     #: azimuths: angle rate limit, deg/s
     delivered_force: SignalSpec | None = None   #: FMU output: the thrust delivered (N; azimuth: its magnitude)
     delivered_rpm: SignalSpec | None = None     #: FMU output: the rpm turned (thrust k n|n|)
-    delivered_angle: SignalSpec | None = None   #: FMU output: an azimuth's angle turned to
+    delivered_angle: SignalSpec | None = None   #: FMU output: the angle it points at (an azimuth; optional for a fixed one)
 
     @property
     def delivered(self) -> bool:
@@ -318,11 +318,15 @@ def _thruster(src: str, i: int, t) -> ThrusterSpec:
         raise ConfigError(f"{src}: {where}: give the delivered thrust once, delivered_force or delivered_rpm")
     if "delivered_rpm" in delivered and k is None:
         raise ConfigError(f"{src}: {where}: delivered_rpm needs the thrust coefficient k (N/rpm2)")
-    if "delivered_angle" in delivered and kind != "azimuth":
-        raise ConfigError(f"{src}: {where}: delivered_angle is an azimuth's; this thruster is fixed")
-    if kind == "azimuth" and ("delivered_angle" in delivered) != ("delivered_force" in delivered or "delivered_rpm" in delivered):
+    thrust_reported = "delivered_force" in delivered or "delivered_rpm" in delivered
+    if kind == "azimuth" and ("delivered_angle" in delivered) != thrust_reported:
         raise ConfigError(f"{src}: {where}: an azimuth's delivered force needs both its delivered thrust "
                           "(delivered_force or delivered_rpm) and its delivered_angle")
+    # a fixed thruster may report the direction it points (a vendor's azimuth held at an angle by
+    # [parameters] turns there with its own dynamics and jitters about it): optional, with the thrust
+    if kind == "fixed" and "delivered_angle" in delivered and not thrust_reported:
+        raise ConfigError(f"{src}: {where}: delivered_angle needs the delivered thrust too (delivered_force or "
+                          "delivered_rpm)")
     return ThrusterSpec(where, name, kind == "azimuth", _number(src, f"{where} x", t["x"]),
                         _number(src, f"{where} y", t["y"]),
                         _number(src, f"{where} direction_deg", t.get("direction_deg", 0.0)),
