@@ -208,6 +208,38 @@ def test_frames(body, earth, expect):
     assert (sv["x_init"], sv["y_init"]) == {"NED": (7.0, 8.0), "NWU": (7.0, -8.0), "ENU": (8.0, 7.0)}[earth]
 
 
+@pytest.mark.parametrize("earth", ["NED", "NWU", "ENU"])
+def test_a_pose_sensor_beside_the_true_pose(earth):
+    # x_meas y_meas psi_meas: a position reference and heading sensor's reading (FMU frame and
+    # units), converted as x y psi are, the heading made continuous on its own; the truth unchanged
+    body = "FRD" if earth == "NED" else "FLU"
+    out = {**FULL["outputs"], "x_meas": "gx", "y_meas": "gy", "psi_meas": {"var": "gh", "unit": "deg"}}
+    plant, inner, u, y = _plant({**FULL, "outputs": out, "frames": {"body": body, "earth": earth}},
+                                outputs=("a", "b", "c", "px", "py", "h", "gx", "gy", "gh"))
+    names = [p.name for p in plant.outputs]
+    assert names[:9] == ["u", "v", "r", "x", "y", "psi", "x_meas", "y_meas", "psi_meas"]
+    inner.values.update(a=1.0, b=2.0, c=3.0, px=4.0, py=5.0, h=6.0, gx=4.5, gy=5.5, gh=179.0)
+    plant.start(0.0)
+    x, yy, psi = {"NED": (4.5, 5.5, math.radians(179.0)), "NWU": (4.5, -5.5, -math.radians(179.0)),
+                  "ENU": (5.5, 4.5, math.pi / 2 - math.radians(179.0))}[earth]
+    np.testing.assert_allclose(y[6:9], [x, yy, psi], atol=1e-12)
+    truth = list(y[:6])
+    inner.values["gh"] = -179.0                       # wrapped by the sensor: 2 deg further on
+    plant.step(0.0, 0.01)
+    step = {"NED": 1.0, "NWU": -1.0, "ENU": -1.0}[earth] * math.radians(2.0)
+    assert y[8] == pytest.approx(psi + step)
+    assert list(y[:6]) == truth
+
+
+def test_a_pose_sensor_is_mapped_whole():
+    data = {**FULL, "outputs": {**FULL["outputs"], "x_meas": "gx", "y_meas": "gy"}}
+    md = _md(*[_var(n) for n in ("a", "b", "c", "px", "py", "h", "gx", "gy")], *[_var(n, "input") for n in ("X", "Y", "N", "EY")],
+             *[_var(n, "parameter", variability="fixed") for n in ("u_init", "psi_init", "x_init", "y_init")])
+    res = resolve_mapping(parse_mapping(data, "m.toml"), md)
+    assert any("x_meas, y_meas: the measured pose is x_meas, y_meas and psi_meas together" in p and "map psi_meas too" in p
+               for p in res.problems), res.problems
+
+
 def test_heading_is_made_continuous():
     plant, inner, u, y = _plant({**FULL, "outputs": {**FULL["outputs"], "psi": {"var": "h", "unit": "deg"}}})
     ipsi = plant.output_index("psi")

@@ -1,7 +1,8 @@
 """The mapped plant: an external FMU slave presented with the project's plant interface.
 
 Inputs ``tau_X tau_Y tau_N`` (and ``tau_ext_* a_ext_*`` when mapped), outputs ``u v r`` (and
-``x y psi`` when mapped; ``x_lf y_lf psi_lf``, the low-frequency pose, with an observer's wave
+``x y psi`` when mapped; ``x_meas y_meas psi_meas``, a pose sensor's reading beside the true pose,
+when mapped; ``x_lf y_lf psi_lf``, the low-frequency pose, with an observer's wave
 model; with thrusters ``saturated`` and ``tau_X_allocated tau_Y_allocated tau_N_allocated``, the
 generalised force of the allocated thrusts over the step just made; with the thrusters' delivered
 outputs mapped ``tau_X_delivered tau_Y_delivered tau_N_delivered``), in Fossen's FRD/NED frames and
@@ -30,7 +31,7 @@ from cosim.vessel.mapping.schema import (
     _body_sign,
     load_mapping,
 )
-from cosim.vessel.names import A_EXT, ETA, ETA_LF, NU, TAU, TAU_ALLOCATED, TAU_DELIVERED, TAU_EXT
+from cosim.vessel.names import A_EXT, ETA, ETA_LF, ETA_MEASURED, NU, TAU, TAU_ALLOCATED, TAU_DELIVERED, TAU_EXT
 from cosim.vessel.observer.kalman import PoseObserver
 from cosim.vessel.observer.settings import SeaState, observer_tuning
 
@@ -72,7 +73,7 @@ class MappedPlant(Slave):
 
         # outputs: spec = sign * (gain * raw + bias) + offset
         frame = {**_BODY_OUT[m.body], **_EARTH_OUT[m.earth]}
-        present = [k for k in NU + ETA if res.get("outputs", frame[k][0]) is not None]
+        present = [k for k in NU + ETA + ETA_MEASURED if res.get("outputs", frame[k][0]) is not None]
         # earth-frame velocities: plant x_dot y_dot psi_dot = sign * (gain * raw + bias), rotated into BODY
         rates = []
         for fmu_key, sign in _EARTH_RATE[m.earth].values():
@@ -80,8 +81,8 @@ class MappedPlant(Slave):
             rates.append(None if r is None else (out_index[r.var], sign * r.gain, sign * r.bias))
         self._rates = tuple(rates) if rates[0] is not None else ()
         estimate = m.velocity is not None
-        names = list(NU) + [k for k in ETA if k in present]
-        units = {**{k: QUANTITY_UNIT[k] for k in NU + ETA}}
+        names = list(NU) + [k for k in ETA + ETA_MEASURED if k in present]
+        units = {**{k: QUANTITY_UNIT[k] for k in NU + ETA + ETA_MEASURED}}
         self.outputs = tuple(Port(n, units[n], 0.0, self._describe_output(n, frame, estimate, bool(self._rates)))
                              for n in names)
         # the observer's low-frequency pose, with its wave model
@@ -99,6 +100,7 @@ class MappedPlant(Slave):
             self._out_plan.append((i, out_index[r.var], sign * r.gain, sign * r.bias + off))
         self._out_plan = tuple(self._out_plan)
         self._i_psi = names.index("psi") if "psi" in names else -1
+        self._i_psi_meas = names.index("psi_meas") if "psi_meas" in names else -1
         self._i_eta = tuple(names.index(k) for k in ETA) if set(ETA) <= set(names) else ()
         self._estimate = m.velocity
         self._alpha_tc = m.time_constant
@@ -184,6 +186,8 @@ class MappedPlant(Slave):
             return "estimated from x y psi (see docs/plant_mapping.md)"
         if n in ("u", "v") and rates:
             return "the FMU's earth-frame velocity rotated into BODY with the heading"
+        if n in ETA_MEASURED:
+            return f"from the FMU's {frame[n][0]}: the pose sensor's reading (the closed loop's observer reads it)"
         return f"from the FMU's {frame[n][0]}"
 
     # -- the observer ---------------------------------------------------------------------------------
@@ -306,6 +310,7 @@ class MappedPlant(Slave):
         self.inner.start(start_time)
         self._inner_step = self.inner.step      # an FMU slave rebinds its step closure on start
         self._psi_raw = None
+        self._psi_meas_raw = None
         self._hist: list[tuple[float, float, float]] = []
         self._nu_f = list(self._nu0)
         self._read_outputs(0.0)
@@ -358,6 +363,16 @@ class MappedPlant(Slave):
                 self._psi_cont += math.remainder(p - self._psi_raw, 2.0 * math.pi)
             self._psi_raw = p
             y[ip] = self._psi_cont
+        im = self._i_psi_meas
+        if im >= 0:
+            # the sensor's heading made continuous too (a GNSS or gyrocompass wraps it)
+            p = y[im]
+            if self._psi_meas_raw is None:
+                self._psi_meas_cont = p
+            else:
+                self._psi_meas_cont += math.remainder(p - self._psi_meas_raw, 2.0 * math.pi)
+            self._psi_meas_raw = p
+            y[im] = self._psi_meas_cont
         if self._rates:
             # earth-frame velocities rotated into BODY: nu = J(psi)^T eta_dot (psi_dot is r in 3 DOF)
             iy = self._iy
@@ -400,7 +415,10 @@ class MappedPlant(Slave):
         if self._estimate == "observer":
             X, Y, N = self._tau_last
             obs = self._observer
-            y[0], y[1], y[2] = obs.update(eta[0], eta[1], eta[2], X, Y, N)   # type: ignore[union-attr]
+            try:
+                y[0], y[1], y[2] = obs.update(eta[0], eta[1], eta[2], X, Y, N)   # type: ignore[union-attr]
+            except ValueError:          # an infinite heading (math.cos): the loop diverged through the
+                y[0] = y[1] = y[2] = math.nan       # estimate, which the master's record check reports
             j = self._i_lf
             if j >= 0:
                 y[j], y[j + 1], y[j + 2] = obs.pose                           # type: ignore[union-attr]
@@ -439,15 +457,17 @@ class MappedPlant(Slave):
         """(inner FMU state, the mapping's own memory: heading, velocity history, azimuth angles)."""
         mine = (list(self.y), self._psi_raw, getattr(self, "_psi_cont", 0.0), list(self._hist),
                 list(self._nu_f), list(self._alloc.angles) if self._alloc else None,
-                self._observer.get_state() if self._observer is not None else None, self._tau_last)
+                self._observer.get_state() if self._observer is not None else None, self._tau_last,
+                (self._psi_meas_raw, getattr(self, "_psi_meas_cont", 0.0)))
         return (self.inner.get_state(), mine)
 
     def set_state(self, state) -> None:
-        inner_state, (y, psi_raw, psi_cont, hist, nu_f, angles, obs, tau_last) = state
+        inner_state, (y, psi_raw, psi_cont, hist, nu_f, angles, obs, tau_last, psi_meas) = state
         self.inner.set_state(inner_state)
         for i, v in enumerate(y):
             self.y[i] = v
         self._psi_raw, self._psi_cont, self._hist, self._nu_f = psi_raw, psi_cont, list(hist), list(nu_f)
+        self._psi_meas_raw, self._psi_meas_cont = psi_meas
         if angles is not None:
             self._alloc.reset(angles)
         if obs is not None and self._observer is not None:

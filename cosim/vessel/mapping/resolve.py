@@ -39,7 +39,7 @@ from cosim.vessel.mapping.schema import (
     SignalSpec,
     _body_sign,
 )
-from cosim.vessel.names import ETA, NU, TAU
+from cosim.vessel.names import ETA, ETA_MEASURED, NU, TAU
 
 
 # -- against an FMU ---------------------------------------------------------------------------------
@@ -327,6 +327,11 @@ def resolve_mapping(mapping: PlantMapping, model_description) -> Resolution:
         if missing:
             res.problems.append(f"{src}: [velocity] needs x, y and psi to estimate u v r; not mapped: "
                                 f"{', '.join(missing)}")
+    measured = [k for k in ETA_MEASURED if k in have_out]
+    if measured and len(measured) < len(ETA_MEASURED):
+        res.problems.append(f"{src}: [outputs] {', '.join(measured)}: the measured pose is x_meas, y_meas and "
+                            "psi_meas together (the closed loop's observer reads all three); map "
+                            f"{', '.join(k for k in ETA_MEASURED if k not in have_out)} too")
     have_in = {s.key for s in mapping.inputs}
     if mapping.thrusters:
         both = [k for k in TAU if k in have_in]

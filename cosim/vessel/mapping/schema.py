@@ -15,7 +15,7 @@ from typing import Any
 from cosim.core import values
 from cosim.core.errors import ConfigError
 from cosim.fmi.units import parse_unit
-from cosim.vessel.names import A_EXT, ETA, NU, TAU, TAU_EXT
+from cosim.vessel.names import A_EXT, ETA, ETA_MEASURED, NU, TAU, TAU_EXT
 from cosim.vessel.names import INITIAL as _INITIAL_OF
 from cosim.vessel.observer.settings import NOISE_KEYS, WaveSettings, parse_noise, parse_waves
 
@@ -26,6 +26,7 @@ INITIAL = tuple(_INITIAL_OF.values())
 QUANTITY_UNIT = {
     "u": "m/s", "v": "m/s", "r": "rad/s", "x": "m", "y": "m", "psi": "rad",
     "x_dot": "m/s", "y_dot": "m/s", "psi_dot": "rad/s",
+    "x_meas": "m", "y_meas": "m", "psi_meas": "rad",
     "tau_X": "N", "tau_Y": "N", "tau_N": "N.m",
     "tau_ext_X": "N", "tau_ext_Y": "N", "tau_ext_N": "N.m",
     "a_ext_u": "m/s2", "a_ext_v": "m/s2", "a_ext_r": "rad/s2",
@@ -52,6 +53,9 @@ _EARTH_OUT = {"NED": {"x": ("x", 1.0, 0.0), "y": ("y", 1.0, 0.0), "psi": ("psi",
               "NWU": {"x": ("x", 1.0, 0.0), "y": ("y", -1.0, 0.0), "psi": ("psi", -1.0, 0.0)},
               # ENU: x east, y north, yaw counter-clockwise from east
               "ENU": {"x": ("y", 1.0, 0.0), "y": ("x", 1.0, 0.0), "psi": ("psi", -1.0, math.pi / 2)}}
+# the measured pose (a position reference and heading sensor beside the true pose): the same frames
+for _frame in _EARTH_OUT.values():
+    _frame.update({f"{k}_meas": (f"{key}_meas", sign, off) for k, (key, sign, off) in list(_frame.items())})
 # plant earth-frame velocity <- (FMU key, sign): the time derivatives of the positions above
 _EARTH_RATE = {"NED": {"x_dot": ("x_dot", 1.0), "y_dot": ("y_dot", 1.0), "psi_dot": ("psi_dot", 1.0)},
                "NWU": {"x_dot": ("x_dot", 1.0), "y_dot": ("y_dot", -1.0), "psi_dot": ("psi_dot", -1.0)},
@@ -390,7 +394,7 @@ def parse_mapping(data: Mapping[str, Any], source: str = "<mapping>") -> PlantMa
         raise ConfigError(f"{src}: [frames] body {body} has z {'up' if _Z_UP[body] else 'down'} but earth "
                           f"{earth} has z {'up' if _Z_UP[earth] else 'down'}: a heading and a yaw rate "
                           "must turn about the same axis")
-    outputs = _signals(src, "outputs", data.get("outputs"), NU + ETA + EARTH_VELOCITY)
+    outputs = _signals(src, "outputs", data.get("outputs"), NU + ETA + EARTH_VELOCITY + ETA_MEASURED)
     inputs = _signals(src, "inputs", data.get("inputs"), TAU + TAU_EXT + A_EXT)
     initial = _signals(src, "initial", data.get("initial"), INITIAL)
     params = data.get("parameters", {})

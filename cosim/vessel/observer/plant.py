@@ -4,14 +4,15 @@ The closed loop's observer option (``--observer pose|waves``, a scenario's ``[ob
 docs/observer.md) wraps the plant slave in an :class:`ObservedPlant`: it steps the plant as it
 is, then runs a :class:`~cosim.vessel.observer.kalman.PoseObserver` on the pose the plant measured
 (``x_meas y_meas psi_meas`` where the plant outputs a sensor reading, else ``x y psi``) and the
-force applied over the step (the plant's ``tau_X tau_Y tau_N`` inputs, or for a thruster-driven
-plant the force it reports delivered, ``tau_X_delivered ...``), and adds the estimates as outputs
+force applied over the step (the force the plant reports delivered, ``tau_X_delivered ...``, where
+it reports one, else its ``tau_X tau_Y tau_N`` inputs), and adds the estimates as outputs
 ``u_hat v_hat r_hat`` (the low-frequency velocity) and ``x_lf y_lf psi_lf`` (the low-frequency pose).
 The plant's own outputs are left as they are, so a run records the truth beside the estimate.
 """
 from __future__ import annotations
 
 import ctypes
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -48,10 +49,11 @@ class ObservedPlant(Slave):
                               f"outputs x y psi; it has {', '.join(outs) or 'none'}")
         self.pose_outputs = pose
         self._i_pose = tuple(outs.index(n) for n in pose)
-        if set(TAU) <= set(ins):
-            self._tau_from_inputs, self._i_tau = True, tuple(ins.index(n) for n in TAU)
-        elif set(TAU_DELIVERED) <= set(outs):
+        if set(TAU_DELIVERED) <= set(outs):
+            # what the thrusters delivered (a mapped plant that also takes tau allocates it to them)
             self._tau_from_inputs, self._i_tau = False, tuple(outs.index(n) for n in TAU_DELIVERED)
+        elif set(TAU) <= set(ins):
+            self._tau_from_inputs, self._i_tau = True, tuple(ins.index(n) for n in TAU)
         else:
             raise ConfigError(f"plant {inner.name!r}: the observer ({settings.where}) needs the force applied to "
                               f"the plant: inputs {' '.join(TAU)} or outputs {' '.join(TAU_DELIVERED)}")
@@ -117,11 +119,15 @@ class ObservedPlant(Slave):
         n0, n1, n2, n3, n4, n5 = range(self._n, self._n + 6)
         i0, i1, i2 = self._i_tau
         ix, iy, ip = self._i_pose
+        nan = math.nan
         if self._tau_from_inputs:
             def step(t: float, dt: float) -> None:
                 X, Y, N = u[i0], u[i1], u[i2]
                 inner_step(t, dt)
-                y[n0], y[n1], y[n2] = upd(y[ix], y[iy], y[ip], X, Y, N)
+                try:
+                    y[n0], y[n1], y[n2] = upd(y[ix], y[iy], y[ip], X, Y, N)
+                except ValueError:      # an infinite heading (math.cos): the loop diverged through the
+                    y[n0] = y[n1] = y[n2] = nan     # estimate, which the master's record check reports
                 y[n3], y[n4], y[n5] = obs._eta         # type: ignore[misc]  # the pose (its list, no call)
             return step
 
@@ -132,7 +138,11 @@ class ObservedPlant(Slave):
             # against the value at t
             X, Y, N = y[i0], y[i1], y[i2]
             inner_step(t, dt)
-            y[n0], y[n1], y[n2] = upd(y[ix], y[iy], y[ip], 0.5 * (X + y[i0]), 0.5 * (Y + y[i1]), 0.5 * (N + y[i2]))
+            try:
+                y[n0], y[n1], y[n2] = upd(y[ix], y[iy], y[ip], 0.5 * (X + y[i0]), 0.5 * (Y + y[i1]),
+                                          0.5 * (N + y[i2]))
+            except ValueError:
+                y[n0] = y[n1] = y[n2] = nan
             y[n3], y[n4], y[n5] = obs._eta             # type: ignore[misc]
         return step_delivered
 
