@@ -240,6 +240,47 @@ def test_a_pose_sensor_is_mapped_whole():
                for p in res.problems), res.problems
 
 
+@pytest.mark.parametrize("body,earth", [("FRD", "NED"), ("FLU", "NWU"), ("FLU", "ENU")])
+def test_an_imu_beside_the_truth(body, earth):
+    # ax_meas ay_meas r_meas signed as u v r in the FMU's BODY; x_ddot_meas y_ddot_meas as the
+    # earth-frame velocities x_dot y_dot are (ENU swaps them)
+    for accel, vals in ((("ax_meas", "ay_meas"), (0.1, 0.2)), (("x_ddot_meas", "y_ddot_meas"), (0.1, 0.2))):
+        out = {**FULL["outputs"], accel[0]: "ia", accel[1]: "ib", "r_meas": {"var": "ig", "unit": "deg/s"}}
+        plant, inner, u, y = _plant({**FULL, "outputs": out, "frames": {"body": body, "earth": earth}},
+                                    outputs=("a", "b", "c", "px", "py", "h", "ia", "ib", "ig"))
+        names = [p.name for p in plant.outputs]
+        assert names[6:9] == [*accel, "r_meas"]
+        inner.values.update(ia=vals[0], ib=vals[1], ig=10.0)
+        plant.start(0.0)
+        sb = -1.0 if body == "FLU" else 1.0
+        if accel[0] == "ax_meas":
+            expect = (0.1, sb * 0.2)
+        else:
+            expect = {"NED": (0.1, 0.2), "NWU": (0.1, -0.2), "ENU": (0.2, 0.1)}[earth]
+        np.testing.assert_allclose(y[6:9], [*expect, sb * math.radians(10.0)], atol=1e-12)
+
+
+def test_an_imu_and_an_observer_table_are_checked():
+    md = _md(*[_var(n) for n in ("a", "b", "c", "px", "py", "h", "ia", "ib")], *[_var(n, "input") for n in ("X", "Y", "N")])
+    base = {"outputs": {"u": "a", "v": "b", "r": "c"}, "inputs": {"tau_X": "X", "tau_Y": "Y", "tau_N": "N"}}
+    res = resolve_mapping(parse_mapping({**base, "outputs": {**base["outputs"], "ax_meas": "ia"}}, "m.toml"), md)
+    assert any("ax_meas: an accelerometer's readings are a pair, ax_meas and ay_meas; map ay_meas too" in p
+               for p in res.problems), res.problems
+    both = {**base["outputs"], "ax_meas": "ia", "ay_meas": "ib", "x_ddot_meas": "px", "y_ddot_meas": "py"}
+    res = resolve_mapping(parse_mapping({**base, "outputs": both}, "m.toml"), md)
+    assert any("accelerometer along BODY" in p and "use one or the other" in p for p in res.problems), res.problems
+    # [observer]: a scenario's [observer] table, the closed loop's default on this vessel
+    m = parse_mapping({**base, "observer": {"kind": "ins", "position_noise": [0.5, 0.5, 0.01]}}, "m.toml")
+    assert m.closed_loop_observer.kind == "ins" and dict(m.closed_loop_observer.noise)["position_noise"] == (0.5, 0.5, 0.01)
+    res = resolve_mapping(m, md)
+    assert any("[observer] kind = 'ins' reads the measured pose, an accelerometer and a gyro; [outputs] does not map "
+               "x, y, psi, x_ddot_meas, y_ddot_meas, r_meas" in p for p in res.problems), res.problems
+    with pytest.raises(ConfigError, match=r"m.toml: \[observer\] kind: must be one of none, pose, waves, ins"):
+        parse_mapping({**base, "observer": {"kind": "kalman"}}, "m.toml")
+    with pytest.raises(ConfigError, match=r"m.toml: \[observer\]: unknown key 'noise'"):
+        parse_mapping({**base, "observer": {"kind": "ins", "noise": 1}}, "m.toml")
+
+
 def test_heading_is_made_continuous():
     plant, inner, u, y = _plant({**FULL, "outputs": {**FULL["outputs"], "psi": {"var": "h", "unit": "deg"}}})
     ipsi = plant.output_index("psi")

@@ -315,3 +315,51 @@ def test_mapped_as_the_vendor_built_it_the_controllers_lose_the_yaw():
     for r in runs:
         assert r.tde_input == "delivered", r.controller
         assert r.diverged and "plant.r" in r.message, r.controller
+
+
+# -- the whole vessel through its own sensors -----------------------------------------------------------
+SENSORS = REVOLT / "revolt_sensors.toml"
+
+
+def test_check_fmu_reports_the_sensors_and_their_observer(capsys):
+    code, out, err = cli(capsys, "check-fmu", REVOLT / "SystemStructure.ssd", "--mapping", SENSORS, "--in-process")
+    assert code == 0, err
+    for line in ("outputs   x_meas         <- GNSS.OutputAntenna1Position[0]  [m (declared by the FMU)]",
+                 "outputs   x_ddot_meas    <- IMU.OutputAccelerationLinear[0]",
+                 "outputs   r_meas         <- IMU.OutputVelocityAngular[2]  [rad/s (declared by the FMU)]",
+                 "observer: ins, the closed loop's observer on this plant unless the command line or the scenario",
+                 "position_noise 0.5, 0.5, 0.0058", "result: usable"):
+        assert line in out, line
+
+
+def test_the_three_controllers_track_through_the_vessels_own_sensors(identified_whole):
+    # the mapping's [observer]: the aided INS on the GNSS (a fix every 2 s) and the IMU; the series
+    # holds the hull's own velocity (what the metrics measure) beside the INS's estimate
+    from cosim.loop.closed_loop import run_controllers
+    _, design = identified_whole
+    runs = run_controllers("scenarios/gentle.toml", str(REVOLT / "SystemStructure.ssd"), ["ga-dsta", "dsta", "dsmr"],
+                           mapping=str(SENSORS), design=str(design), reference="causal")
+    for r in runs:
+        m, s = r.metrics, r.series
+        assert not r.diverged, (r.controller, r.message)
+        assert r.free_dofs == "r" and (s["tau_N"] == 0.0).all(), r.controller
+        # measured 0.008-0.022 m/s (u) and 0.008-0.025 m/s (v): ten times the hull's own velocity's
+        assert m.u_rmse < 0.05 and m.v_rmse < 0.05, (r.controller, m)
+        # what is left is the estimate's error: the controllers follow the estimate itself closely
+        est = np.sqrt(np.mean((s["u_hat"] - s["u"]) ** 2))
+        follow = np.sqrt(np.mean((s["u_hat"] - s["u_d"]) ** 2))
+        assert follow < 0.5 * est, (r.controller, follow, est)
+
+
+def test_run_takes_the_mappings_observer_and_none_gives_the_hulls_velocity(capsys, tmp_path, identified_whole):
+    _, design = identified_whole
+    common = ("run", "scenarios/gentle.toml", "--plant", REVOLT / "SystemStructure.ssd", "--mapping", SENSORS,
+              "--controllers", "dsmr", "--design", design, "--reference", "causal", "--no-figures")
+    code, out, err = cli(capsys, *common, "--out", tmp_path / "ins")
+    assert code == 0, err
+    series = next((tmp_path / "ins").rglob("*dsmr*.csv"))
+    assert "u_hat" in series.read_text().splitlines()[0]
+    code, out, err = cli(capsys, *common, "--observer", "none", "--out", tmp_path / "none")
+    assert code == 0, err
+    series = next((tmp_path / "none").rglob("*dsmr*.csv"))
+    assert "u_hat" not in series.read_text().splitlines()[0]

@@ -49,7 +49,7 @@ FMI_VERSIONS: tuple[int, ...] = (2, 3)
 LOG_LEVELS: tuple[str, ...] = ("debug", "info", "warning", "error")
 #: the closed loop's observer (cosim.vessel.observer.settings.OBSERVER_KINDS, repeated for --help;
 #: tests check they agree)
-OBSERVER_CHOICES: tuple[str, ...] = ("none", "pose", "waves")
+OBSERVER_CHOICES: tuple[str, ...] = ("none", "pose", "waves", "ins")
 
 PLANT_HELP = (f"plant fidelity ({', '.join(FIDELITIES)}), a library vessel ({', '.join(LIBRARY_PLANTS)}; "
               "vessel-cosim vessels), PATH.fmu, a system of FMUs (SYSTEM.ssd, .ssp or OspSystemStructure.xml, "
@@ -243,7 +243,8 @@ def add_observer_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--observer", choices=OBSERVER_CHOICES, default=None,
                    help="what the controllers read: none (the plant's velocities), pose (the observer's estimate from "
                         "the plant's pose and the force), waves (the same with the wave model: the low-frequency "
-                        "velocity) (default: the scenario's [observer], else none)")
+                        "velocity), ins (the aided INS on the plant's accelerometer, gyro and position reference) "
+                        "(default: the scenario's [observer], else the plant mapping's, else none)")
     p.add_argument("--wave-period", type=positive_float, default=None, metavar="S",
                    help="peak period Tp of the sea for --observer waves, s (default: the scenario's [observer] waves "
                         "Tp, else its [environment] waves Tp)")

@@ -205,7 +205,7 @@ class ClosedLoop:
     observer : ObserverSettings, optional
         The controllers read an observer's estimates from the plant's pose instead of its velocities
         (:class:`~cosim.vessel.observer.ObservedPlant`, docs/observer.md); default: the scenario's
-        ``[observer]``, else none.
+        ``[observer]``, else the plant mapping's, else none.
     allocation : ThrustAllocation, optional
         The allocation from tau to the plant's thruster commands (a library vessel's,
         :meth:`cosim.vessel.library.LibraryVessel.allocation`); its outputs name plant inputs.
@@ -222,7 +222,9 @@ class ClosedLoop:
                  plant_parameters: Mapping[str, float] | None = None, disturbance_source: bool | None = None,
                  allocation: ThrustAllocation | None = None, plant_label: str | None = None,
                  observer: ObserverSettings | None = None):
-        observer = observer if observer is not None else getattr(scenario, "observer", None)
+        if observer is None:
+            # the scenario's [observer], else the plant mapping's (the vessel's own sensors and navigation)
+            observer = getattr(scenario, "observer", None) or getattr(plant, "closed_loop_observer", None)
         if observer is not None and observer.active:
             plant = ObservedPlant(plant, observer)
         if hasattr(plant, "use_sea"):

@@ -11,6 +11,12 @@ NU: tuple[str, str, str] = ("u", "v", "r")
 ETA: tuple[str, str, str] = ("x", "y", "psi")
 #: the measured pose of a library vessel (pose + sensor bias, drift and noise, docs/sea.md): m, m, rad
 ETA_MEASURED: tuple[str, str, str] = ("x_meas", "y_meas", "psi_meas")
+#: an inertial measurement unit's readings (a plant mapping's sensor outputs, docs/observer.md): the
+#: acceleration along BODY x, y (m/s2, gravity removed), or along the earth axes north, east (a level
+#: frame, m/s2), and the yaw rate of a rate gyro (rad/s)
+ACCEL_MEASURED: tuple[str, str] = ("ax_meas", "ay_meas")
+ACCEL_EARTH_MEASURED: tuple[str, str] = ("x_ddot_meas", "y_ddot_meas")
+RATE_MEASURED = "r_meas"
 #: an observer's estimate of the (low-frequency) body velocities the controllers act on: m/s, m/s, rad/s
 NU_HAT: tuple[str, str, str] = ("u_hat", "v_hat", "r_hat")
 #: an observer's estimate of the low-frequency pose (the wave-frequency motion filtered out): m, m, rad

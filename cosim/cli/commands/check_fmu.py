@@ -158,6 +158,11 @@ def describe_resolution(res, out: list[str]) -> None:
         kind = "azimuth" if t.azimuth else f"fixed at {t.direction_deg:g} deg"
         lim = f", max {t.max_force:g} N" if math.isfinite(t.max_force) else ""
         out.append(f"  thruster  {t.name}: {kind} at x = {t.x:g} m, y = {t.y:g} m{lim}")
+    o = m.closed_loop_observer
+    if o is not None:
+        noise = "; ".join(f"{k} " + ", ".join(f"{x:g}" for x in v) for k, v in o.noise)
+        out.append(f"  observer: {o.kind}, the closed loop's observer on this plant unless the command line or the "
+                   "scenario chooses one (docs/observer.md)" + (f"; {noise}" if noise else ""))
     for n in res.notes:
         out.append(f"  note: {n}")
     for p in res.problems:

@@ -44,7 +44,12 @@ def run(args) -> int:
     from cosim.vessel.scenario import load_scenario
     scenario = load_scenario(args.scenario)
     T = scenario.step
-    observer = observer_option(args.observer, scenario.observer, args.wave_period)
+    base = scenario.observer
+    if base is None and args.mapping:
+        # the plant mapping's [observer]: the vessel's own sensors and navigation, and their noise
+        from cosim.vessel.mapping.schema import load_mapping
+        base = load_mapping(args.mapping).closed_loop_observer
+    observer = observer_option(args.observer, base, args.wave_period)
     if options.output_interval is not None:
         options.samples_per_output(T)             # before the runs, not when writing them
     nominal, design = design_option(args, plant=args.plant, out=args.out, T=T, controllers=specs)

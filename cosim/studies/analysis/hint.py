@@ -62,9 +62,13 @@ class Hint:
 def _estimator(mapping, observer=None, sea=None) -> Callable[[Any], ct.StateSpace] | None:
     """The velocity estimate the controllers read as a factory ``model -> StateSpace``, or None: the
     closed loop's ``observer`` (an ObserverSettings) if active, else the mapping's. A wave model
-    whose peak period comes from the scenario's sea (``sea``) is included only when it is known."""
+    whose peak period comes from the scenario's sea (``sea``) is included only when it is known. The
+    aided INS is not (its input is the vessel's acceleration, not the force: the loop is analysed with
+    the velocities it estimates taken as measured)."""
     from cosim.vessel.observer import PoseObserver, backward_difference_lti, filtered_difference_lti
     from cosim.vessel.observer.settings import observer_tuning
+    if observer is not None and observer.kind == "ins":
+        return None
     if observer is not None and observer.active:
         return lambda model: PoseObserver(model.M_hat, model.D_hat, model.T, observer.tuning(sea),
                                           observer.wave_model(sea, model.T)).lti()

@@ -2,7 +2,8 @@
 
 Inputs ``tau_X tau_Y tau_N`` (and ``tau_ext_* a_ext_*`` when mapped), outputs ``u v r`` (and
 ``x y psi`` when mapped; ``x_meas y_meas psi_meas``, a pose sensor's reading beside the true pose,
-when mapped; ``x_lf y_lf psi_lf``, the low-frequency pose, with an observer's wave
+and an IMU's ``ax_meas ay_meas`` (or ``x_ddot_meas y_ddot_meas``) ``r_meas``, when mapped;
+``x_lf y_lf psi_lf``, the low-frequency pose, with an observer's wave
 model; with thrusters ``saturated`` and ``tau_X_allocated tau_Y_allocated tau_N_allocated``, the
 generalised force of the allocated thrusts over the step just made; with the thrusters' delivered
 outputs mapped ``tau_X_delivered tau_Y_delivered tau_N_delivered``), in Fossen's FRD/NED frames and
@@ -25,6 +26,7 @@ from cosim.vessel.mapping.schema import (
     _BODY_OUT,
     _EARTH_OUT,
     _EARTH_RATE,
+    IMU_OUTPUTS,
     INITIAL,
     QUANTITY_UNIT,
     PlantMapping,
@@ -73,7 +75,8 @@ class MappedPlant(Slave):
 
         # outputs: spec = sign * (gain * raw + bias) + offset
         frame = {**_BODY_OUT[m.body], **_EARTH_OUT[m.earth]}
-        present = [k for k in NU + ETA + ETA_MEASURED if res.get("outputs", frame[k][0]) is not None]
+        sensors = ETA_MEASURED + IMU_OUTPUTS
+        present = [k for k in NU + ETA + sensors if res.get("outputs", frame[k][0]) is not None]
         # earth-frame velocities: plant x_dot y_dot psi_dot = sign * (gain * raw + bias), rotated into BODY
         rates = []
         for fmu_key, sign in _EARTH_RATE[m.earth].values():
@@ -81,8 +84,8 @@ class MappedPlant(Slave):
             rates.append(None if r is None else (out_index[r.var], sign * r.gain, sign * r.bias))
         self._rates = tuple(rates) if rates[0] is not None else ()
         estimate = m.velocity is not None
-        names = list(NU) + [k for k in ETA + ETA_MEASURED if k in present]
-        units = {**{k: QUANTITY_UNIT[k] for k in NU + ETA + ETA_MEASURED}}
+        names = list(NU) + [k for k in ETA + sensors if k in present]
+        units = {**{k: QUANTITY_UNIT[k] for k in NU + ETA + sensors}}
         self.outputs = tuple(Port(n, units[n], 0.0, self._describe_output(n, frame, estimate, bool(self._rates)))
                              for n in names)
         # the observer's low-frequency pose, with its wave model
@@ -186,8 +189,8 @@ class MappedPlant(Slave):
             return "estimated from x y psi (see docs/plant_mapping.md)"
         if n in ("u", "v") and rates:
             return "the FMU's earth-frame velocity rotated into BODY with the heading"
-        if n in ETA_MEASURED:
-            return f"from the FMU's {frame[n][0]}: the pose sensor's reading (the closed loop's observer reads it)"
+        if n in ETA_MEASURED or n in IMU_OUTPUTS:
+            return f"from the FMU's {frame[n][0]}: a sensor's reading (the closed loop's observer reads it)"
         return f"from the FMU's {frame[n][0]}"
 
     # -- the observer ---------------------------------------------------------------------------------
@@ -216,6 +219,11 @@ class MappedPlant(Slave):
     @property
     def observer(self) -> PoseObserver | None:
         return self._observer
+
+    @property
+    def closed_loop_observer(self):
+        """The mapping's ``[observer]``: the closed loop's observer on this vessel's sensors, or None."""
+        return self.mapping.closed_loop_observer
 
     # -- construction from files ----------------------------------------------------------------
     @classmethod

@@ -39,7 +39,7 @@ from cosim.vessel.mapping.schema import (
     SignalSpec,
     _body_sign,
 )
-from cosim.vessel.names import ETA, ETA_MEASURED, NU, TAU
+from cosim.vessel.names import ACCEL_EARTH_MEASURED, ACCEL_MEASURED, ETA, ETA_MEASURED, NU, RATE_MEASURED, TAU
 
 
 # -- against an FMU ---------------------------------------------------------------------------------
@@ -327,6 +327,25 @@ def resolve_mapping(mapping: PlantMapping, model_description) -> Resolution:
         if missing:
             res.problems.append(f"{src}: [velocity] needs x, y and psi to estimate u v r; not mapped: "
                                 f"{', '.join(missing)}")
+    for pair in (ACCEL_MEASURED, ACCEL_EARTH_MEASURED):
+        got = [k for k in pair if k in have_out]
+        if len(got) == 1:
+            res.problems.append(f"{src}: [outputs] {got[0]}: an accelerometer's readings are a pair, "
+                                f"{' and '.join(pair)}; map {next(k for k in pair if k not in got)} too")
+    if have_out >= {ACCEL_MEASURED[0], ACCEL_EARTH_MEASURED[0]}:
+        res.problems.append(f"{src}: [outputs] maps the accelerometer along BODY ({' '.join(ACCEL_MEASURED)}) and "
+                            f"along the earth axes ({' '.join(ACCEL_EARTH_MEASURED)}); use one or the other")
+    obs = mapping.closed_loop_observer
+    if obs is not None and obs.active:
+        pose = ETA_MEASURED if ETA_MEASURED[0] in have_out else ETA
+        need = [k for k in pose if k not in have_out]
+        if obs.kind == "ins":
+            accel = ACCEL_MEASURED if ACCEL_MEASURED[0] in have_out else ACCEL_EARTH_MEASURED
+            need += [k for k in (*accel, RATE_MEASURED) if k not in have_out]
+        if need:
+            res.problems.append(f"{src}: [observer] kind = {obs.kind!r} reads "
+                                + ("the measured pose, an accelerometer and a gyro" if obs.kind == "ins" else "the pose")
+                                + f"; [outputs] does not map {', '.join(need)}")
     measured = [k for k in ETA_MEASURED if k in have_out]
     if measured and len(measured) < len(ETA_MEASURED):
         res.problems.append(f"{src}: [outputs] {', '.join(measured)}: the measured pose is x_meas, y_meas and "

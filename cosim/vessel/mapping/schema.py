@@ -15,9 +15,19 @@ from typing import Any
 from cosim.core import values
 from cosim.core.errors import ConfigError
 from cosim.fmi.units import parse_unit
-from cosim.vessel.names import A_EXT, ETA, ETA_MEASURED, NU, TAU, TAU_EXT
+from cosim.vessel.names import (
+    A_EXT,
+    ACCEL_EARTH_MEASURED,
+    ACCEL_MEASURED,
+    ETA,
+    ETA_MEASURED,
+    NU,
+    RATE_MEASURED,
+    TAU,
+    TAU_EXT,
+)
 from cosim.vessel.names import INITIAL as _INITIAL_OF
-from cosim.vessel.observer.settings import NOISE_KEYS, WaveSettings, parse_noise, parse_waves
+from cosim.vessel.observer.settings import NOISE_KEYS, ObserverSettings, WaveSettings, parse_noise, parse_observer, parse_waves
 
 #: start-value parameters of the states, in state order
 INITIAL = tuple(_INITIAL_OF.values())
@@ -27,6 +37,7 @@ QUANTITY_UNIT = {
     "u": "m/s", "v": "m/s", "r": "rad/s", "x": "m", "y": "m", "psi": "rad",
     "x_dot": "m/s", "y_dot": "m/s", "psi_dot": "rad/s",
     "x_meas": "m", "y_meas": "m", "psi_meas": "rad",
+    "ax_meas": "m/s2", "ay_meas": "m/s2", "x_ddot_meas": "m/s2", "y_ddot_meas": "m/s2", "r_meas": "rad/s",
     "tau_X": "N", "tau_Y": "N", "tau_N": "N.m",
     "tau_ext_X": "N", "tau_ext_Y": "N", "tau_ext_N": "N.m",
     "a_ext_u": "m/s2", "a_ext_v": "m/s2", "a_ext_r": "rad/s2",
@@ -49,6 +60,10 @@ OBSERVER_KEYS = NOISE_KEYS + ("waves",)
 # plant output <- (FMU key, sign, offset): spec = sign * fmu + offset (in SI, after the units)
 _BODY_OUT = {"FRD": {"u": ("u", 1.0, 0.0), "v": ("v", 1.0, 0.0), "r": ("r", 1.0, 0.0)},
              "FLU": {"u": ("u", 1.0, 0.0), "v": ("v", -1.0, 0.0), "r": ("r", -1.0, 0.0)}}
+# an IMU's BODY readings: the acceleration along x, y and the gyro's yaw rate, signed as u v r
+for _frame in _BODY_OUT.values():
+    _frame.update({"ax_meas": ("ax_meas", _frame["u"][1], 0.0), "ay_meas": ("ay_meas", _frame["v"][1], 0.0),
+                   "r_meas": ("r_meas", _frame["r"][1], 0.0)})
 _EARTH_OUT = {"NED": {"x": ("x", 1.0, 0.0), "y": ("y", 1.0, 0.0), "psi": ("psi", 1.0, 0.0)},
               "NWU": {"x": ("x", 1.0, 0.0), "y": ("y", -1.0, 0.0), "psi": ("psi", -1.0, 0.0)},
               # ENU: x east, y north, yaw counter-clockwise from east
@@ -60,6 +75,12 @@ for _frame in _EARTH_OUT.values():
 _EARTH_RATE = {"NED": {"x_dot": ("x_dot", 1.0), "y_dot": ("y_dot", 1.0), "psi_dot": ("psi_dot", 1.0)},
                "NWU": {"x_dot": ("x_dot", 1.0), "y_dot": ("y_dot", -1.0), "psi_dot": ("psi_dot", -1.0)},
                "ENU": {"x_dot": ("y_dot", 1.0), "y_dot": ("x_dot", 1.0), "psi_dot": ("psi_dot", -1.0)}}
+# a level-frame accelerometer's readings along the earth axes: as the earth-frame velocities
+for _frame, _rates in zip(_EARTH_OUT.values(), _EARTH_RATE.values()):
+    _frame.update({f"{k[0]}_ddot_meas": (f"{key[0]}_ddot_meas", sign, 0.0)
+                   for k, (key, sign) in _rates.items() if k != "psi_dot"})
+#: an IMU's readings among the [outputs]: each pair whole, one of the two accelerometer pairs
+IMU_OUTPUTS = ACCEL_MEASURED + ACCEL_EARTH_MEASURED + (RATE_MEASURED,)
 _Z_UP = {"FRD": False, "FLU": True, "NED": False, "NWU": True, "ENU": True}
 
 
@@ -145,6 +166,9 @@ class PlantMapping:
         velocities x_dot y_dot with r or psi_dot); ``observer``: the observer's noise assumptions;
         ``waves``: its wave model (``[velocity] waves``; None: no wave filtering).
     thrusters : tuple of ThrusterSpec
+    closed_loop_observer : ObserverSettings or None
+        ``[observer]``: the closed loop's observer on this vessel's sensors (a scenario's
+        ``[observer]`` table), when neither the command line nor the scenario chooses one.
     """
 
     source: str
@@ -167,13 +191,14 @@ class PlantMapping:
     waves: WaveSettings | None = None
     thrusters: tuple[ThrusterSpec, ...] = ()
     description: str = ""
+    closed_loop_observer: ObserverSettings | None = None
 
     def output(self, key: str) -> SignalSpec | None:
         return next((s for s in self.outputs if s.key == key), None)
 
 
 _SECTIONS = {"description", "fmu", "frames", "outputs", "inputs", "initial", "parameters", "velocity",
-             "thrusters"}
+             "thrusters", "observer"}
 _FMU_KEYS = {"kind", "out_of_process", "integrator", "substeps", "rtol", "timeout", "algorithm"}
 _THRUSTER_KEYS = {"name", "type", "x", "y", "direction_deg", "max_force", "min_force", "weight",
                   "force", "angle", "rpm", "k", "max_rpm", "k_reverse", "max_rate_deg",
@@ -394,7 +419,7 @@ def parse_mapping(data: Mapping[str, Any], source: str = "<mapping>") -> PlantMa
         raise ConfigError(f"{src}: [frames] body {body} has z {'up' if _Z_UP[body] else 'down'} but earth "
                           f"{earth} has z {'up' if _Z_UP[earth] else 'down'}: a heading and a yaw rate "
                           "must turn about the same axis")
-    outputs = _signals(src, "outputs", data.get("outputs"), NU + ETA + EARTH_VELOCITY + ETA_MEASURED)
+    outputs = _signals(src, "outputs", data.get("outputs"), NU + ETA + EARTH_VELOCITY + ETA_MEASURED + IMU_OUTPUTS)
     inputs = _signals(src, "inputs", data.get("inputs"), TAU + TAU_EXT + A_EXT)
     initial = _signals(src, "initial", data.get("initial"), INITIAL)
     params = data.get("parameters", {})
@@ -444,12 +469,14 @@ def parse_mapping(data: Mapping[str, Any], source: str = "<mapping>") -> PlantMa
         lacking = [t.name for t in thrusters if not t.delivered]
         raise ConfigError(f"{src}: [[thrusters]] {', '.join(lacking)}: no delivered_force (or delivered_rpm); the "
                           "delivered force is the sum over every thruster, so give it for all of them or none")
+    loop_observer = parse_observer(data["observer"], f"{src}: [observer]") if "observer" in data else None
     return PlantMapping(source=src, kind=kind, out_of_process=oop, integrator=integrator, substeps=substeps,
                         rtol=rtol, timeout=timeout, algorithm=algorithm, body=body, earth=earth, outputs=outputs,
                         inputs=inputs,
                         initial=initial, parameters=dict(params), velocity=method, time_constant=tc,
                         observer=tuple(sorted(observer.items())), waves=waves,
                         thrusters=thrusters,
-                        description=values.text(data.get("description", ""), f"{src}: description"))
+                        description=values.text(data.get("description", ""), f"{src}: description"),
+                        closed_loop_observer=loop_observer)
 
 

@@ -3,6 +3,9 @@
 * :class:`PoseObserver` (:mod:`~cosim.vessel.observer.kalman`): the steady-state Kalman filter on
   the controllers' design model with a bias state, optionally with the wave-frequency motion model
   of :mod:`~cosim.vessel.observer.waves` (wave filtering);
+* :class:`~cosim.vessel.observer.ins.AidedINS` (:mod:`~cosim.vessel.observer.ins`): velocities from
+  an IMU (accelerometer, gyro) corrected by a slow position reference, for a vessel whose GNSS fixes
+  too seldom for the pose observer;
 * :mod:`~cosim.vessel.observer.settings`: the ``waves`` tables of plant mappings and scenarios,
   the closed loop's ``[observer]`` option, and the sea's peak period from a scenario;
 * :class:`ObservedPlant` (:mod:`~cosim.vessel.observer.plant`): a plant whose controllers get the
@@ -12,6 +15,7 @@
 from __future__ import annotations
 
 from cosim.vessel.observer.differences import backward_difference_lti, filtered_difference_lti
+from cosim.vessel.observer.ins import AidedINS, InsTuning
 from cosim.vessel.observer.kalman import ObserverTuning, PoseObserver
 from cosim.vessel.observer.plant import ObservedPlant
 from cosim.vessel.observer.settings import (
@@ -25,6 +29,7 @@ from cosim.vessel.observer.settings import (
 )
 from cosim.vessel.observer.waves import WaveModel
 
-__all__ = ["OBSERVER_KINDS", "ObservedPlant", "ObserverSettings", "ObserverTuning", "PoseObserver", "WaveModel",
+__all__ = ["OBSERVER_KINDS", "AidedINS", "InsTuning", "ObservedPlant", "ObserverSettings", "ObserverTuning",
+           "PoseObserver", "WaveModel",
            "WaveSettings", "backward_difference_lti", "filtered_difference_lti", "observer_option", "parse_observer",
            "parse_waves", "sea_state"]

@@ -1,13 +1,16 @@
 """A plant whose controllers read an observer's estimates instead of its own velocities.
 
-The closed loop's observer option (``--observer pose|waves``, a scenario's ``[observer]``,
-docs/observer.md) wraps the plant slave in an :class:`ObservedPlant`: it steps the plant as it
+The closed loop's observer option (``--observer pose|waves|ins``, a scenario's or a plant
+mapping's ``[observer]``, docs/observer.md) wraps the plant slave in an :class:`ObservedPlant`: it steps the plant as it
 is, then runs a :class:`~cosim.vessel.observer.kalman.PoseObserver` on the pose the plant measured
 (``x_meas y_meas psi_meas`` where the plant outputs a sensor reading, else ``x y psi``) and the
 force applied over the step (the force the plant reports delivered, ``tau_X_delivered ...``, where
 it reports one, else its ``tau_X tau_Y tau_N`` inputs), and adds the estimates as outputs
 ``u_hat v_hat r_hat`` (the low-frequency velocity) and ``x_lf y_lf psi_lf`` (the low-frequency pose).
-The plant's own outputs are left as they are, so a run records the truth beside the estimate.
+With ``ins`` it runs the :class:`~cosim.vessel.observer.ins.AidedINS` instead, on the plant's IMU
+(``ax_meas ay_meas`` or ``x_ddot_meas y_ddot_meas``, ``r_meas``) and measured pose, and the two
+triples are its velocity and pose estimates. The plant's own outputs are left as they are, so a run
+records the truth beside the estimate.
 """
 from __future__ import annotations
 
@@ -18,7 +21,19 @@ from typing import Any
 
 from cosim.core.errors import ConfigError
 from cosim.core.slave import Port, Slave
-from cosim.vessel.names import ETA, ETA_LF, ETA_MEASURED, NU, NU_HAT, TAU, TAU_DELIVERED
+from cosim.vessel.names import (
+    ACCEL_EARTH_MEASURED,
+    ACCEL_MEASURED,
+    ETA,
+    ETA_LF,
+    ETA_MEASURED,
+    NU,
+    NU_HAT,
+    RATE_MEASURED,
+    TAU,
+    TAU_DELIVERED,
+)
+from cosim.vessel.observer.ins import AidedINS
 from cosim.vessel.observer.kalman import PoseObserver
 from cosim.vessel.observer.settings import ObserverSettings, SeaState
 
@@ -49,7 +64,18 @@ class ObservedPlant(Slave):
                               f"outputs x y psi; it has {', '.join(outs) or 'none'}")
         self.pose_outputs = pose
         self._i_pose = tuple(outs.index(n) for n in pose)
-        if set(TAU_DELIVERED) <= set(outs):
+        self._ins = settings.kind == "ins"
+        if self._ins:
+            # the aided INS reads the IMU (accelerometer and gyro), not the force
+            accel = ACCEL_MEASURED if set(ACCEL_MEASURED) <= set(outs) else ACCEL_EARTH_MEASURED
+            imu = accel + (RATE_MEASURED,)
+            if not set(imu) <= set(outs):
+                raise ConfigError(f"plant {inner.name!r}: the aided INS ({settings.where}) needs the plant's "
+                                  f"accelerometer ({' '.join(ACCEL_MEASURED)} or {' '.join(ACCEL_EARTH_MEASURED)}) "
+                                  f"and gyro ({RATE_MEASURED}) outputs; it has {', '.join(outs) or 'none'}")
+            self._body_accel = accel == ACCEL_MEASURED
+            self._tau_from_inputs, self._i_tau = False, tuple(outs.index(n) for n in imu)
+        elif set(TAU_DELIVERED) <= set(outs):
             # what the thrusters delivered (a mapped plant that also takes tau allocates it to them)
             self._tau_from_inputs, self._i_tau = False, tuple(outs.index(n) for n in TAU_DELIVERED)
         elif set(TAU) <= set(ins):
@@ -60,18 +86,24 @@ class ObservedPlant(Slave):
         self._i_nu = tuple(outs.index(n) for n in NU) if set(NU) <= set(outs) else ()
         self._n = len(outs)
         self.inputs = inner.inputs
-        what = "waves filtered out" if settings.kind == "waves" else "no wave model"
-        self.outputs = inner.outputs + tuple(
-            Port(n, _UNITS[n], 0.0, f"the observer's low-frequency estimate ({what}) from {' '.join(pose)}")
-            for n in NU_HAT + ETA_LF)
+        if self._ins:
+            what = f"the aided INS's estimate from {' '.join(pose)} and {' '.join(outs[i] for i in self._i_tau)}"
+        else:
+            what = ("the observer's low-frequency estimate (" + ("waves filtered out" if settings.kind == "waves"
+                                                                 else "no wave model") + f") from {' '.join(pose)}")
+        self.outputs = inner.outputs + tuple(Port(n, _UNITS[n], 0.0, what) for n in NU_HAT + ETA_LF)
         self.feedthrough = dict(inner.feedthrough)
-        self._observer: PoseObserver | None = None
+        self._observer: PoseObserver | AidedINS | None = None
 
     # -- the model and the sea ------------------------------------------------------------------------
     def use_design_model(self, M_hat, D_hat, T: float) -> None:
-        """Build the observer on the controllers' design pair (SI, FRD) (the closed loop calls it)."""
-        self._observer = PoseObserver(M_hat, D_hat, T, self.settings.tuning(self.sea),
-                                      self.settings.wave_model(self.sea, T))
+        """Build the observer on the controllers' design pair (SI, FRD) (the closed loop calls it; the
+        aided INS takes only the sampling time T, s)."""
+        if self._ins:
+            self._observer = AidedINS(T, self.settings.ins_tuning(), self._body_accel)
+        else:
+            self._observer = PoseObserver(M_hat, D_hat, T, self.settings.tuning(self.sea),
+                                          self.settings.wave_model(self.sea, T))
         if hasattr(self.inner, "use_design_model"):
             self.inner.use_design_model(M_hat, D_hat, T)
 
@@ -82,7 +114,7 @@ class ObservedPlant(Slave):
             self.inner.use_sea(sea)
 
     @property
-    def observer(self) -> PoseObserver | None:
+    def observer(self) -> PoseObserver | AidedINS | None:
         return self._observer
 
     def rewrap(self, inner: Slave) -> ObservedPlant:
@@ -111,7 +143,7 @@ class ObservedPlant(Slave):
         # an FMU slave rebinds its step closure on start: ours is built now, over the current one
         self.step = self._stepper(obs)           # type: ignore[method-assign]
 
-    def _stepper(self, obs: PoseObserver):
+    def _stepper(self, obs):
         """:meth:`step` as a closure over the buffers, indices and bound methods (nothing looked up
         per step)."""
         inner_step, upd = self.inner.step, obs.update
@@ -120,6 +152,16 @@ class ObservedPlant(Slave):
         i0, i1, i2 = self._i_tau
         ix, iy, ip = self._i_pose
         nan = math.nan
+        if self._ins:
+            def step_ins(t: float, dt: float) -> None:
+                # the IMU's readings after the step: the acceleration over it (it stepped after the hull)
+                inner_step(t, dt)
+                try:
+                    y[n0], y[n1], y[n2] = upd(y[ix], y[iy], y[ip], y[i0], y[i1], y[i2])
+                except ValueError:
+                    y[n0] = y[n1] = y[n2] = nan
+                y[n3], y[n4], y[n5] = obs.pose
+            return step_ins
         if self._tau_from_inputs:
             def step(t: float, dt: float) -> None:
                 X, Y, N = u[i0], u[i1], u[i2]
@@ -165,6 +207,11 @@ class ObservedPlant(Slave):
     @property
     def parameters(self) -> dict[str, float]:
         return dict(getattr(self.inner, "parameters", {}) or {})
+
+    @property
+    def free_dofs(self) -> tuple[str, ...]:
+        """The DOFs the plant's thrusters cannot produce (a mapped plant's), which the controllers leave free."""
+        return tuple(getattr(self.inner, "free_dofs", ()) or ())
 
     def variable_names(self) -> list[str]:
         return list(self.inner.variable_names()) if hasattr(self.inner, "variable_names") else []

@@ -16,6 +16,7 @@ from typing import Any
 
 from cosim.core import values
 from cosim.core.errors import ConfigError
+from cosim.vessel.observer.ins import InsTuning
 from cosim.vessel.observer.kalman import ObserverTuning
 from cosim.vessel.observer.waves import DEFAULT_DAMPING, WaveModel
 
@@ -28,8 +29,9 @@ Triple = tuple[float, float, float]
 NOISE_KEYS = ("position_noise", "acceleration_noise", "bias_noise")
 #: keys of a ``waves`` table
 WAVE_KEYS = ("Tp", "damping", "motion")
-#: the closed loop's observer: none (the plant's own velocities), the pose observer, with waves
-OBSERVER_KINDS = ("none", "pose", "waves")
+#: the closed loop's observer: none (the plant's own velocities), the pose observer, with waves, the
+#: aided inertial navigation system on the plant's IMU and position reference
+OBSERVER_KINDS = ("none", "pose", "waves", "ins")
 #: keys of a scenario's ``[observer]``
 OBSERVER_KEYS = ("kind",) + NOISE_KEYS + ("waves",)
 #: the longest peak period accepted, s (ocean swell stays below ~25 s)
@@ -147,8 +149,10 @@ class ObserverSettings:
     """The closed loop's observer (``--observer``, a scenario's ``[observer]``).
 
     ``kind``: ``"none"`` (the controllers read the plant's velocities), ``"pose"`` (the observer
-    without waves on the plant's pose) or ``"waves"`` (with the wave model ``waves``, default: the
-    scenario's sea); ``noise``: the noise keys given (the rest take their defaults).
+    without waves on the plant's pose), ``"waves"`` (with the wave model ``waves``, default: the
+    scenario's sea) or ``"ins"`` (the aided INS on the plant's accelerometer, gyro and measured pose,
+    :mod:`~cosim.vessel.observer.ins`); ``noise``: the noise keys given (the rest take their
+    defaults; for ``"ins"`` they are its sensors', :class:`~cosim.vessel.observer.ins.InsTuning`).
     """
 
     kind: str = "none"
@@ -167,6 +171,10 @@ class ObserverSettings:
     def tuning(self, sea: SeaState | None = None) -> ObserverTuning:
         """The noise assumptions: those given, the pose noise otherwise from the scenario's sensors."""
         return observer_tuning(dict(self.noise), sea)
+
+    def ins_tuning(self) -> InsTuning:
+        """The aided INS's noise assumptions: those given, the rest its defaults."""
+        return InsTuning(**dict(self.noise))
 
     def wave_model(self, sea: SeaState | None, T: float) -> WaveModel | None:
         if self.kind != "waves":
