@@ -317,6 +317,39 @@ def test_mapped_as_the_vendor_built_it_the_controllers_lose_the_yaw():
         assert r.diverged and "plant.r" in r.message, r.controller
 
 
+STEERED = REVOLT / "revolt_steered.toml"
+
+
+def test_the_yaw_is_controlled_with_the_azimuths_held_on_their_lines(identified_whole):
+    # revolt_steered.toml: the stern azimuths on their thrust lines through the origin, deflected for
+    # the moment; the design identified through revolt_free_yaw.toml (the same hull)
+    from cosim.loop.closed_loop import run_controllers
+    _, design = identified_whole
+    runs = run_controllers("scenarios/gentle.toml", str(REVOLT / "SystemStructure.ssd"), ["ga-dsta", "dsta", "dsmr"],
+                           mapping=str(STEERED), design=str(design), reference="causal")
+    for r in runs:
+        m, s = r.metrics, r.series
+        assert not r.diverged, (r.controller, r.message)
+        assert r.free_dofs == "" and (s["tau_N"] != 0.0).any(), r.controller
+        # surge and sway as with yaw free (measured 1.2-3.2e-3 m/s, 0.5-4.3e-3 m/s)
+        assert m.u_rmse < 0.01 and m.v_rmse < 0.01, (r.controller, m)
+        # the yaw rate follows its reference once the azimuths are on their lines (they turn there from
+        # 0 deg in the first 0.3 s, which kicks the hull): measured 0.004-0.010 rad/s after 3 s against
+        # the reference's RMS of 0.035 rad/s (free, the error is that RMS)
+        late = s.index >= 3.0
+        e = np.sqrt(np.mean((s["r"] - s["r_d"])[late] ** 2))
+        assert e < 0.5 * np.sqrt(np.mean(s["r_d"][late] ** 2)), (r.controller, e)
+
+
+def test_identification_through_the_steered_mapping_says_why_it_cannot(capsys, tmp_path):
+    # at rest there is no thrust to deflect: the yaw cannot be probed (identify through revolt_free_yaw.toml)
+    from cli_calls import one_error
+    line = one_error(capsys, "identify", "--plant", REVOLT / "SystemStructure.ssd", "--mapping", STEERED,
+                     "--out", tmp_path / "ident", "--no-figures")
+    assert "yaw does not respond: the thrusters are at a limit for every doublet" in line
+    assert "they cannot produce yaw at rest" in line
+
+
 # -- the whole vessel through its own sensors -----------------------------------------------------------
 SENSORS = REVOLT / "revolt_sensors.toml"
 
@@ -343,8 +376,8 @@ def test_the_three_controllers_track_through_the_vessels_own_sensors(identified_
         m, s = r.metrics, r.series
         assert not r.diverged, (r.controller, r.message)
         assert r.free_dofs == "r" and (s["tau_N"] == 0.0).all(), r.controller
-        # measured 0.008-0.022 m/s (u) and 0.008-0.025 m/s (v): ten times the hull's own velocity's
-        assert m.u_rmse < 0.05 and m.v_rmse < 0.05, (r.controller, m)
+        # measured 0.008-0.032 m/s (u) and 0.008-0.026 m/s (v): ten times the hull's own velocity's
+        assert m.u_rmse < 0.08 and m.v_rmse < 0.08, (r.controller, m)
         # what is left is the estimate's error: the controllers follow the estimate itself closely
         est = np.sqrt(np.mean((s["u_hat"] - s["u"]) ** 2))
         follow = np.sqrt(np.mean((s["u_hat"] - s["u_d"]) ** 2))

@@ -158,6 +158,9 @@ def describe_resolution(res, out: list[str]) -> None:
         kind = "azimuth" if t.azimuth else f"fixed at {t.direction_deg:g} deg"
         lim = f", max {t.max_force:g} N" if math.isfinite(t.max_force) else ""
         out.append(f"  thruster  {t.name}: {kind} at x = {t.x:g} m, y = {t.y:g} m{lim}")
+    if m.thrusters and m.allocation == "thrust-lines":
+        out.append(f"  allocation: thrust lines through the origin, azimuths deflected at most {m.max_deflection_deg:g} deg "
+                   "for the moment (docs/allocation.md)")
     o = m.closed_loop_observer
     if o is not None:
         noise = "; ".join(f"{k} " + ", ".join(f"{x:g}" for x in v) for k, v in o.noise)

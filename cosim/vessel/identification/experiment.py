@@ -279,6 +279,12 @@ def _probe(runner: _Runner, settings: IdentificationSettings) -> tuple[np.ndarra
             if moved >= floor[j] and not rec.saturated:
                 break
             if rec.saturated:
+                if a < 1e-6:
+                    # a limit active for any amplitude: an allocation that cannot make this DOF at rest
+                    raise IdentificationError(
+                        f"{runner.where}: {DOF_NAMES[j]} does not respond: the thrusters are at a limit for every "
+                        f"doublet down to {a:.3g} {_TAU_UNITS[j]} (t = {t_on:.2f} s): they cannot produce "
+                        f"{DOF_NAMES[j]} at rest (an allocation that makes it only from thrust it deflects cannot)")
                 a /= 4.0
                 continue
             if a >= 1e9:

@@ -414,11 +414,16 @@ def thruster_limits(t) -> tuple[float, float | None]:
 _DOF_NAMES = {"u": "surge", "v": "sway", "r": "yaw"}
 
 
-def _allocator(mapping: PlantMapping, T: float = 0.01) -> ThrusterAllocator:
-    """The allocation of :class:`MappedPlant`, in Fossen's FRD BODY frame."""
+def _allocator(mapping: PlantMapping, T: float = 0.01):
+    """The allocation of :class:`MappedPlant`, in Fossen's FRD BODY frame: a
+    :class:`ThrusterAllocator`, or with ``[allocation] method = "thrust-lines"`` a
+    :class:`~cosim.vessel.allocation.thrust_lines.ThrustLineAllocation`."""
     s = _body_sign(mapping.body)
-    return ThrusterAllocator([Thruster(t.name, t.x, s * t.y, t.azimuth, s * math.radians(t.direction_deg),
-                                       *thruster_limits(t), t.weight, math.radians(t.max_rate_deg))
-                              for t in mapping.thrusters], T)
+    thrusters = [Thruster(t.name, t.x, s * t.y, t.azimuth, s * math.radians(t.direction_deg),
+                          *thruster_limits(t), t.weight, math.radians(t.max_rate_deg)) for t in mapping.thrusters]
+    if mapping.allocation == "thrust-lines":
+        from cosim.vessel.allocation.thrust_lines import ThrustLineAllocation
+        return ThrustLineAllocation(thrusters, math.radians(mapping.max_deflection_deg), T)
+    return ThrusterAllocator(thrusters, T)
 
 

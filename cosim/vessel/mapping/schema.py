@@ -169,6 +169,10 @@ class PlantMapping:
     closed_loop_observer : ObserverSettings or None
         ``[observer]``: the closed loop's observer on this vessel's sensors (a scenario's
         ``[observer]`` table), when neither the command line nor the scenario chooses one.
+    allocation, max_deflection_deg
+        ``[allocation]``: how tau is allocated to the thrusters, ``"least-thrust"`` (the
+        constrained allocation, docs/allocation.md) or ``"thrust-lines"`` (azimuths held on their
+        lines through the origin, deflected at most ``max_deflection_deg`` for the moment).
     """
 
     source: str
@@ -192,13 +196,17 @@ class PlantMapping:
     thrusters: tuple[ThrusterSpec, ...] = ()
     description: str = ""
     closed_loop_observer: ObserverSettings | None = None
+    allocation: str = "least-thrust"
+    max_deflection_deg: float = 30.0
 
     def output(self, key: str) -> SignalSpec | None:
         return next((s for s in self.outputs if s.key == key), None)
 
 
 _SECTIONS = {"description", "fmu", "frames", "outputs", "inputs", "initial", "parameters", "velocity",
-             "thrusters", "observer"}
+             "thrusters", "observer", "allocation"}
+#: ``[allocation] method``: the constrained allocation, or azimuths on their lines through the origin
+ALLOCATION_METHODS = ("least-thrust", "thrust-lines")
 _FMU_KEYS = {"kind", "out_of_process", "integrator", "substeps", "rtol", "timeout", "algorithm"}
 _THRUSTER_KEYS = {"name", "type", "x", "y", "direction_deg", "max_force", "min_force", "weight",
                   "force", "angle", "rpm", "k", "max_rpm", "k_reverse", "max_rate_deg",
@@ -470,6 +478,24 @@ def parse_mapping(data: Mapping[str, Any], source: str = "<mapping>") -> PlantMa
         raise ConfigError(f"{src}: [[thrusters]] {', '.join(lacking)}: no delivered_force (or delivered_rpm); the "
                           "delivered force is the sum over every thruster, so give it for all of them or none")
     loop_observer = parse_observer(data["observer"], f"{src}: [observer]") if "observer" in data else None
+    alloc = _section(src, data, "allocation", {})
+    for k in alloc:
+        if k not in ("method", "max_deflection_deg"):
+            raise _unknown(f"{src}: [allocation]", k, ("method", "max_deflection_deg"))
+    method_a = alloc.get("method", "least-thrust")
+    if not isinstance(method_a, str) or method_a not in ALLOCATION_METHODS:
+        raise ConfigError(f"{src}: [allocation] method must be one of {', '.join(ALLOCATION_METHODS)}, "
+                          f"got {values.describe(method_a)}")
+    if alloc and not thrusters:
+        raise ConfigError(f"{src}: [allocation] allocates tau to the [[thrusters]], and there are none")
+    if "max_deflection_deg" in alloc and method_a != "thrust-lines":
+        raise ConfigError(f"{src}: [allocation] max_deflection_deg is the \"thrust-lines\" method's")
+    deflection = values.real(alloc.get("max_deflection_deg", 30.0), f"{src}: [allocation] max_deflection_deg",
+                             positive=True, high=45.0)
+    limited = [t.name for t in thrusters if math.isfinite(t.max_rate_deg)]
+    if method_a == "thrust-lines" and limited:
+        raise ConfigError(f"{src}: [[thrusters]] {', '.join(limited)}: max_rate_deg limits the least-thrust "
+                          "allocation's turns; the \"thrust-lines\" method turns an azimuth by its deflection only")
     return PlantMapping(source=src, kind=kind, out_of_process=oop, integrator=integrator, substeps=substeps,
                         rtol=rtol, timeout=timeout, algorithm=algorithm, body=body, earth=earth, outputs=outputs,
                         inputs=inputs,
@@ -477,6 +503,6 @@ def parse_mapping(data: Mapping[str, Any], source: str = "<mapping>") -> PlantMa
                         observer=tuple(sorted(observer.items())), waves=waves,
                         thrusters=thrusters,
                         description=values.text(data.get("description", ""), f"{src}: description"),
-                        closed_loop_observer=loop_observer)
+                        closed_loop_observer=loop_observer, allocation=method_a, max_deflection_deg=deflection)
 
 
