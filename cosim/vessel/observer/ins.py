@@ -134,7 +134,7 @@ class AidedINS:
 
     def reset(self, nu0: Sequence[float] = (0.0, 0.0, 0.0), eta0: Sequence[float] | None = None) -> None:
         """Start from nu0 (BODY) and the pose eta0 (taken from the first readings when None)."""
-        self._nu0 = tuple(float(x) for x in nu0)
+        self._nu0 = (float(nu0[0]), float(nu0[1]), float(nu0[2]))
         self._last: tuple[float, float, float] | None = None
         self._started = False
         if eta0 is not None:

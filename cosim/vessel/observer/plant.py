@@ -170,7 +170,7 @@ class ObservedPlant(Slave):
                     y[n0], y[n1], y[n2] = upd(y[ix], y[iy], y[ip], X, Y, N)
                 except ValueError:      # an infinite heading (math.cos): the loop diverged through the
                     y[n0] = y[n1] = y[n2] = nan     # estimate, which the master's record check reports
-                y[n3], y[n4], y[n5] = obs._eta         # type: ignore[misc]  # the pose (its list, no call)
+                y[n3], y[n4], y[n5] = obs._eta         # the pose (its list, no call)
             return step
 
         def step_delivered(t: float, dt: float) -> None:
@@ -185,7 +185,7 @@ class ObservedPlant(Slave):
                                           0.5 * (N + y[i2]))
             except ValueError:
                 y[n0] = y[n1] = y[n2] = nan
-            y[n3], y[n4], y[n5] = obs._eta             # type: ignore[misc]
+            y[n3], y[n4], y[n5] = obs._eta
         return step_delivered
 
     def step(self, t: float, dt: float) -> None:
