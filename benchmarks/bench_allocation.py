@@ -4,7 +4,8 @@
    F3's ``ThrustAllocation.step`` (3 fixed thrusters, rpm) on the fast path and, with limits
    the command exceeds, on the QP path; a 6-thruster DP layout (``ConstrainedAllocation.solve``)
    on path 1 (pseudo-inverse), 2 (redistributed, exact) and 3 (out of reach); two rate-limited
-   azimuths and a tunnel (``ThrusterAllocator``) turning round.
+   azimuths and a tunnel (``ThrusterAllocator``) turning round; the ReVolt's two stern azimuths
+   with the least-thrust allocation and with the thrust-lines one (``ThrustLineAllocation``).
 2. One controller step (``SlidingModeController.step``, bound as the master binds it): the paper's
    commanded TDE beside the delivered TDE and the delivered TDE with the anti-windup, for the full
    and the diagonal kernels.
@@ -101,6 +102,24 @@ def azimuths() -> callable:
     return run
 
 
+def stern_pair(lines: bool) -> callable:
+    """The ReVolt's two stern azimuths (docs/revolt.md): the least-thrust allocation beside the
+    thrust-lines one, on commands that vary as the gentle scenario's (surge, sway, a small moment)."""
+    from cosim.vessel.allocation.thrust_lines import ThrustLineAllocation
+    ts = [Thruster("port", -1.3, 0.2, azimuth=True, max_force=2000.0),
+          Thruster("stbd", -1.3, -0.2, azimuth=True, max_force=2000.0)]
+    alloc = ThrustLineAllocation(ts) if lines else ThrusterAllocator(ts, T=0.01)
+    force, angle = [0.0] * 2, [0.0] * 2
+
+    def run(n):
+        alloc.reset()
+        for k in range(n):
+            t = 0.01 * (k % 2000)
+            alloc.allocate(100.0 + 20.0 * math.sin(0.5 * t), 50.0 * math.cos(0.5 * t), 0.1 * math.sin(0.5 * t),
+                           force, angle)
+    return run
+
+
 def controller(tde_input: str, anti_windup: bool, nominal: str) -> callable:
     c = make_controller("dsta", nominal=nominal)
     c.configure(tde_input, anti_windup=anti_windup, delivered_mean=tde_input == "delivered")
@@ -158,6 +177,8 @@ def main() -> None:
         path = fn.core.path
         print(f"  {label:55s} {best_us(fn, a.calls if path == 1 else a.calls // 10, a.repeat):8.2f}  (path {path})")
     print(f"  {'2 azimuths (rate limited) + tunnel, turning':55s} {best_us(azimuths(), a.calls // 10, a.repeat):8.2f}")
+    print(f"  {'ReVolt stern pair, least thrust (path 1)':55s} {best_us(stern_pair(False), a.calls, a.repeat):8.2f}")
+    print(f"  {'ReVolt stern pair, thrust lines (deflected)':55s} {best_us(stern_pair(True), a.calls, a.repeat):8.2f}")
 
     print("\n2. one controller step (DSTA), us")
     for nominal in ("full", "paper"):
