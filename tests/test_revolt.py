@@ -12,7 +12,15 @@ the plant, checked against independent truth where the FMUs allow it.
 * through the whole vessel (``revolt_free_yaw.toml``: the stern azimuths along their thrust lines
   through the origin, the bow idle, yaw free) identification fitted on the force the thrusters
   report delivered finds that same hull, and the three controllers track surge and sway with it;
-  mapped as the vendor built it (``revolt.toml``) they do not.
+  mapped as the vendor built it (``revolt.toml``) a moment alone spins the hull, identification
+  stops at its first probe and the controllers lose the yaw;
+* with the azimuths deflected off those lines for the moment (``revolt_steered.toml``) the yaw is
+  controlled too, from the hull's own yaw rate; from the vendor's gyro (through the INS) it is lost;
+* through the vessel's own sensors (``revolt_sensors.toml``, the aided INS) surge and sway are
+  tracked; the pose observer cannot use a GNSS that fixes every 2 s.
+
+The vendor's noise is unseeded, so every run differs: the bounds sit around the ranges measured
+over repeated runs (benchmarks/revolt_thrusters.py), each with the figure it is set against.
 """
 from __future__ import annotations
 
@@ -301,6 +309,43 @@ def test_the_three_controllers_track_surge_and_sway_through_the_whole_vessel(ide
         # 0.3 s after the start, which turns the heading): its rate stays small
         late = s.index >= 3.0
         assert np.sqrt(np.mean(s["r"][late] ** 2)) < 0.1, r.controller
+        # but it does not follow its reference: the error is about the reference itself (measured 0.97-1.26
+        # of its RMS), what the steered mapping's yaw is compared with below
+        e = np.sqrt(np.mean((s["r"] - s["r_d"])[late] ** 2))
+        assert e > 0.8 * np.sqrt(np.mean(s["r_d"][late] ** 2)), (r.controller, e)
+
+
+def test_a_moment_alone_spins_the_hull_through_the_vendor_thrusters():
+    # open loop through revolt.toml, tau_N = 1 N m held: the hull alone would settle at a steady yaw rate
+    # (I_z r_dot = N - 1.6 r: no spread); through the three thruster models' noise the yaw rate spreads by
+    # 20-40 rad/s over 1-3 s (benchmarks/revolt_thrusters.py --parts 2)
+    import ctypes
+
+    from cosim.vessel.plants import open_plant
+    p = open_plant(REVOLT / "SystemStructure.ssd", mapping=REVOLT / "revolt.toml")
+    try:
+        u = (ctypes.c_double * len(p.inputs))()
+        y = (ctypes.c_double * len(p.outputs))()
+        p.bind(u, y)
+        p.start(0.0)
+        u[2] = 1.0
+        r = []
+        for k in range(300):
+            p.step(k * 0.01, 0.01)
+            r.append(y[2])
+    finally:
+        p.terminate()
+    assert np.std(r[100:]) > 5.0
+
+
+def test_identification_through_the_vendor_mapping_stops_at_its_first_probe(capsys, tmp_path):
+    # revolt.toml's bow thruster spins the hull (above): every doublet, however small, moves the vessel
+    # as no mass matrix would, and identify stops in one line
+    from cli_calls import one_error
+    line = one_error(capsys, "identify", "--plant", REVOLT / "SystemStructure.ssd", "--mapping", REVOLT / "revolt.toml",
+                     "--out", tmp_path / "ident", "--no-figures")
+    assert "does not respond on its own" in line and "move the vessel as no mass matrix would" in line, line
+    assert not (tmp_path / "ident" / "design.toml").exists()
 
 
 def test_mapped_as_the_vendor_built_it_the_controllers_lose_the_yaw():
@@ -331,14 +376,15 @@ def test_the_yaw_is_controlled_with_the_azimuths_held_on_their_lines(identified_
         m, s = r.metrics, r.series
         assert not r.diverged, (r.controller, r.message)
         assert r.free_dofs == "" and (s["tau_N"] != 0.0).any(), r.controller
-        # surge and sway as with yaw free (measured 1.2-3.2e-3 m/s, 0.5-4.3e-3 m/s)
-        assert m.u_rmse < 0.01 and m.v_rmse < 0.01, (r.controller, m)
+        # surge and sway as with yaw free, but for GA-DSTA's start (measured over 11 runs: 1.3e-3-0.011
+        # m/s and 8.5e-4-9.3e-3 m/s, the worst where the start kick saturates the allocation for 1.4 s)
+        assert m.u_rmse < 0.02 and m.v_rmse < 0.02, (r.controller, m)
         # the yaw rate follows its reference once the azimuths are on their lines (they turn there from
-        # 0 deg in the first 0.3 s, which kicks the hull): measured 0.004-0.010 rad/s after 3 s against
-        # the reference's RMS of 0.035 rad/s (free, the error is that RMS)
+        # 0 deg in the first 0.3 s, which kicks the hull): measured 0.12-0.49 of the reference's RMS
+        # (0.035 rad/s) after 3 s; with the yaw free the error is 0.97-1.26 of it
         late = s.index >= 3.0
         e = np.sqrt(np.mean((s["r"] - s["r_d"])[late] ** 2))
-        assert e < 0.5 * np.sqrt(np.mean(s["r_d"][late] ** 2)), (r.controller, e)
+        assert e < 0.6 * np.sqrt(np.mean(s["r_d"][late] ** 2)), (r.controller, e)
 
 
 def test_identification_through_the_steered_mapping_says_why_it_cannot(capsys, tmp_path):
@@ -376,12 +422,53 @@ def test_the_three_controllers_track_through_the_vessels_own_sensors(identified_
         m, s = r.metrics, r.series
         assert not r.diverged, (r.controller, r.message)
         assert r.free_dofs == "r" and (s["tau_N"] == 0.0).all(), r.controller
-        # measured 0.008-0.032 m/s (u) and 0.008-0.026 m/s (v): ten times the hull's own velocity's
+        # measured 0.0072-0.026 m/s (u) and 0.0059-0.029 m/s (v): ten times the hull's own velocity's
         assert m.u_rmse < 0.08 and m.v_rmse < 0.08, (r.controller, m)
         # what is left is the estimate's error: the controllers follow the estimate itself closely
         est = np.sqrt(np.mean((s["u_hat"] - s["u"]) ** 2))
         follow = np.sqrt(np.mean((s["u_hat"] - s["u_d"]) ** 2))
         assert follow < 0.5 * est, (r.controller, follow, est)
+
+
+def test_the_pose_observer_cannot_use_a_gnss_that_fixes_every_2_s(identified_whole):
+    # the pose observer (made for a pose every sample) told the GNSS's 0.5 m: measured u RMSE 1.0-1.5 m/s,
+    # where the INS on the same sensors gives 0.007-0.026 m/s (above)
+    from cosim.loop.closed_loop import run_controllers
+    from cosim.vessel.observer.settings import ObserverSettings
+    _, design = identified_whole
+    pose = ObserverSettings("pose", noise=(("position_noise", (0.5, 0.5, 0.0058)),), where="test")
+    runs = run_controllers("scenarios/gentle.toml", str(REVOLT / "SystemStructure.ssd"), ["ga-dsta", "dsta", "dsmr"],
+                           mapping=str(SENSORS), design=str(design), reference="causal", observer=pose)
+    for r in runs:
+        assert r.diverged or r.metrics.u_rmse > 0.3, (r.controller, r.metrics)
+
+
+def _steered_with_sensors(folder: Path) -> Path:
+    """revolt_steered.toml with revolt_sensors.toml's sensors and [observer] (the INS's gyro for r)."""
+    text, steered = SENSORS.read_text(), STEERED.read_text()
+    sensors = text[text.index("# the sensors"):text.index("\n# The hull's torque")]
+    anchor = 'psi_dot = "Hull.OutputHullVelocity[5]"\n'
+    assert anchor in steered
+    path = folder / "steered_sensors.toml"
+    path.write_text(steered.replace(anchor, anchor + sensors + "\n") + text[text.index("\n[observer]"):])
+    return path
+
+
+def test_the_steered_yaw_is_lost_through_the_vendor_gyro(identified_whole, tmp_path):
+    # the same steered azimuths, the controllers reading the INS (its r from the IMU's gyro): the yaw-rate
+    # error after 3 s is 14-44 times the reference's RMS (measured 0.47-1.5 rad/s), against 0.12-0.49 of
+    # it with the hull's own yaw rate (above)
+    from cosim.loop.closed_loop import run_controllers
+    _, design = identified_whole
+    runs = run_controllers("scenarios/gentle.toml", str(REVOLT / "SystemStructure.ssd"), ["ga-dsta", "dsta", "dsmr"],
+                           mapping=str(_steered_with_sensors(tmp_path)), design=str(design), reference="causal")
+    for r in runs:
+        if r.diverged:                              # lost outright
+            continue
+        s = r.series
+        late = s.index >= 3.0
+        e = np.sqrt(np.mean((s["r"] - s["r_d"])[late] ** 2))
+        assert e > 3.0 * np.sqrt(np.mean(s["r_d"][late] ** 2)), (r.controller, e)
 
 
 def test_run_takes_the_mappings_observer_and_none_gives_the_hulls_velocity(capsys, tmp_path, identified_whole):
