@@ -40,11 +40,12 @@ options above select the kernel once (:meth:`SlidingModeController.configure`); 
 from __future__ import annotations
 
 from abc import abstractmethod
-from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
 from controllers.design_model import DesignModel, row_major
+from controllers.gains import REFERENCE_OPTIONS, Gains
 from controllers.tde import TDE_INPUTS, TimeDelayEstimator
 from cosim.core.errors import ConfigError
 from cosim.core.slave import Port, Slave
@@ -52,13 +53,7 @@ from cosim.vessel.model import VesselParameters
 from cosim.vessel.names import NU, TAU_ALLOCATED, TAU_DELIVERED
 from cosim.vessel.nominal import DesignSource, NominalModel
 
-if TYPE_CHECKING:  # gains imports this module for REFERENCE_OPTIONS
-    from controllers.gains import Gains
-
 __all__ = ["REFERENCE_OPTIONS", "ControllerState", "SlidingModeController"]
-
-REFERENCE_OPTIONS = ("preview", "causal")
-"""``v_d+`` in the control law: v_d(k+1) (eq. 17 as written) or v_d(k) (docs/controllers.md)."""
 
 # input indices of v_d+ for each reference option (port order below)
 _PLUS_INDEX = {"preview": (3, 4, 5), "causal": (0, 1, 2)}

@@ -39,14 +39,13 @@ from typing import Any, ClassVar
 import numpy as np
 import tomli_w
 
-from controllers.base import REFERENCE_OPTIONS
 from controllers.tde import TDE_INPUTS, TDE_ORDERS
 from cosim.core.errors import ConfigError
 from cosim.core.values import describe, read_toml
 from cosim.vessel.names import NOMINAL_OPTIONS
 from cosim.vessel.nominal import NominalModel, design_document, parse_design
 
-__all__ = ["DOF", "DSTAGains", "DSMRGains", "Gains", "GAINS_TYPES", "PRESETS", "OPTION_CHOICES",
+__all__ = ["DOF", "DSTAGains", "DSMRGains", "Gains", "GAINS_TYPES", "PRESETS", "OPTION_CHOICES", "REFERENCE_OPTIONS",
            "load_gains", "save_gains", "check_options"]
 
 DOF = ("u", "v", "r")
@@ -186,6 +185,9 @@ PRESETS: dict[str, Gains] = {
     "dsmr": DSMRGains(K_p=(0.8, 0.8, 0.8), q=(20.0, 20.0, 20.0), epsilon=(0.02, 0.02, 0.02)),
 }
 """The paper's Table 3 gain sets by controller name."""
+
+REFERENCE_OPTIONS = ("preview", "causal")
+"""``v_d+`` in the control law: v_d(k+1) (eq. 17 as written) or v_d(k) (docs/controllers.md)."""
 
 OPTION_CHOICES: dict[str, tuple] = {
     "nominal": NOMINAL_OPTIONS,

@@ -11,10 +11,11 @@ fields survive pickling (worker processes send these errors back whole).
 """
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
-if TYPE_CHECKING:  # the master's result type, for the annotations only (no import cycle)
-    from cosim.core.master import SimulationResult
+if TYPE_CHECKING:
+    import numpy as np
+    import pandas as pd
 
 #: FMI status codes by value (identical in FMI 1.0, 2.0 and 3.0 for 0..4; 5 is FMI 2's Pending)
 STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
@@ -65,6 +66,30 @@ class AlgebraicLoopError(CosimError):
     """Feedthrough forms a cycle; the message names every member of the loop."""
 
 
+class PartialRecord(Protocol):
+    """What a :class:`RunError` carries of the run it stopped: the record up to its last valid sample.
+
+    The master attaches its :class:`cosim.core.record.SimulationResult`; this module names only
+    what such a record offers, so that it imports nothing of the master (every module of the
+    kernel imports the errors, the errors import none of them).
+    """
+
+    @property
+    def data(self) -> pd.DataFrame:
+        """``time`` index (s), one column per recorded signal ``"slave.port"``."""
+        ...
+
+    @property
+    def step_size(self) -> float:
+        """The master's step T, s."""
+        ...
+
+    @property
+    def time(self) -> np.ndarray: ...
+
+    def __getitem__(self, signal: str) -> np.ndarray: ...
+
+
 class RunError(CosimError):
     """An error that stopped a run of the master, with where and when it happened.
 
@@ -74,7 +99,7 @@ class RunError(CosimError):
         Simulation time at which it happened, s.
     step_index : int or None
         Master step k (t_k = t_0 + k T) whose step raised it; None outside a master run.
-    partial : SimulationResult or None
+    partial : PartialRecord or None
         The record up to the last valid sample, when the master produced one.
     """
 
@@ -82,16 +107,16 @@ class RunError(CosimError):
 
     time: float | None
     step_index: int | None
-    partial: SimulationResult | None
+    partial: PartialRecord | None
 
     def __init__(self, message: str, *, time: float | None = None, step_index: int | None = None,
-                 partial: SimulationResult | None = None):
+                 partial: PartialRecord | None = None):
         super().__init__(message)
         self.time = time
         self.step_index = step_index
         self.partial = partial
 
-    def in_run(self, step_index: int | None = None, partial: SimulationResult | None = None) -> RunError:
+    def in_run(self, step_index: int | None = None, partial: PartialRecord | None = None) -> RunError:
         """Fill the master's context (its step index, the partial record); returns ``self``.
 
         Only the master calls this, on the error a slave raised, before re-raising it: the fields
@@ -128,7 +153,7 @@ class FMUError(RunError):
 
     def __init__(self, message: str, *, path: str | None = None, function: str | None = None,
                  status: int | None = None, log: str | None = None, time: float | None = None,
-                 step_index: int | None = None, partial: SimulationResult | None = None,
+                 step_index: int | None = None, partial: PartialRecord | None = None,
                  slave: str | None = None):
         super().__init__(message, time=time, step_index=step_index, partial=partial)
         self.path = None if path is None else str(path)
@@ -172,7 +197,7 @@ class DivergenceError(RunError):
     FIELDS: ClassVar[tuple[str, ...]] = ("slave", "signal", "value", "reason") + RunError.FIELDS
 
     def __init__(self, slave: str, signal: str, time: float, value: float, reason: str = "non-finite",
-                 *, step_index: int | None = None, partial: SimulationResult | None = None):
+                 *, step_index: int | None = None, partial: PartialRecord | None = None):
         self.slave, self.signal, self.value, self.reason = slave, signal, value, reason
         if reason == "non-finite":
             msg = f"{slave}.{signal} became {value} at t = {time:.4f} s; run stopped"
@@ -204,7 +229,7 @@ class SimulationTerminated(RunError):
     FIELDS: ClassVar[tuple[str, ...]] = ("slave", "path", "reason") + RunError.FIELDS
 
     def __init__(self, slave: str, time: float, reason: str = "", *, path: str | None = None,
-                 step_index: int | None = None, partial: SimulationResult | None = None):
+                 step_index: int | None = None, partial: PartialRecord | None = None):
         self.slave, self.reason = slave, reason
         self.path = None if path is None else str(path)
         who = path if path is not None else f"slave {slave!r}"

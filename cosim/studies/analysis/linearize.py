@@ -62,7 +62,6 @@ import numpy as np
 import scipy.linalg
 
 from cosim.core.errors import ConfigError, FMUError
-from cosim.vessel.model import VesselParameters
 from cosim.vessel.names import INITIAL, NU, TAU, TAU_EXT, THRUSTER_INPUTS
 
 __all__ = [
@@ -395,8 +394,9 @@ class PlantLinearization:
         """The thrusters' lag per DOF (F3: T_motor), s, or None."""
         return None if self.T_motor is None else (self.T_motor,) * 3
 
-    def as_dict(self, params: VesselParameters | None = None, designs: Sequence[Any] = ()) -> dict[str, Any]:
-        """JSON-ready summary: matrices, eigenvalues, and the mismatch figures."""
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready summary: matrices and eigenvalues (the mismatch figures beside them are
+        :func:`cosim.studies.analysis.mismatch.design_mismatch`'s, which builds on this module)."""
         out: dict[str, Any] = {
             "nu0": self.nu0.tolist(), "tau0": self.tau0.tolist(), "tau0_method": self.tau0_method,
             "tau0_residual": self.tau0_residual, "force_inputs": list(self.force_inputs),
@@ -407,8 +407,6 @@ class PlantLinearization:
         if self.continuous is not None:
             out["continuous_me"] = {"A": self.continuous.A.tolist(), "B": self.continuous.B.tolist(),
                                     "eigenvalues": complex_list(np.linalg.eigvals(self.continuous.A))}
-        from cosim.studies.analysis.mismatch import design_mismatch  # it builds on this module
-        out["mismatch"] = design_mismatch(self, params, designs)
         return out
 
 

@@ -27,7 +27,7 @@ from cosim.loop.closed_loop import plant_label
 from cosim.studies.analysis.closed_loop import analyze_loop, gains_of
 from cosim.studies.analysis.linearize import linearize_plant
 from cosim.studies.analysis.lmi import require_cvxpy
-from cosim.studies.analysis.mismatch import format_mismatch
+from cosim.studies.analysis.mismatch import design_mismatch, format_mismatch
 from cosim.studies.analysis.report import summary_markdown
 from cosim.vessel.model import VesselParameters
 from cosim.vessel.names import DERIVED_NOMINALS, FIDELITIES, NOMINAL_OPTIONS
@@ -203,7 +203,7 @@ def _run_analysis(settings: AnalysisSettings, out: str | Path, ticker: _Bar) -> 
                 if opt in NOMINAL_OPTIONS:
                     plant_designs[lab][opt] = builtin_nominal(opt, src)
     if "identified" in args.nominal:
-        from cosim.studies.designs import identified_design
+        from cosim.studies.identified_designs import identified_design
         for plant, lab in zip(plants, labels):
             plant_designs[lab]["identified"] = identified_design(plant, out, mapping=args.mapping,
                                                                  fmi_version=args.fmi_version, T=T, progress=progress)
@@ -277,7 +277,8 @@ def _run_analysis(settings: AnalysisSettings, out: str | Path, ticker: _Bar) -> 
         "fmi_version": args.fmi_version,
         "environment": (args.environment.describe() if args.environment is not None else "calm"),
         "operating_points": [{"index": i, "nu0": list(p), "note": n} for i, (p, n) in enumerate(zip(points, point_notes))],
-        "plants": {lab: {"points": [lins[(lab, i)].as_dict(sources[lab], list(plant_designs[lab].values()))
+        "plants": {lab: {"points": [{**lins[(lab, i)].as_dict(),
+                                     "mismatch": design_mismatch(lins[(lab, i)], sources[lab], list(plant_designs[lab].values()))}
                                     for i in range(len(points))]} for lab in labels},
         "controllers": {c.label: {"law": c.gains.law, "gains": c.gains.as_dict()} for c in controllers},
         "options": {"nominal": list(args.nominal), "tde_order": list(args.tde), "reference": list(args.reference),

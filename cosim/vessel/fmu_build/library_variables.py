@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from cosim.vessel.fmu_build.variables import Variable
+from cosim.vessel.fmu_build.variable import Variable
 from cosim.vessel.library import VESSELS, LibraryVessel
 from cosim.vessel.library.thrusters import THRUSTER_FIELDS, thrust
 from cosim.vessel.library.vessel import SEA_HULL_FIELDS

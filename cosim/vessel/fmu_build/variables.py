@@ -10,11 +10,11 @@ no model constant is copied here.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
 
 import numpy as np
 
 from cosim.core.errors import FMUError
+from cosim.vessel.fmu_build.variable import Variable
 from cosim.vessel.model import PARAMETER_NAMES, MatrixODE, ThrusterLayout, VesselODE, VesselParameters
 from cosim.vessel.names import FIDELITIES, MATRIX_PLANT, PLANT_MODELS, TAU_DELIVERED
 
@@ -35,30 +35,6 @@ MATRIX = (MATRIX_PLANT,)
 FORCE_DRIVEN = F0_F2 + MATRIX
 
 # -- the variable table ----------------------------------------------------------------------
-@dataclass(frozen=True)
-class Variable:
-    """One FMU variable.
-
-    ``kind`` says where it lives in the C model: ``state`` (``x[index]``), ``aux`` (computed:
-    ``c`` is a field of ``VesselAux``), ``input`` / ``param`` (``c`` is a field of
-    ``VesselModel``). ``fidelities`` lists the FMUs that have it.
-    """
-
-    name: str
-    vr: int
-    causality: str            # output | local | input | parameter
-    variability: str          # continuous | fixed
-    unit: str | None
-    start: float | int | None
-    description: str
-    kind: str                 # state | aux | input | param
-    c: str                    # C field (see kind); for states the state index
-    fidelities: tuple[str, ...] = PLANT_MODELS
-    type: str = "Real"        # Real (Float64) | Integer (Int32)
-    derivative_of: str | None = None
-    minimum: int | None = None   # Integer parameters: the smallest value the FMU accepts
-
-
 _P = VesselParameters()
 _T = ThrusterLayout()
 

@@ -229,7 +229,7 @@ class MappedPlant(Slave):
         """
         from cosim.fmi.cs_slave import read_description
         from cosim.fmi.importer import open_fmu_slave
-        from cosim.vessel.plants import is_system_plant, plant_fmu
+        from cosim.vessel.plant_specs import is_system_plant, plant_fmu
         m = mapping if isinstance(mapping, PlantMapping) else load_mapping(mapping)
         if out_of_process is not None:
             m = dataclasses.replace(m, out_of_process=out_of_process)
