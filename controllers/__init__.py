@@ -24,7 +24,7 @@ from cosim.vessel.model import VesselParameters
 from cosim.vessel.nominal import DesignSource, NominalModel, load_design
 
 __all__ = [
-    "CONTROLLER_NAMES", "CONTROLLERS", "DEFAULT_OPTIONS", "DSMR", "DSMRGains", "DSTA", "DSTAGains",
+    "CONTROLLER_NAMES", "CONTROLLERS", "DEFAULT_OPTIONS", "DSMR", "DSMRGains", "DSTA", "DSTAGains", "GAINS_TYPES",
     "DesignModel", "NominalModel", "PRESETS", "REFERENCE_OPTIONS", "SlidingModeController", "TDE_INPUTS", "TDE_ORDERS",
     "TimeDelayEstimator", "load_gains", "make_controller", "save_gains",
 ]
@@ -42,7 +42,7 @@ loop chooses it from the plant, docs/controllers.md)."""
 
 def _resolve(spec: str | Path | Gains) -> tuple[Gains, dict[str, Any]]:
     """-> (gains, options from a gains file)."""
-    if isinstance(spec, tuple(GAINS_TYPES.values())):
+    if isinstance(spec, (DSTAGains, DSMRGains)):            # the GAINS_TYPES
         return spec, {}
     if isinstance(spec, str) and spec in PRESETS:
         return PRESETS[spec], {}

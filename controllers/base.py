@@ -58,7 +58,7 @@ __all__ = ["REFERENCE_OPTIONS", "ControllerState", "SlidingModeController"]
 # input indices of v_d+ for each reference option (port order below)
 _PLUS_INDEX = {"preview": (3, 4, 5), "causal": (0, 1, 2)}
 
-_INPUTS = (
+_INPUTS: tuple[Port, ...] = (
     Port("u_d", "m/s", description="surge speed reference at t_k"),
     Port("v_d", "m/s", description="sway speed reference at t_k"),
     Port("r_d", "rad/s", description="yaw rate reference at t_k"),
@@ -69,7 +69,7 @@ _INPUTS = (
     Port("v", "m/s", description="measured sway speed"),
     Port("r", "rad/s", description="measured yaw rate"),
 )
-_OUTPUTS = (
+_OUTPUTS: tuple[Port, ...] = (
     Port("tau_X", "N", description="surge force command"),
     Port("tau_Y", "N", description="sway force command"),
     Port("tau_N", "N.m", description="yaw moment command"),
@@ -134,6 +134,8 @@ class SlidingModeController(Slave):
 
     law: ClassVar[str]
     gains_type: ClassVar[type]
+    #: the controller's name in result rows (the closed loop sets it; else its slave name is used)
+    label: str
 
     inputs = _INPUTS
     outputs = _OUTPUTS
@@ -246,7 +248,7 @@ class SlidingModeController(Slave):
         self._aw = tuple(float(x) for x in aw) if anti_windup else None
         self._kernel = kernel
         # the master's `slave.step(t, dt)` then calls the kernel directly (instance attribute)
-        self.step = kernel
+        self.step = kernel      # type: ignore[method-assign]  # an instance attribute over the method, bound once by the master
         # bound methods hoisted once, so a step pays one attribute look-up each
         self._estimate = self.tde.estimate_uvr
         self._estimate_delivered = self.tde.estimate_delivered_uvr

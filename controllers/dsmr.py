@@ -31,6 +31,7 @@ class DSMR(SlidingModeController):
 
     law: ClassVar[str] = "dsmr"
     gains_type: ClassVar[type] = DSMRGains
+    gains: DSMRGains           # the constructor checks it is a gains_type
 
     def _init_law(self) -> None:
         g, T = self.gains, self.T

@@ -36,6 +36,7 @@ class DSTA(SlidingModeController):
 
     law: ClassVar[str] = "dsta"
     gains_type: ClassVar[type] = DSTAGains
+    gains: DSTAGains           # the constructor checks it is a gains_type
 
     def _init_law(self) -> None:
         g, T = self.gains, self.T

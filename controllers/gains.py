@@ -34,9 +34,10 @@ import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
+import numpy.typing as npt
 import tomli_w
 
 from controllers.tde import TDE_INPUTS, TDE_ORDERS
@@ -89,6 +90,9 @@ def _shown(value: Any) -> str:
     return describe(value)
 
 
+_G = TypeVar("_G", bound="_DiagonalGains")
+
+
 class _DiagonalGains:
     """Shared behaviour of the gain dataclasses (validation, gene vectors)."""
 
@@ -108,14 +112,14 @@ class _DiagonalGains:
         return np.array([x for name in self.FIELDS for x in getattr(self, name)], dtype=float)
 
     @classmethod
-    def from_vector(cls, x: Sequence[float]):
+    def from_vector(cls: type[_G], x: npt.ArrayLike) -> _G:
         """Inverse of :meth:`to_vector`; raises ConfigError on a wrong length or bad value."""
-        x = np.asarray(x, dtype=float).ravel()
+        genes = np.asarray(x, dtype=float).ravel()
         n = len(cls.GENE_NAMES)
-        if x.size != n:
+        if genes.size != n:
             raise ConfigError(f"{cls.__name__}.from_vector: expected {n} genes "
-                              f"({', '.join(cls.GENE_NAMES)}), got {x.size}")
-        return cls(**{name: tuple(x[3 * i:3 * i + 3]) for i, name in enumerate(cls.FIELDS)})
+                              f"({', '.join(cls.GENE_NAMES)}), got {genes.size}")
+        return cls(**{name: tuple(genes[3 * i:3 * i + 3]) for i, name in enumerate(cls.FIELDS)})
 
     def as_dict(self) -> dict[str, list[float]]:
         """``{field: [u, v, r]}``, as written to a gains file."""
@@ -172,7 +176,7 @@ class DSMRGains(_DiagonalGains):
 
 Gains = DSTAGains | DSMRGains
 
-GAINS_TYPES: dict[str, type[_DiagonalGains]] = {cls.law: cls for cls in (DSTAGains, DSMRGains)}
+GAINS_TYPES: dict[str, type[DSTAGains] | type[DSMRGains]] = {cls.law: cls for cls in (DSTAGains, DSMRGains)}
 """Control-law name -> its gains dataclass."""
 
 PRESETS: dict[str, Gains] = {

@@ -209,10 +209,12 @@ class TimeDelayEstimator:
     def set_state(self, state: tuple[Sequence[float], Sequence[float]]) -> None:
         """Restore a snapshot from :meth:`get_state`."""
         h, gp = state
-        self._h = tuple(float(x) for x in h)
-        self._gp = tuple(float(x) for x in gp)
-        if len(self._h) != 9 or len(self._gp) != 3:
+        if len(h) != 9 or len(gp) != 3:
             raise ValueError("TDE state must be (9 floats, 3 floats)")
+        p1, p2, p3, q1, q2, q3, h1, h2, h3 = map(float, h)
+        g1, g2, g3 = map(float, gp)
+        self._h = (p1, p2, p3, q1, q2, q3, h1, h2, h3)
+        self._gp = (g1, g2, g3)
 
     def __repr__(self) -> str:
         return (f"TimeDelayEstimator(order={self.order}, model={self.model.option!r}, "

@@ -282,7 +282,7 @@ def parse_point(text: str) -> tuple[float, float, float]:
         if abs(x) > lim:
             raise ConfigError(f"--at {text!r}: {name} = {x:g} {unit} is beyond what a surface vessel does "
                               f"(|{name}| <= {lim:g} {unit})")
-    return vals  # type: ignore[return-value]
+    return vals
 
 
 def design_option(args: argparse.Namespace, plant: Any = None, out: Any = None, T: float = 0.01,

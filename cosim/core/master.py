@@ -28,6 +28,7 @@ import math
 import re
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 
@@ -54,6 +55,9 @@ _DOUBLE = ctypes.sizeof(ctypes.c_double)
 _ELEMENT = re.compile(r"^(.*)\[[0-9, ]+\]$")
 
 Pairs = tuple[tuple[int, int], ...]
+
+#: a slave as added: add and replace return the slave they were given, of its own type
+S = TypeVar("S", bound=Slave)
 
 
 @dataclass(frozen=True)
@@ -115,7 +119,7 @@ class Master:
         self.decoupled: dict[str, tuple[str, ...]] = {}
 
     # -- building ------------------------------------------------------------------------------
-    def add(self, slave: Slave, multiple: int = 1) -> Slave:
+    def add(self, slave: S, multiple: int = 1) -> S:
         """Add a slave that steps every ``multiple`` master steps (with dt = multiple T)."""
         if slave.name in self.slaves:
             raise ConnectionError_(f"a slave named {slave.name!r} is already in the master")
@@ -126,7 +130,7 @@ class Master:
         self._plan = None
         return slave
 
-    def replace(self, slave: Slave) -> Slave:
+    def replace(self, slave: S) -> S:
         """Swap in a slave with the same name and ports (e.g. a controller with other gains)."""
         old = self.slave(slave.name)
         if ([(p.name, p.type) for p in old.inputs], [(p.name, p.type) for p in old.outputs]) != \

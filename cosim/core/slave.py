@@ -245,6 +245,24 @@ class Slave(ABC):
         self.terminate()
 
 
+class VariableSlave(Slave):
+    """A slave with named variables beyond its ports: an FMU (in this process or a worker), a
+    system of FMUs, a plant around one. Start values and parameters are set, and any variable
+    read back, by name (FMU units), between runs or after one."""
+
+    @abstractmethod
+    def variable_names(self) -> list[str]:
+        """Every variable a name may address (ports and parameters alike)."""
+
+    @abstractmethod
+    def set_parameters(self, values: Mapping[str, Any]) -> None:
+        """Set start values / parameters by name for the next run (before its start)."""
+
+    @abstractmethod
+    def get_value(self, name: str) -> Any:
+        """The current value of a variable by name."""
+
+
 def ports(spec: str | Sequence[str], unit: str = "", type: str = "Float64") -> tuple[Port, ...]:
     """Shorthand: ``ports("u v r", "m/s")`` -> three Ports with that unit (and type)."""
     names = spec.split() if isinstance(spec, str) else list(spec)

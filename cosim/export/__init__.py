@@ -62,6 +62,15 @@ def _module_path(name: str) -> Path | None:
     return None
 
 
+def _module_file(name: str) -> Path:
+    """:func:`_module_path` of a module that has one: every name :func:`_module_level_imports`
+    returns, and their packages."""
+    path = _module_path(name)
+    if path is None:
+        raise FileNotFoundError(f"module {name} has no file below {_ROOT}")
+    return path
+
+
 def _is_type_checking(test: ast.expr) -> bool:
     return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or \
         (isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
@@ -117,10 +126,10 @@ def bundled_modules(script: str | Path) -> list[Path]:
         seen.add(name)
         parts = name.split(".")
         todo.extend(".".join(parts[:i]) for i in range(1, len(parts)))     # parent packages
-        path = _module_path(name)
+        path = _module_file(name)
         tree = ast.parse(path.read_text(encoding="utf-8"), str(path))
         todo.extend(_module_level_imports(tree, name, path.name == "__init__.py"))
-    return sorted({_module_path(n) for n in seen})
+    return sorted({_module_file(n) for n in seen})
 
 
 # -- building -----------------------------------------------------------------------------------

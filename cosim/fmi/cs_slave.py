@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim.core.errors import ConnectionError_, FMUError, SimulationTerminated
-from cosim.core.slave import Port, Slave
+from cosim.core.slave import Port, Slave, VariableSlave
 from cosim.core.steploop import NativeStep, RaiseStop
 from cosim.fmi.access import Access, reader, writer
 from cosim.fmi.description import (
@@ -74,7 +74,7 @@ def port_assumed_feedthrough(md, outs: PortTable, path: Path | None) -> frozense
     return frozenset(p.name for p, pv in zip(outs.ports, outs.vars) if pv.var.name in undeclared)
 
 
-class FMUSlave(FMUInstance, Slave):
+class FMUSlave(FMUInstance, VariableSlave):
     """A co-simulation FMU (FMI 1.0, 2.0 or 3.0) as a slave.
 
     Parameters

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim.core.errors import ConfigError, FMUError
-from cosim.core.slave import Port, Slave
+from cosim.core.slave import Port, VariableSlave
 from cosim.fmi.description import (
     binary_platforms,
     fmi1_capabilities,
@@ -168,7 +168,7 @@ def choose_kind(info: FMUInfo, kind: str = "auto") -> str:
 def open_fmu_slave(path: str | Path, name: str = "plant", parameters: Mapping[str, Any] | None = None,
                    kind: str = "auto", out_of_process: str | bool = "auto", *, integrator: str = "rk4",
                    substeps: int = 4, rtol: float = 1e-8, timeout: float | None = None,
-                   logging: FMILogging | None = None) -> Slave:
+                   logging: FMILogging | None = None) -> VariableSlave:
     """A slave for any FMU file, with the interface and the process chosen for it.
 
     Parameters

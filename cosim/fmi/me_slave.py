@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from cosim.core.errors import ConfigError, FMUError, SimulationTerminated
-from cosim.core.slave import Slave
+from cosim.core.slave import VariableSlave
 from cosim.fmi.access import Access, reader, writer
 from cosim.fmi.cs_slave import port_assumed_feedthrough, port_feedthrough
 from cosim.fmi.instance import FMILogging
@@ -47,7 +47,7 @@ __all__ = ["MEFMUSlave", "INTEGRATORS"]
 MAX_EVENTS_PER_STEP = 10000
 
 
-class MEFMUSlave(Slave):
+class MEFMUSlave(VariableSlave):
     """A model-exchange FMU (FMI 1.0, 2.0 or 3.0) stepped with events by RK4 or CVode.
 
     Parameters

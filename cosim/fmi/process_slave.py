@@ -25,7 +25,7 @@ from typing import Any
 
 from cosim.core import interrupt
 from cosim.core.errors import CosimError, FMUError, SimulationTerminated, describe_exit
-from cosim.core.slave import Port, Slave
+from cosim.core.slave import Port, Slave, VariableSlave
 
 _STEP = b"S"
 _OK = b"K"
@@ -187,7 +187,7 @@ def _error_reply(e: BaseException, outputs: list | None = None, objects: list | 
     return ("err", err, outputs, objects)
 
 
-class ProcessSlave(Slave):
+class ProcessSlave(VariableSlave):
     """The slave ``factory(**kwargs)``, run in a worker process (see module doc).
 
     Parameters

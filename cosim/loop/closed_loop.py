@@ -14,10 +14,11 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -46,6 +47,9 @@ from cosim.vessel.names import INITIAL as INITIAL_PARAMETERS
 from cosim.vessel.observer import ObservedPlant, ObserverSettings, observer_option, sea_state
 from cosim.vessel.plants import layout_from
 from cosim.vessel.scenario import CHANNEL_INPUTS, REFERENCE_NAMES, Scenario, load_scenario
+
+if TYPE_CHECKING:
+    from controllers.base import SlidingModeController
 
 #: Divergence bounds on the plant's body velocities (documented in docs/closed_loop.md): a run
 #: whose |u|, |v| or |r| exceeds them is stopped and reported as diverged. They are ~7-20x the
@@ -155,8 +159,8 @@ def loop_feedback(plant: Slave, allocation: Slave | None = None) -> Feedback:
     return Feedback(free_dofs=free_dofs)
 
 
-def make_plant(plant: str | Path, *, fmi_version: int = 2, parameters: Mapping[str, float] | None = None,
-               mapping: str | Path | None = None, name: str = "plant", isolated: bool = False) -> Slave:
+def make_plant(plant: str | os.PathLike, *, fmi_version: int = 2, parameters: Mapping[str, float] | None = None,
+               mapping: str | os.PathLike | None = None, name: str = "plant", isolated: bool = False) -> Slave:
     """A plant slave: a fidelity name (our FMU, built on demand) or a path to an FMU.
 
     With ``mapping`` (a plant mapping TOML, see docs/plant_mapping.md) an external FMU is wrapped
@@ -168,7 +172,7 @@ def make_plant(plant: str | Path, *, fmi_version: int = 2, parameters: Mapping[s
                       isolated=isolated)
 
 
-def plant_label(plant: str | Path) -> str:
+def plant_label(plant: str | os.PathLike) -> str:
     """How results name a plant: a fidelity name, an FMU's (or system file's) stem, or a design model's plant label
     (``identified:<plant>`` or ``linear:<design label>``, :class:`cosim.vessel.linear_plant.LinearPlantModel`)."""
     p = str(plant)
@@ -229,6 +233,8 @@ class ClosedLoop:
             plant.use_sea(sea_state(scenario))
         self.plant = plant
         self.controller = controller
+        #: how results name the plant (build_loop: :func:`plant_label` of its spec)
+        self.plant_label = plant_label or plant.name
         self.scenario = scenario
         self.master = m = Master(scenario.step, method=method)
         in_names = {p.name for p in plant.inputs}
@@ -237,7 +243,6 @@ class ClosedLoop:
         if missing:
             raise ConfigError(f"plant {plant.name!r}: no output {', '.join(missing)} "
                               f"(outputs: {', '.join(sorted(out_names)) or 'none'}); map it with --mapping")
-        self._initial = {}
         from cosim.vessel.sea.plants import environment_start_values
         variables = getattr(plant, "variable_names", lambda: ())() if hasattr(plant, "set_parameters") else ()
         env = environment_start_values(variables, scenario.environment, plant_label or plant.name)
@@ -246,7 +251,7 @@ class ClosedLoop:
                     if INITIAL_PARAMETERS[k] in variables}
             plant.set_parameters({**init, **env, **(plant_parameters or {})})
         m.add(plant)
-        self.allocation = None
+        self.allocation: ThrustAllocation | None = None
         commands: list[str] = []
         if allocation is not None:
             # a library vessel's allocation: its command outputs name the plant's inputs
@@ -329,8 +334,14 @@ class ClosedLoop:
     def _connect_feedback(self, controller: Slave) -> None:
         fb, m = self.feedback, self.master
         if getattr(controller, "tde_input", "commanded") == "delivered":
+            if fb.delivered is None:       # _configure refuses the option on such a plant
+                raise ConfigError(f"controller {controller.name!r} takes the delivered force, which plant "
+                                  f"{self.plant.name!r} does not report")
             m.connect_all(fb.delivered, controller.name, dict(zip(fb.delivered_ports, TAU_DELIVERED)))
         if getattr(controller, "anti_windup", False):
+            if fb.allocated is None:
+                raise ConfigError(f"controller {controller.name!r} has the anti-windup, which needs an allocation "
+                                  f"before plant {self.plant.name!r}")
             m.connect_all(fb.allocated, controller.name, TAU_ALLOCATED)
 
     def _give_model(self, controller: Slave) -> None:
@@ -511,7 +522,7 @@ def build_loop(scenario: str | Path | Scenario, plant: str | Path = "nonlinear",
     return loop
 
 
-def make_labelled_controller(spec, T: float, **options) -> Slave:
+def make_labelled_controller(spec, T: float, **options) -> SlidingModeController:
     """``controllers.make_controller(spec, T=T, name="ctrl", ...)`` labelled for the metrics rows."""
     from controllers import make_controller
     ctrl = make_controller(spec, T=T, name="ctrl", **options)
@@ -560,9 +571,8 @@ def run_controllers(scenario, plant="nonlinear", controllers=("ga-dsta", "dsta",
         for i, spec in enumerate(specs):
             if i:
                 loop.set_controller(make_labelled_controller(spec, loop.scenario.step, **options))
-            if labels is not None:
-                loop.controller.label = labels[i]
-            results.append(loop.run(plant=loop.plant_label))
+            named = {"controller": labels[i]} if labels is not None else {}
+            results.append(loop.run(plant=loop.plant_label, **named))
     finally:
         loop.close()
     return results

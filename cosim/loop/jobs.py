@@ -10,10 +10,13 @@ import os
 from collections.abc import Hashable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from cosim.core.errors import ConfigError
 from cosim.parallel.job import Job
+
+if TYPE_CHECKING:
+    import numpy as np
 
 __all__ = ["ClosedLoopJob", "LoopSpec", "LoopTask"]
 
@@ -155,6 +158,8 @@ class _LoopContext:
     loop: Any
     base: dict[str, float]            # start values the job sets (scenario initial state + spec)
     touched: set[str] = field(default_factory=set)
+    #: the scenario's disturbance samples, for a job that perturbs them per task (compare's Monte Carlo)
+    base_disturbance: dict[str, np.ndarray] | None = None
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,7 @@ def _pair(ax, x, w, ours: Sequence[float], paper: Sequence[float] | None, colour
     pair = paper is not None           # two bars per controller: upright values fit their width
     b = ax.bar(x - (w / 2 if pair else 0), ours, w, color=colours, label="this work")
     annotate_bars(ax, b, ours, fmt, fontsize=6.5 if pair else 7.0, vertical=pair)
-    if pair:
+    if paper is not None:
         bp = ax.bar(x + w / 2, paper, w, color="white", edgecolor=colours, hatch="///", label="paper")
         annotate_bars(ax, bp, paper, fmt, fontsize=6.5, vertical=True)
 
@@ -150,6 +150,7 @@ def heatmap_figure(df: pd.DataFrame, metric: str) -> plt.Figure:
                 else:
                     text[i][j] = f"lost\n{n_lost}/{n}"
         finite = M[np.isfinite(M) & (M > 0)] if metric in LOG_COLOUR else M[np.isfinite(M)]
+        norm: Normalize
         if finite.size and metric in LOG_COLOUR and finite.min() > 0 and finite.max() / finite.min() > 20:
             norm = LogNorm(finite.min(), finite.max())
         else:

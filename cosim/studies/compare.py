@@ -131,7 +131,8 @@ class Perturbation:
         tau = values.real(dist.get("tau", 2.0), f"{path}: disturbance.tau", positive=True)
         # numpy seeds are non-negative; 2**63 keeps [seed, sample] an ordinary integer pair
         seed = values.integer(data.get("seed", 0), f"{path}: seed", low=0, high=2**63 - 1)
-        return cls(tuple(spreads), tuple(float(x) for x in sigma), float(tau), seed, str(path))
+        s_u, s_v, s_r = (float(x) for x in sigma)
+        return cls(tuple(spreads), (s_u, s_v, s_r), float(tau), seed, str(path))
 
 
 def gauss_markov(seed: int, n: int, T: float, sigma: Sequence[float], tau: float) -> np.ndarray:

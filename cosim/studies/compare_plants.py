@@ -220,8 +220,9 @@ def matrix_plants(entries: Sequence[str | MatrixPlant], *, mapping=None, out: st
                   progress: Callable[[str], None] | None = None) -> list[MatrixPlant]:
     """Resolve ``--plants`` entries (see the module doc); ``identified:`` ones are identified now into
     ``out/identified/`` unless kept there. Entries already resolved pass through."""
-    if all(isinstance(e, MatrixPlant) for e in entries):
-        return list(entries)                      # type: ignore[arg-type]
+    resolved = [e for e in entries if isinstance(e, MatrixPlant)]
+    if len(resolved) == len(entries):
+        return resolved
     if any(isinstance(e, MatrixPlant) for e in entries):
         raise ConfigError("plants: give either --plants entries or resolved plants, not both")
     parsed = _parse([str(e) for e in entries])

@@ -34,6 +34,7 @@ from cosim.fmi.units import declared_unit
 from cosim.system.description import Component, Connection, Connector, Parameter, SystemDescription
 from cosim.system.ssp import DEFAULT_SSD
 from cosim.system.writer import write_osp, write_osp_model_description, write_ssd, write_ssv
+from cosim.system.xmlfile import Where
 from cosim.vessel.names import INITIAL, NU, REFERENCES, REFERENCES_NEXT, TAU
 
 __all__ = ["FORMATS", "export_system"]
@@ -73,22 +74,24 @@ def _description(scenario, paths: dict[str, Path]) -> SystemDescription:
     plant_inputs = [p.name for p in real_ports(mds["plant"], "input")[1]]
     desc = SystemDescription(name=f"{scenario.name}_loop", path=Path(f"{scenario.name}_loop"), format="SSP 1.0",
                              start_time=0.0, stop_time=float(scenario.duration), step_size=float(scenario.step))
+    # what the readers would say of a file: here the place is the description this study makes
+    made = Where(f"{desc.name} (made by export-system)")
     for name, p in paths.items():
-        desc.components[name] = Component(name, p, where=None)
+        desc.components[name] = Component(name, p, where=made)
     for src, dst in loop_connections(outs, plant_inputs):
         ends = []
         for sig in (src, dst):
             comp, var = sig.split(".", 1)
             v = ports[comp][var]
-            desc.components[comp].connectors[var] = Connector(var, v.causality, "Real", declared_unit(mds[comp], v), None)
+            desc.components[comp].connectors[var] = Connector(var, v.causality, "Real", declared_unit(mds[comp], v), made)
             ends.append((comp, var))
-        desc.connections.append(Connection(ends[0], ends[1], None))
+        desc.connections.append(Connection(ends[0], ends[1], made))
     plant_vars = ports["plant"]
     desc.components["plant"].parameters = [
-        Parameter(INITIAL[k], float(v), "Real", None, None) for k, v in scenario.initial.items()
+        Parameter(INITIAL[k], float(v), "Real", None, made) for k, v in scenario.initial.items()
         if INITIAL[k] in plant_vars]
     desc.components["ctrl"].parameters = [
-        Parameter(v.name, _start(v), v.type, None, None) for v in mds["ctrl"].modelVariables
+        Parameter(v.name, _start(v), v.type, None, made) for v in mds["ctrl"].modelVariables
         if v.causality == "parameter"]
     return desc
 

@@ -13,6 +13,7 @@ import os
 import re
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Literal, overload
 
 from cosim.core.errors import ConfigError
 from cosim.vessel.nominal import NominalModel, load_design
@@ -51,6 +52,13 @@ def _safe(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", text)[:40] or "plant"
 
 
+@overload
+def identified_design(plant: str | os.PathLike, out: str | os.PathLike, *, mapping: str | os.PathLike | None = None,
+                      fmi_version: int = 2, T: float = 0.01, progress=None,
+                      cached_only: Literal[False] = False) -> NominalModel: ...
+@overload
+def identified_design(plant: str | os.PathLike, out: str | os.PathLike, *, mapping: str | os.PathLike | None = None,
+                      fmi_version: int = 2, T: float = 0.01, progress=None, cached_only: bool) -> NominalModel | None: ...
 def identified_design(plant: str | os.PathLike, out: str | os.PathLike, *, mapping: str | os.PathLike | None = None,
                       fmi_version: int = 2, T: float = 0.01, progress=None, cached_only: bool = False) -> NominalModel | None:
     """The plant's identified design model, from ``out/identified/`` or identified now and kept there.
@@ -68,6 +76,14 @@ def _identified_folder(plant: str | os.PathLike, out: str | os.PathLike, mapping
     return Path(out) / CACHE_FOLDER / f"{_safe(plant_label(plant))}-{key[:16]}"
 
 
+@overload
+def identified_design_file(plant: str | os.PathLike, out: str | os.PathLike, *,
+                           mapping: str | os.PathLike | None = None, fmi_version: int = 2, T: float = 0.01,
+                           progress=None, cached_only: Literal[False] = False) -> Path: ...
+@overload
+def identified_design_file(plant: str | os.PathLike, out: str | os.PathLike, *,
+                           mapping: str | os.PathLike | None = None, fmi_version: int = 2, T: float = 0.01,
+                           progress=None, cached_only: bool) -> Path | None: ...
 def identified_design_file(plant: str | os.PathLike, out: str | os.PathLike, *,
                            mapping: str | os.PathLike | None = None, fmi_version: int = 2, T: float = 0.01,
                            progress=None, cached_only: bool = False) -> Path | None:

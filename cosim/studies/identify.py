@@ -193,7 +193,7 @@ def fit_figure(ident: Identification):
         if ident.pose_only:
             from cosim.vessel.identification.fit import velocities_from_pose
             v = p.experiment.validation
-            meas = velocities_from_pose(p.experiment.fit, v.eta, v.tau, ident.T)[:sim.shape[0]]
+            meas = velocities_from_pose(p.experiment.fit, v.pose(), v.tau, ident.T)[:sim.shape[0]]
         else:
             meas = p.experiment.validation.nu[:sim.shape[0]]
         for j, name in enumerate(DOF_NAMES):

@@ -230,7 +230,8 @@ class RunSummary:
             return None
         d = self.data.iloc[:-1]
         e = np.column_stack([d[f"ref.{r}"] - d[f"plant.{v}"] for r, v in (("u_d", "u"), ("v_d", "v"), ("r_d", "r"))])
-        return tuple(float(x) for x in np.sqrt(np.mean(e ** 2, axis=0)))
+        u, v, r = (float(x) for x in np.sqrt(np.mean(e ** 2, axis=0)))
+        return u, v, r
 
 
 def run_our_master(fmus: LoopFMUs, method: str = "gauss-seidel", *, python_components: bool = False,
@@ -278,6 +279,8 @@ def run_our_master(fmus: LoopFMUs, method: str = "gauss-seidel", *, python_compo
         result = master.run(stop, limits=limits)
         out = RunSummary(label, result.data)
     except DivergenceError as err:
+        if err.partial is None:          # the master attaches the record up to the divergence
+            raise
         out = RunSummary(label, err.partial.data, err.time, str(err))
     finally:
         master.terminate()
@@ -448,7 +451,8 @@ def independent_master_check(scenario: Any = "paper_s1", plant: str | Path = "no
         sc = replace(sc, duration=float(duration))
     options = {"nominal": nominal, "reference": reference, "tde_order": tde_order}
     with tempfile.TemporaryDirectory(prefix="vessel_cosim_verify_") as tmp:
-        fmus = export_loop_fmus(workdir or tmp, sc, plant, controller, **options)
+        fmus = export_loop_fmus(workdir or tmp, sc, plant, controller, nominal=nominal, reference=reference,
+                                tde_order=tde_order)
         runs = {"python-gs": run_our_master(fmus, python_components=True, scenario=sc,
                                             controller=controller, options=options)}
         runs["fmu-gs"] = run_our_master(fmus, "gauss-seidel")

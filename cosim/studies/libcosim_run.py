@@ -109,8 +109,9 @@ def record(lc: SimpleNamespace, ex, columns: Sequence[str], n_steps: int, step: 
                   ctypes.c_size_t(done + 1), vals, steps, times)
         if got < 0:
             raise CosimError(f"libcosim's observer returned no samples of {c}: {lc.last_error()}")
-        samples[c] = (np.frombuffer(steps, dtype=np.int64)[:got].copy(),
-                      np.frombuffer(vals, dtype=np.float64)[:got].copy())
+        # ctypes arrays export the buffer protocol (numpy's stubs list only bytes-like types)
+        samples[c] = (np.frombuffer(memoryview(steps), dtype=np.int64)[:got].copy(),
+                      np.frombuffer(memoryview(vals), dtype=np.float64)[:got].copy())
     del observer
     return Recording(samples, done, seconds, message)
 

@@ -101,7 +101,10 @@ def save(fig: plt.Figure, path: str | Path) -> Path:
     with atomic_path(path) as tmp:
         fmt = path.suffix.lstrip(".") or "png"
         # zlib level 1: a third faster than the default for a few percent more bytes
-        fig.savefig(tmp, format=fmt, **({"pil_kwargs": {"compress_level": 1}} if fmt == "png" else {}))
+        if fmt == "png":
+            fig.savefig(tmp, format=fmt, pil_kwargs={"compress_level": 1})
+        else:
+            fig.savefig(tmp, format=fmt)
     plt.close(fig)
     return path
 

@@ -19,6 +19,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -131,8 +132,9 @@ def decay_factor(controller: str) -> tuple[float, float, float]:
     from controllers.gains import PRESETS, DSMRGains
     g = PRESETS[controller]
     if isinstance(g, DSMRGains):
-        return tuple(1.0 - q * 0.01 for q in g.q)
-    return tuple(g.K_1)
+        q_u, q_v, q_r = g.q
+        return 1.0 - q_u * 0.01, 1.0 - q_v * 0.01, 1.0 - q_r * 0.01
+    return g.K_1
 
 
 def predicted_rmse(scenario: Scenario, controller: str) -> tuple[float, float, float]:
@@ -141,8 +143,9 @@ def predicted_rmse(scenario: Scenario, controller: str) -> tuple[float, float, f
     jumps = reference_jumps(scenario)
     rho = decay_factor(controller)
     n = scenario.n_steps
-    return tuple(math.sqrt(sum(d * d for _, d in jumps[dof]) / (n * (1.0 - rho[i] ** 2)))
-                 for i, dof in enumerate(NU))
+    u, v, r = (math.sqrt(sum(d * d for _, d in jumps[dof]) / (n * (1.0 - rho[i] ** 2)))
+               for i, dof in enumerate(NU))
+    return u, v, r
 
 
 def loop_radii(T: float = 0.01, params: VesselParameters | None = None) -> list[dict]:
@@ -164,7 +167,7 @@ def loop_radii(T: float = 0.01, params: VesselParameters | None = None) -> list[
                       states=list(NU), name="plant")
         for nominal in ("paper", "diagonal", "full"):
             for order in (1, 2):
-                row = {"plant": name, "nominal": nominal, "tde_order": order}
+                row: dict[str, Any] = {"plant": name, "nominal": nominal, "tde_order": order}
                 for c in paper.CONTROLLERS:
                     row[c] = spectral_radius(plant, PRESETS[c], nominal=nominal, tde_order=order, params=p)
                 rows.append(row)
@@ -262,10 +265,10 @@ def write_report(rep: Reproduction, out: Path, figures: Sequence[Path] = ()) -> 
           "| setting | stable runs | RMSE entries within 10 % | median abs. rel. diff. RMSE | max | "
           "median abs. rel. diff. energy | RMSE ranking as paper | energy ranking as paper |",
           "|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        L.append(f"| {r['setting'].label} | {r['stable']}/{r['runs']} | {r['rmse_within']}/{r['rmse_total']} | "
-                 f"{_pct(r['rmse_median'])} | {_pct(r['rmse_max'])} | {_pct(r['energy_median'])} | "
-                 f"{'yes' if r['rank_rmse'] else 'no'} | {'yes' if r['rank_energy'] else 'no'} |")
+    for row in rows:
+        L.append(f"| {row['setting'].label} | {row['stable']}/{row['runs']} | {row['rmse_within']}/{row['rmse_total']} | "
+                 f"{_pct(row['rmse_median'])} | {_pct(row['rmse_max'])} | {_pct(row['energy_median'])} | "
+                 f"{'yes' if row['rank_rmse'] else 'no'} | {'yes' if row['rank_energy'] else 'no'} |")
     ok = [r for r in rows if r["stable"] == r["runs"] and not math.isnan(r["rmse_median"])]
     best = min(ok, key=lambda r: r["rmse_median"]) if ok else None
     L.append("")
@@ -333,8 +336,8 @@ def write_report(rep: Reproduction, out: Path, figures: Sequence[Path] = ()) -> 
                       for c in paper.CONTROLLERS] for i in range(3)}
         L += ["Ratio paper / ours (F0, causal) per DOF, for GA-DSTA, DSTA, DSMR:", ""]
         for i, dof in enumerate(NU):
-            r = ratios[i]
-            L.append(f"- {dof}: " + ", ".join(f"{x:.3f}" for x in r) + f" (spread {max(r) - min(r):.3f})")
+            ri = ratios[i]
+            L.append(f"- {dof}: " + ", ".join(f"{x:.3f}" for x in ri) + f" (spread {max(ri) - min(ri):.3f})")
         ru = ratios[0]
         if max(ru) - min(ru) < 0.01:
             jumps_u = reference_jumps(sc1)["u"]

@@ -148,12 +148,12 @@ def replace_component(master: SystemMaster, component: str, slave: Slave, ports:
     in_units = {p.name: p.unit for p in old.inputs}
     out_units = {p.name: p.unit for p in old.outputs}
     prefix = f"{component}."
-    incoming = {c.dst[len(prefix):]: (c.src, *master.transforms.get(c.dst, (1.0, 0.0)))
-                for c in master.connections if c.dst.startswith(prefix)}
+    incoming = {k.dst[len(prefix):]: (k.src, *master.transforms.get(k.dst, (1.0, 0.0)))
+                for k in master.connections if k.dst.startswith(prefix)}
     outgoing: dict[str, list[tuple[str, float, float]]] = {}
-    for c in master.connections:
-        if c.src.startswith(prefix):
-            outgoing.setdefault(c.src[len(prefix):], []).append((c.dst, *master.transforms.get(c.dst, (1.0, 0.0))))
+    for k in master.connections:
+        if k.src.startswith(prefix):
+            outgoing.setdefault(k.src[len(prefix):], []).append((k.dst, *master.transforms.get(k.dst, (1.0, 0.0))))
 
     new_in = {p.name: p.unit for p in slave.inputs}
     new_out = {p.name: p.unit for p in slave.outputs}

@@ -20,7 +20,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 from cosim.core.errors import AlgebraicLoopError, ConfigError, ConnectionError_, CosimError, FMUError
-from cosim.core.master import Master, SimulationResult
+from cosim.core.master import Master, S, SimulationResult
 from cosim.core.slave import Slave
 from cosim.core.values import MAX_STEP_COUNT
 from cosim.system.description import Component, SystemDescription
@@ -90,7 +90,7 @@ class SystemMaster(Master):
         self._plan = None
         return slave
 
-    def replace(self, slave: Slave) -> Slave:
+    def replace(self, slave: S) -> S:
         out = super().replace(slave)
         self._plan = None          # the stages wrap the old slave: rebuild them
         return out

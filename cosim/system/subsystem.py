@@ -31,14 +31,14 @@ import numpy as np
 
 from cosim.core.errors import ConfigError, CosimError
 from cosim.core.master import Stepper
-from cosim.core.slave import Port, Slave
+from cosim.core.slave import Port, Slave, VariableSlave
 from cosim.system.builder import SystemMaster, load_system
 from cosim.system.description import SystemDescription
 
 __all__ = ["SystemSlave", "open_system_slave", "system_model_description", "describe_system"]
 
 
-class SystemSlave(Slave):
+class SystemSlave(VariableSlave):
     """A :class:`SystemMaster` stepped as one slave (see the module doc).
 
     Parameters
@@ -145,6 +145,13 @@ class SystemSlave(Slave):
             raise ConfigError(f"{name!r} is not a variable of the system (write Component.variable; components: "
                               f"{', '.join(self.system.slaves)})")
         return self.system.slaves[comp], var
+
+    def model_description(self) -> SimpleNamespace:
+        """:func:`system_model_description` of this system (the inputs its connections drive are local)."""
+        if self.description is None:
+            raise ConfigError(f"system slave {self.name!r}: its system was not read from a file, so it has no "
+                              "variables to describe")
+        return system_model_description(self.description, {c.dst for c in self.system.connections})
 
     def variable_names(self) -> list[str]:
         return [f"{c}.{v}" for c, s in self.system.slaves.items()

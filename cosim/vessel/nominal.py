@@ -27,12 +27,14 @@ from __future__ import annotations
 
 import math
 import numbers
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
+import numpy.typing as npt
 import tomli_w
 
 from cosim.core.errors import ConfigError
@@ -41,7 +43,7 @@ from cosim.fmi.units import parse_unit, same_quantity
 from cosim.vessel.model import VesselParameters
 
 __all__ = ["DesignSource", "NominalModel", "DESIGN_KEYS", "load_design", "parse_design", "design_document", "design_text",
-           "save_design", "builtin_nominal"]
+           "save_design", "builtin_nominal", "matrix3"]
 
 _DOF = ("u", "v", "r")
 #: power of the length unit each DOF adds to an entry (the yaw row/column carries a lever arm)
@@ -74,8 +76,13 @@ class DesignSource(Protocol):
         ...
 
 
-def _tuple3x3(a: np.ndarray) -> Matrix3:
-    return tuple(tuple(float(x) for x in row) for row in np.asarray(a, float))  # type: ignore[return-value]
+def matrix3(a: npt.ArrayLike) -> Matrix3:
+    """A 3x3 matrix as three rows of three floats (the form NominalModel keeps)."""
+    m = np.asarray(a, float)
+    if m.shape != (3, 3):
+        raise ValueError(f"expected a 3x3 matrix, got shape {m.shape}")
+    r1, r2, r3 = ((float(r[0]), float(r[1]), float(r[2])) for r in m)
+    return r1, r2, r3
 
 
 @dataclass(frozen=True)
@@ -124,8 +131,8 @@ class NominalModel:
         if self.actuator_time_constant is not None:
             object.__setattr__(self, "actuator_time_constant",
                                _time_constants(self.actuator_time_constant, f"{where}: actuator_time_constant"))
-        object.__setattr__(self, "M_hat", _tuple3x3(M))
-        object.__setattr__(self, "D_hat", _tuple3x3(D))
+        object.__setattr__(self, "M_hat", matrix3(M))
+        object.__setattr__(self, "D_hat", matrix3(D))
 
     @property
     def M(self) -> np.ndarray:
@@ -154,10 +161,11 @@ class NominalModel:
         return dM, dD
 
 
-def builtin_nominal(option: str, params: VesselParameters | None = None) -> NominalModel:
-    """One of the paper vessel's built-in pairs (``paper``, ``diagonal``, ``full``) as a NominalModel."""
+def builtin_nominal(option: str, params: DesignSource | None = None) -> NominalModel:
+    """One of a vessel's built-in pairs (``paper``, ``diagonal``, ``full``) as a NominalModel
+    (default: the paper vessel's; a library vessel gives its own)."""
     M, D = (params or VesselParameters()).nominal_model(option)
-    return NominalModel(_tuple3x3(M), _tuple3x3(D), option, "built-in")
+    return NominalModel(matrix3(M), matrix3(D), option, "built-in")
 
 
 # -- checks ------------------------------------------------------------------------------------
@@ -363,15 +371,15 @@ def parse_design(doc: Mapping[str, Any], where: str, *, allow_options: bool = Tr
     tc = doc.get("actuator_time_constant")
     if tc is not None:
         tc = _time_constants(tc, f"{where}: actuator_time_constant", factors[2])
-    return NominalModel(_tuple3x3(M), _tuple3x3(D), lab, where, tde, description, tuple(sorted(prov.items())), tc)
+    return NominalModel(matrix3(M), matrix3(D), lab, where, tde, description, tuple(sorted(prov.items())), tc)
 
 
-def load_design(path: str | Path) -> NominalModel:
+def load_design(path: str | os.PathLike) -> NominalModel:
     """Read a design file (see the module doc); ConfigError naming the file and the field."""
-    path = Path(path)
+    file = Path(path)
     # the project's one reader of untrusted TOML: size limit, folder, encoding and nesting checked
-    doc = read_toml(path, "design file")
-    return parse_design(doc, str(path), label=path.stem)
+    doc = read_toml(file, "design file")
+    return parse_design(doc, str(file), label=file.stem)
 
 
 def design_document(model: NominalModel, *, with_options: bool = True) -> dict[str, Any]:
@@ -415,7 +423,7 @@ def design_text(model: NominalModel, comment: str | None = None) -> str:
     """The design file text of ``model``: matrices one row per line, floats with ``repr`` precision."""
     doc = design_document(model)
     matrices = doc.pop("matrices")
-    tail = {k: doc.pop(k) for k in ("options", "provenance") if k in doc}
+    tail: dict[str, Any] = {k: doc.pop(k) for k in ("options", "provenance") if k in doc}
     head = "".join(f"# {line}\n".replace("# \n", "#\n") for line in comment.splitlines()) if comment else ""
     text = head + tomli_w.dumps(doc) + "\n[matrices]  # rows and columns (u, v, r); SI, FRD\n"
     text += _matrix_toml("M_hat", matrices["M_hat"]) + _matrix_toml("D_hat", matrices["D_hat"])

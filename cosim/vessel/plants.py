@@ -18,7 +18,7 @@ import os
 from collections.abc import Mapping
 
 from cosim.core.errors import ConfigError
-from cosim.core.slave import Slave
+from cosim.core.slave import VariableSlave
 from cosim.vessel.model import ThrusterLayout
 from cosim.vessel.plant_specs import is_system_plant, plant_files, plant_fmu, plant_parameters
 
@@ -28,7 +28,7 @@ __all__ = ["is_system_plant", "layout_from", "open_plant", "plant_files", "plant
 
 
 def open_plant(plant: str | os.PathLike, *, fmi_version: int = 2, parameters: Mapping[str, float] | None = None,
-               mapping: str | os.PathLike | None = None, name: str = "plant", isolated: bool = False) -> Slave:
+               mapping: str | os.PathLike | None = None, name: str = "plant", isolated: bool = False) -> VariableSlave:
     """A plant slave: a fidelity name (our FMU, built on demand), a library plant (``supply:actuated``),
     a path to an FMU, a system file (with a mapping), or ``linear:FILE.toml`` (the matrix plant with
     the design file's M, D, f0).

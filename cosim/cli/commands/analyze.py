@@ -61,7 +61,7 @@ def _parse_triple(text: str, flag: str) -> tuple[float, float, float]:
         vals = ()
     if len(vals) != 3 or not all(math.isfinite(x) and x >= 0 for x in vals):
         raise ConfigError(f"{flag} {text!r}: expected three non-negative numbers separated by commas")
-    return vals  # type: ignore[return-value]
+    return vals
 
 
 def run(args: argparse.Namespace) -> int:

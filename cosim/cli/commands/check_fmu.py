@@ -166,13 +166,12 @@ def describe_resolution(res, out: list[str]) -> None:
 
 def _mapped_system(path: Path, mapping, in_process: bool):
     """The mapped plant of a system file for the open-loop run (components in workers unless in-process)."""
-    from cosim.system.subsystem import open_system_slave, system_model_description
+    from cosim.system.subsystem import open_system_slave
     from cosim.vessel.mapping import MappedPlant, resolve_mapping
     inner = open_system_slave(path, name="plant", algorithm=mapping.algorithm,
                               out_of_process=mapping.out_of_process if in_process else True)
     try:
-        sysm = inner.system
-        res = resolve_mapping(mapping, system_model_description(sysm.description, {c.dst for c in sysm.connections}))
+        res = resolve_mapping(mapping, inner.model_description())
         return MappedPlant(inner, res, name="plant")
     except BaseException:
         inner.terminate()

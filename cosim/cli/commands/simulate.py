@@ -61,7 +61,8 @@ def run(args) -> int:
                           "has no delivered force yet; use --tde-input commanded")
     options = {"nominal": nominal, "design": design, "tde_order": args.tde, "reference": args.reference,
                "tde_input": "commanded"}
-    oop = {"auto": "auto", "always": True, "never": False}[args.out_of_process]
+    choices: dict[str, str | bool] = {"auto": "auto", "always": True, "never": False}
+    oop = choices[args.out_of_process]
     run_ = simulate_system(args.system, args.out, stop=args.stop, step=args.step, algorithm=args.algorithm,
                            record=args.record, overrides=overrides, replace=replace, controller_options=options,
                            out_of_process=oop, progress=not args.quiet)

@@ -109,10 +109,11 @@ def run(args) -> int:
     total = _expected(settings)
     bar = tqdm(total=total, unit="eval", desc=f"{args.optimizer} {args.controller}", dynamic_ncols=True,
                disable=args.quiet, leave=True)
-    state = {"base": 0, "gen": None}
+    # evaluations done before the generation running now, and the last generation finished
+    state: dict[str, int | None] = {"base": 0, "gen": None}
 
     def progress(done: int, _n: int) -> None:
-        target = min(total, state["base"] + done)
+        target = min(total, (state["base"] or 0) + done)
         if target > bar.n:
             bar.update(target - bar.n)
 

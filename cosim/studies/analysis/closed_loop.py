@@ -200,7 +200,7 @@ def controller_matrices(gains, A: np.ndarray, B: np.ndarray, T: float, tde_order
     Bc[6:9, :] = D
     # tau(k-2)+ = tau(k-1)
     Ac[9:12, 6:9] = _I3
-    if has_zeta:
+    if K2 is not None and TO2 is not None:       # has_zeta (both or neither)
         Ac[12:15, 12:15] = K2
         Bc[12:15, 12:15] = -TO2
     check_finite(gains, "the controller's linear form", Ac, Bc)
@@ -229,7 +229,7 @@ def _delivered_matrices(gains, A: np.ndarray, B: np.ndarray, T: float, tde_order
     Ac[3:6, 0:3] = _I3            # v(k-2)+ = v(k-1)
     Bc[6:9, 15:18] = _I3          # d(k-1)+ = d(k)
     Ac[9:12, 6:9] = _I3           # d(k-2)+ = d(k-1)
-    if has_zeta:
+    if K2 is not None and TO2 is not None:       # has_zeta (both or neither)
         Ac[12:15, 12:15] = K2
         Bc[12:15, 12:15] = -TO2
     return Matrices(Ac, Bc, C, D)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -20,6 +21,9 @@ from cosim.core.io import atomic_path  # noqa: E402
 from cosim.studies.plots import annotate_bars  # noqa: E402
 from cosim.vessel.model import VesselParameters  # noqa: E402
 from cosim.vessel.names import NOMINAL_OPTIONS  # noqa: E402
+
+if TYPE_CHECKING:
+    from cosim.studies.analysis.closed_loop import LoopAnalysis
 
 plt.rcParams.update({"figure.dpi": 120, "savefig.dpi": 150, "font.size": 9, "axes.grid": True,
                      "grid.alpha": 0.3, "legend.fontsize": 7.5, "axes.titlesize": 9.5})
@@ -136,13 +140,15 @@ def stability_map_figure(rho: Mapping[tuple, float], controller: str, plants: Se
         ax.set_title(f"TDE order {order}")
         ax.grid(False)
     axes[0][0].set_ylabel("plant / nominal option")
+    if im is None:
+        raise ValueError("stability map: no TDE order to draw")
     cb = fig.colorbar(im, ax=list(axes[0]), shrink=0.9, pad=0.02, extend="max")
     cb.set_label("spectral radius rho (-)\nunstable if rho >= 1")
     fig.suptitle(f"Linearised closed loop, controller {controller}: spectral radius")
     return fig
 
 
-def pzmap_figure(analyses: Mapping[tuple[str, int], LoopAnalysis], title: str) -> plt.Figure:  # noqa: F821
+def pzmap_figure(analyses: Mapping[tuple[str, int], LoopAnalysis], title: str) -> plt.Figure:
     """Closed-loop poles (and transmission zeros of e/d) in the z-plane, one panel per nominal option.
 
     ``analyses[(nominal, tde_order)]``.
@@ -190,7 +196,7 @@ def _ed_subsystem(loop):
     return loop[idx_out, idx_in]
 
 
-def bode_figure(analyses: Mapping[tuple[str, int], LoopAnalysis], title: str) -> plt.Figure:  # noqa: F821
+def bode_figure(analyses: Mapping[tuple[str, int], LoopAnalysis], title: str) -> plt.Figure:
     """Sensitivity of the velocity error to a force disturbance at the plant input.
 
     Columns surge, sway, yaw: magnitude (dB) and phase (deg) of e_i/d_i; fourth column the

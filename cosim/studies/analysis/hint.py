@@ -20,7 +20,7 @@ import logging
 import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal, overload
 
 import control as ct
 import numpy as np
@@ -84,6 +84,14 @@ def _estimator(mapping, observer=None, sea=None) -> Callable[[Any], ct.StateSpac
     return None
 
 
+@overload
+def plant_model(plant: str | os.PathLike, *, mapping=None, T: float = 0.01, fmi_version: int = 2,
+                out: str | os.PathLike | None = None, identify: Literal[True] = True, observer=None,
+                sea=None) -> tuple[LoopPlant, str]: ...
+@overload
+def plant_model(plant: str | os.PathLike, *, mapping=None, T: float = 0.01, fmi_version: int = 2,
+                out: str | os.PathLike | None = None, identify: bool, observer=None,
+                sea=None) -> tuple[LoopPlant, str] | None: ...
 def plant_model(plant: str | os.PathLike, *, mapping=None, T: float = 0.01, fmi_version: int = 2,
                 out: str | os.PathLike | None = None, identify: bool = True, observer=None,
                 sea=None) -> tuple[LoopPlant, str] | None:
@@ -125,7 +133,8 @@ def pair_system(M, D, T: float) -> ct.StateSpace:
 
 def _worst(P: LoopPlant, gains_list: Sequence[Any], model, tde: int, tde_input: str | None, actuator) -> float | None:
     radii = [P.radius(g, model, tde, tde_input, actuator) for g in gains_list]
-    return None if any(r is None for r in radii) else max(radii)   # type: ignore[type-var]
+    known = [r for r in radii if r is not None]
+    return max(known) if len(known) == len(radii) else None
 
 
 def stability_hint(plant: str | os.PathLike, controllers: Sequence[Any], *, nominal: str | None = None,

@@ -52,6 +52,7 @@ of the central difference is zero for the quadratic terms and the round-off is ~
 from __future__ import annotations
 
 import ctypes
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -59,6 +60,7 @@ from typing import Any
 
 import control as ct
 import numpy as np
+import numpy.typing as npt
 import scipy.linalg
 
 from cosim.core.errors import ConfigError, FMUError
@@ -107,7 +109,7 @@ def _state_vector(model, nu0: np.ndarray) -> np.ndarray:
     return x
 
 
-def equilibrium_force_me(model, nu0: Sequence[float], force_inputs: Sequence[str] = TAU,
+def equilibrium_force_me(model, nu0: npt.ArrayLike, force_inputs: Sequence[str] = TAU,
                          tau_guess: Sequence[float] | None = None) -> tuple[np.ndarray, float]:
     """tau0 with nu_dot(nu0, tau0) = 0, by Newton's method on the ME FMU's derivatives.
 
@@ -150,12 +152,12 @@ def equilibrium_force_me(model, nu0: Sequence[float], force_inputs: Sequence[str
     r = p.f(x0, tau)[p.idx]
     res = float(np.max(np.abs(r)))
     if res > 1e-9:
-        raise FMUError(f"{model.path}: no equilibrium force found for nu0 = {list(nu0)} "
+        raise FMUError(f"{model.path}: no equilibrium force found for nu0 = {np.asarray(nu0, float).tolist()} "
                        f"(residual {res:.3g} m/s^2 after {_NEWTON_MAX} Newton steps)")
     return tau, res
 
 
-def me_linearize(model, nu0: Sequence[float], tau0: Sequence[float], force_inputs: Sequence[str] = TAU,
+def me_linearize(model, nu0: npt.ArrayLike, tau0: npt.ArrayLike, force_inputs: Sequence[str] = TAU,
                  *, all_states: bool = False, step: float = ME_STEP) -> ct.StateSpace:
     """Continuous linearisation d nu_dot / d(nu, tau) of an ME FMU by central differences.
 
@@ -181,13 +183,13 @@ def me_linearize(model, nu0: Sequence[float], tau0: Sequence[float], force_input
     """
     p = _MEPoint(model, force_inputs)
     x0 = _state_vector(model, np.asarray(nu0, float))
-    tau0 = np.asarray(tau0, float)
+    tau = np.asarray(tau0, float)
     idx = list(range(model.n_states)) if all_states else p.idx
     hx = _steps(x0, step)
-    A = np.column_stack([(p.f(x0 + hx[j] * e, tau0) - p.f(x0 - hx[j] * e, tau0))[idx] / (2 * hx[j])
+    A = np.column_stack([(p.f(x0 + hx[j] * e, tau) - p.f(x0 - hx[j] * e, tau))[idx] / (2 * hx[j])
                          for j, e in enumerate(np.eye(model.n_states)) if j in idx])
-    hu = _steps(tau0, step)
-    B = np.column_stack([(p.f(x0, tau0 + hu[j] * e) - p.f(x0, tau0 - hu[j] * e))[idx] / (2 * hu[j])
+    hu = _steps(tau, step)
+    B = np.column_stack([(p.f(x0, tau + hu[j] * e) - p.f(x0, tau - hu[j] * e))[idx] / (2 * hu[j])
                          for j, e in enumerate(np.eye(3))])
     names = [model.state_names[i] for i in idx]
     return ct.ss(A, B, np.eye(len(idx)), 0, inputs=signal_names("u_p"), outputs=names, states=names,
@@ -258,15 +260,15 @@ def equilibrium_force_cs(cs: _CSMap, nu0: np.ndarray, tau_guess=None) -> tuple[n
     return tau, float(np.max(np.abs(cs.f(nu0, tau) - nu0)))
 
 
-def cs_linearize(cs: _CSMap, nu0: Sequence[float], tau0: Sequence[float], *, step: float = CS_STEP) -> ct.StateSpace:
+def cs_linearize(cs: _CSMap, nu0: npt.ArrayLike, tau0: npt.ArrayLike, *, step: float = CS_STEP) -> ct.StateSpace:
     """Discrete one-step map of a CS FMU at T by central differences (see module doc)."""
-    nu0 = np.asarray(nu0, float)
-    tau0 = np.asarray(tau0, float)
-    hx = _steps(nu0, step)
-    Phi = np.column_stack([(cs.f(nu0 + hx[j] * e, tau0) - cs.f(nu0 - hx[j] * e, tau0)) / (2 * hx[j])
+    nu = np.asarray(nu0, float)
+    tau = np.asarray(tau0, float)
+    hx = _steps(nu, step)
+    Phi = np.column_stack([(cs.f(nu + hx[j] * e, tau) - cs.f(nu - hx[j] * e, tau)) / (2 * hx[j])
                            for j, e in enumerate(np.eye(3))])
-    hu = _steps(tau0, step)
-    Gam = np.column_stack([(cs.f(nu0, tau0 + hu[j] * e) - cs.f(nu0, tau0 - hu[j] * e)) / (2 * hu[j])
+    hu = _steps(tau, step)
+    Gam = np.column_stack([(cs.f(nu, tau + hu[j] * e) - cs.f(nu, tau - hu[j] * e)) / (2 * hu[j])
                            for j, e in enumerate(np.eye(3))])
     return ct.ss(Phi, Gam, np.eye(3), 0, dt=cs.T, inputs=signal_names("u_p"), outputs=list(NU),
                  states=list(NU), name="plant_cs")
@@ -428,7 +430,7 @@ def _force_channel(input_names: Sequence[str], where: str) -> tuple[tuple[str, .
                       f"{' '.join(THRUSTER_INPUTS)} with {' '.join(TAU_EXT)}); map it with --mapping")
 
 
-def linearize_plant(plant: str | Path, nu0: Sequence[float], *, T: float = 0.01, fmi_version: int = 2,
+def linearize_plant(plant: str | os.PathLike, nu0: npt.ArrayLike, *, T: float = 0.01, fmi_version: int = 2,
                     mapping: str | Path | None = None, parameters: Mapping[str, float] | None = None,
                     me_step: float = ME_STEP, cs_step: float = CS_STEP) -> PlantLinearization:
     """Linearise a plant FMU about nu0 from ME derivatives and from the CS one-step map.

@@ -281,11 +281,12 @@ def theorem1(K1: float, K2: float, Omega1: float, Omega2: float, *, T: float = 0
     if r_grid is None:
         r_grid = [r_max * f for f in np.linspace(0.05, 0.95, 12)] if r_max > 0 else [1e-3]
     best: LMIResult | None = None
+    best_rb, best_r = math.inf, -math.inf          # best's r_b and r
     last_status = "not_run"
     for r in r_grid:
         status, L, Y = solve_lmi(K1, K2, float(r), alpha=alpha, solver=solver)
         last_status = status
-        if L is None:
+        if L is None or Y is None:
             continue
         Psi = psi_matrix(K1, K2)
         Phi = (1.0 - r) * L - Psi.T @ (L + L @ np.linalg.solve(Y, L)) @ Psi
@@ -302,8 +303,8 @@ def theorem1(K1: float, K2: float, Omega1: float, Omega2: float, *, T: float = 0
         s_bound = math.sqrt(r_b * np.linalg.inv(L)[0, 0]) if math.isfinite(r_b) else math.inf
         res = LMIResult(dof, True, status, float(r), r_max, L, Y, Phi, lam3, q, z1, z2, eps_bar, sigma,
                         r_b, sigma / (1.0 - r), s_bound)
-        if best is None or res.r_b < best.r_b or (not math.isfinite(best.r_b) and res.r > best.r):
-            best = res
+        if best is None or r_b < best_rb or (not math.isfinite(best_rb) and float(r) > best_r):
+            best, best_rb, best_r = res, r_b, float(r)
     if best is None:
         return LMIResult(dof, False, last_status, None, r_max, eps_bar=eps_bar)
     return best

@@ -147,10 +147,10 @@ def summary_markdown(doc: dict[str, Any], labels: Sequence[str], points: Sequenc
     lmi = doc["lmi"]
     seen = set()
     for e in lmi["cases"]:
-        key = (e["controller"], e["tde_order"])
-        if key in seen:
+        law_order = (e["controller"], e["tde_order"])
+        if law_order in seen:
             continue
-        seen.add(key)
+        seen.add(law_order)
         dofs = e["per_dof"]
         L.append(f"- {e['controller']}, TDE order {e['tde_order']}: LMI "
                  f"{'feasible' if e['feasible'] else '**infeasible**'} per DOF "

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from cosim.studies.analysis.closed_loop import LoopPlant, actuated_radius, controller_matrices, loop_radius
-from cosim.vessel.nominal import NominalModel
+from cosim.vessel.nominal import NominalModel, matrix3
 
 __all__ = ["RobustResult", "robust_design", "plant_set", "worst_radius"]
 
@@ -180,7 +180,7 @@ def robust_design(plants: Mapping[str, Any], gains: Sequence[Any], T: float, *, 
     per_plant = {lab: worst_radius(M, D, tde, {lab: P}, gains, T, tde_input)[0] for lab, P in plants.items()}
     prov = (("tool", "robust design"), ("plants", list(plants)), ("controllers", list(controllers)),
             ("worst_radius", float(w)), ("limiting", where))
-    design = NominalModel(tuple(map(tuple, M)), tuple(map(tuple, D)), "robust", "robust design", int(tde),
+    design = NominalModel(matrix3(M), matrix3(D), "robust", "robust design", int(tde),
                           f"robust design over {', '.join(plants)}", prov)
     return RobustResult(design, float(w), where, per_plant, {k: (v[0], v[2]) for k, v in best.items()},
                         list(plants), list(controllers), evaluations)
@@ -206,7 +206,7 @@ def plant_set(plants: Sequence[str], *, T: float = 0.01, fmi_version: int = 2, m
     for i, (pl, m) in enumerate(zip(plants, mappings)):
         label = labels[i] if labels is not None else plant_label(pl)
         ext = m is not None
-        P, _source = plant_model(pl, mapping=m, T=T, fmi_version=fmi_version, out=out)  # type: ignore[misc]
+        P, _source = plant_model(pl, mapping=m, T=T, fmi_version=fmi_version, out=out)
         if P.estimator is not None:
             # the robust search runs the loop on the plant's velocities, without the pose estimate
             P = LoopPlant(P.system, P.actuator, P.delivered)

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from controllers import CONTROLLER_NAMES
+from controllers import CONTROLLER_NAMES, SlidingModeController
 from cosim.core.errors import ConfigError
 from cosim.core.io import atomic_write_text, confined, safe_name
 from cosim.loop.closed_loop import plant_label
@@ -346,7 +346,9 @@ def _theorem1(controllers, labels, plants, args, T, lipschitz, params, plant_des
                                           tde_order=order, fmi_version=args.fmi_version, mapping=args.mapping)
                         try:
                             res = loop.run()
-                            model = loop.controller.model
+                            ctrl = loop.controller      # build_loop's: a sliding-mode controller
+                            assert isinstance(ctrl, SlidingModeController)
+                            model = ctrl.model
                         finally:
                             loop.close()
                         diverged = res.diverged

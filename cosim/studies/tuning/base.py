@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator
 from pathlib import Path
 from typing import Any
 
@@ -86,7 +86,7 @@ class Optimizer(ABC):
         """The settings as a JSON-able dict (stored in the checkpoint and gains.toml)."""
 
     @abstractmethod
-    def _generations(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    def _generations(self) -> Generator[tuple[np.ndarray, np.ndarray], None, None]:
         """Run the optimiser, yielding (unit population, costs) after each evaluated generation.
 
         The driver may stop it after any yield (``generator.close()``).
@@ -195,6 +195,8 @@ class Optimizer(ABC):
 
     def _replay_finished(self) -> OptimizationResult:
         doc, self._replay = self._replay, None
+        if doc is None:
+            raise ValueError("no checkpoint is being replayed")
         self.history = [GenerationRecord(**h) for h in doc["history"]]
         self.best_J = float(doc["best_J"])
         self.best_unit = np.asarray(doc["best_unit"], dtype=float)

@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Iterator
+from collections.abc import Generator
 from dataclasses import dataclass
 from typing import Any
 
@@ -205,7 +205,7 @@ class GeneticAlgorithm(Optimizer):
             mutation_by_replacement=True, keep_elitism=s.elite, random_seed=s.seed,
             suppress_warnings=True)
 
-    def _generations(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    def _generations(self) -> Generator[tuple[np.ndarray, np.ndarray], None, None]:
         s = self.settings
         ga = self._pygad()
         pop = np.array(ga.population, dtype=float)

@@ -13,7 +13,7 @@ Diverged candidates cost +inf in the history; DE takes +inf as is, CMA-ES is giv
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterator
+from collections.abc import Generator
 from dataclasses import dataclass
 from typing import Any
 
@@ -74,7 +74,7 @@ class DifferentialEvolution(Optimizer):
     def settings_dict(self) -> dict[str, Any]:
         return self.settings.as_dict()
 
-    def _generations(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    def _generations(self) -> Generator[tuple[np.ndarray, np.ndarray], None, None]:
         # scipy drives its own loop and calls func once per generation; a generator cannot yield
         # from inside that call, so the driver's per-generation step is called from func.
         raise NotImplementedError
@@ -158,7 +158,7 @@ class CMAES(Optimizer):
     def require(cls):
         return require("cma", "CMA-ES tuning (vessel-cosim tune --optimizer cma)")
 
-    def _generations(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    def _generations(self) -> Generator[tuple[np.ndarray, np.ndarray], None, None]:
         cma = self.require()
         s = self.settings
         n = self.space.size

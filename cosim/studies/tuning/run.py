@@ -44,8 +44,9 @@ __all__ = ["tune", "make_optimizer", "problem_fingerprint", "write_outputs", "CH
 
 CHECKPOINT_NAME = "checkpoint.json"
 
-_CLASSES = {"ga": (GeneticAlgorithm, GASettings), "de": (DifferentialEvolution, DESettings),
-            "cma": (CMAES, CMASettings)}
+_CLASSES: dict[str, tuple[type[GeneticAlgorithm] | type[DifferentialEvolution] | type[CMAES], type]] = {
+    "ga": (GeneticAlgorithm, GASettings), "de": (DifferentialEvolution, DESettings),
+    "cma": (CMAES, CMASettings)}
 
 
 def problem_fingerprint(spec: LoopSpec, space: GeneSpace) -> dict[str, Any]:

@@ -98,9 +98,9 @@ def generate_header(name: str, fmi_version: int, token: str, kinds: Sequence[str
     table("VESSEL_STATE_FLOAT64", [f'X({v.vr}, "{v.name}", {v.c})' for v in vs if v.kind == "state"])
     table("VESSEL_AUX_FLOAT64", [f'X({v.vr}, "{v.name}", {v.c})' for v in vs if v.kind == "aux"])
     for kind, macro in (("input", "VESSEL_INPUT_FLOAT64"), ("param", "VESSEL_PARAM_FLOAT64")):
-        table(macro, [f'X({v.vr}, "{v.name}", {v.c}, {_c_number(v.start)})'
+        table(macro, [f'X({v.vr}, "{v.name}", {v.c}, {_c_number(v.start_value())})'
                       for v in vs if v.kind == kind and v.type == "Real"])
-    table("VESSEL_PARAM_INT32", [f'X({v.vr}, "{v.name}", {v.c}, {_c_number(v.start)}, {_c_int_min(v.minimum)})'
+    table("VESSEL_PARAM_INT32", [f'X({v.vr}, "{v.name}", {v.c}, {_c_number(v.start_value())}, {_c_int_min(v.minimum)})'
                                  for v in vs if v.kind == "param" and v.type == "Integer"])
     lines.append("#endif")
     return "\n".join(lines) + "\n"
@@ -161,17 +161,17 @@ def generate_model_description(name: str, fmi_version: int, token: str,
              "canNotUseMemoryManagementFunctions": "true",
              "canBeInstantiatedOnlyOncePerProcess": "false"}
     if fmi_version == 2:
-        root = ET.Element("fmiModelDescription", fmiVersion="2.0", guid=token,
-                          numberOfEventIndicators="0", **_common_attributes(name))
+        root = ET.Element("fmiModelDescription", {"fmiVersion": "2.0", "guid": token,
+                                                  "numberOfEventIndicators": "0", **_common_attributes(name)})
         interfaces = []
         if "ME" in kinds:
-            interfaces.append(ET.SubElement(root, "ModelExchange", modelIdentifier=ident,
-                                            completedIntegratorStepNotNeeded="true", **flags))
+            interfaces.append(ET.SubElement(root, "ModelExchange", {"modelIdentifier": ident,
+                                            "completedIntegratorStepNotNeeded": "true", **flags}))
         if "CS" in kinds:
-            interfaces.append(ET.SubElement(root, "CoSimulation", modelIdentifier=ident,
-                                            canHandleVariableCommunicationStepSize="true",
-                                            canInterpolateInputs="false",
-                                            maxOutputDerivativeOrder="0", **flags))
+            interfaces.append(ET.SubElement(root, "CoSimulation", {"modelIdentifier": ident,
+                                            "canHandleVariableCommunicationStepSize": "true",
+                                            "canInterpolateInputs": "false",
+                                            "maxOutputDerivativeOrder": "0", **flags}))
         for el in interfaces:
             sf = ET.SubElement(el, "SourceFiles")
             for f in sources:
@@ -188,7 +188,7 @@ def generate_model_description(name: str, fmi_version: int, token: str,
             if v.causality in ("output", "local"):
                 attrs["initial"] = "calculated"
             sv = ET.SubElement(mv, "ScalarVariable", attrs)
-            t = {}
+            t: dict[str, str | None] = {}
             if v.unit and v.type == "Real":
                 t["unit"] = v.unit
             if v.start is not None:
@@ -220,17 +220,18 @@ def generate_model_description(name: str, fmi_version: int, token: str,
             ET.SubElement(ini, "Unknown", index=str(index[v.name]),
                           dependencies=ref(initial[v.name]))
     else:
-        root = ET.Element("fmiModelDescription", fmiVersion="3.0", instantiationToken=token,
-                          **_common_attributes(name))
+        root = ET.Element("fmiModelDescription", {"fmiVersion": "3.0", "instantiationToken": token,
+                                                  **_common_attributes(name)})
         f3 = {"canGetAndSetFMUState": "true", "canSerializeFMUState": "true",
               "canBeInstantiatedOnlyOncePerProcess": "false"}
         if "ME" in kinds:
-            ET.SubElement(root, "ModelExchange", modelIdentifier=ident,
-                          needsCompletedIntegratorStep="false", **f3)
+            ET.SubElement(root, "ModelExchange", {"modelIdentifier": ident,
+                                                  "needsCompletedIntegratorStep": "false", **f3})
         if "CS" in kinds:
-            ET.SubElement(root, "CoSimulation", modelIdentifier=ident,
-                          canHandleVariableCommunicationStepSize="true", hasEventMode="false",
-                          maxOutputDerivativeOrder="0", providesIntermediateUpdate="false", **f3)
+            ET.SubElement(root, "CoSimulation", {"modelIdentifier": ident,
+                                                 "canHandleVariableCommunicationStepSize": "true", "hasEventMode": "false",
+                                                 "maxOutputDerivativeOrder": "0", "providesIntermediateUpdate": "false",
+                                                 **f3})
         _unit_definitions(root, vs, extra=("s",))
         ET.SubElement(root, "DefaultExperiment", startTime="0.0", stopTime="40.0",
                       stepSize="0.01")
@@ -279,9 +280,9 @@ def _model_description_fmi1(name: str, token: str) -> str:
     vs = variables_for(name)
     ident = model_identifier(name, 1, ("CS",))
     n_states = sum(1 for v in vs if v.kind == "state")
-    root = ET.Element("fmiModelDescription", fmiVersion="1.0", modelIdentifier=ident, guid=token,
-                      numberOfContinuousStates=str(n_states), numberOfEventIndicators="0",
-                      **_common_attributes(name))
+    root = ET.Element("fmiModelDescription", {"fmiVersion": "1.0", "modelIdentifier": ident, "guid": token,
+                                              "numberOfContinuousStates": str(n_states), "numberOfEventIndicators": "0",
+                                              **_common_attributes(name)})
     ud = ET.SubElement(root, "UnitDefinitions")
     for unit in sorted({v.unit for v in vs if v.unit}):
         ET.SubElement(ud, "BaseUnit", unit=unit)

@@ -33,3 +33,10 @@ class Variable:
     type: str = "Real"        # Real (Float64) | Integer (Int32)
     derivative_of: str | None = None
     minimum: int | None = None   # Integer parameters: the smallest value the FMU accepts
+
+    def start_value(self) -> float | int:
+        """The start value of an input or a parameter (each has one; the C header and the
+        dependency points read it)."""
+        if self.start is None:
+            raise ValueError(f"FMU variable {self.name!r} ({self.kind}) has no start value")
+        return self.start

@@ -217,7 +217,7 @@ def _operating_points(name: str) -> list[dict[str, float]]:
     rng = np.random.default_rng(12345)
     points = []
     for n_level in (2000.0, 2950.0):
-        vals = {v.name: float(v.start) for v in variables_for(name) if v.kind == "param"}
+        vals = {v.name: float(v.start_value()) for v in variables_for(name) if v.kind == "param"}
         if name == MATRIX_PLANT:
             # generic full matrices and a force: F1's start values have zeros that would hide
             # dependencies (surge on sway) that other values of M and D have

@@ -130,7 +130,7 @@ def identify_plant(plant: str | os.PathLike, *, mapping: str | os.PathLike | Non
     lib = library_plant(plant)
     # a library vessel driven through its thrusters: the allocation the closed loop inserts
     alloc = lib.vessel.allocation() if lib is not None and lib.thruster_driven else None
-    if alloc is not None and len(lib.vessel.producible) < 3:
+    if lib is not None and alloc is not None and len(lib.vessel.producible) < 3:
         slave.terminate()
         lacking = ", ".join(n for n in ("tau_X", "tau_Y", "tau_N") if n not in lib.vessel.producible)
         raise ConfigError(f"plant {plant}: its thrusters cannot make {lacking}, so that DOF cannot be identified "

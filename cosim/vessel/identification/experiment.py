@@ -114,6 +114,12 @@ class Record:
     eta: np.ndarray | None
     saturated: bool
 
+    def pose(self) -> np.ndarray:
+        """The pose record (n + 1, 3); a record of velocities only has none (ValueError)."""
+        if self.eta is None:
+            raise ValueError("this record has no pose: the plant's velocities were recorded, not its pose")
+        return self.eta
+
 
 @dataclass
 class PointExperiment:
@@ -291,13 +297,13 @@ def _records(runner: _Runner, hold: _Hold, nu0: np.ndarray, base: dict[str, np.n
 
 
 def _fit(rec: Record, T: float, pose: bool, actuator_tc: float) -> DiscreteFit:
-    return fit_pose(rec.eta, rec.tau, T) if pose else fit_velocity(rec.nu, rec.tau, actuator_tc, T)
+    return fit_pose(rec.pose(), rec.tau, T) if pose else fit_velocity(rec.nu, rec.tau, actuator_tc, T)
 
 
 def _quality(fit: DiscreteFit, rec: Record, T: float, pose: bool) -> dict:
     """Held-out fit quality; for a pose fit on the velocities the pose and the model imply."""
     if pose:
-        nu = velocities_from_pose(fit, rec.eta, rec.tau, T)
+        nu = velocities_from_pose(fit, rec.pose(), rec.tau, T)
         return prediction_errors(fit, nu, rec.tau[:-1], T)
     return prediction_errors(fit, rec.nu, rec.tau, T)
 

@@ -155,6 +155,8 @@ def fit_pose(eta: np.ndarray, tau: np.ndarray, T: float) -> DiscreteFit:
 
 def velocities_from_pose(fit: DiscreteFit, eta: np.ndarray, tau: np.ndarray, T: float) -> np.ndarray:
     """nu(k) = G^-1 (w(k) - H tau(k) - h) for a pose record, with a pose fit's G, H, h: (n, 3)."""
+    if fit.G is None or fit.H is None or fit.h is None:
+        raise ValueError("velocities_from_pose needs a pose fit (fit_pose), which has G, H, h")
     w = mean_velocity(eta, T)
     return np.linalg.solve(fit.G, (w - np.asarray(tau, float) @ fit.H.T - fit.h).T).T
 

@@ -126,7 +126,7 @@ def integrate_held(ode: ReferenceODE, x0: Sequence[float], times: Sequence[float
     def crossing(i: int) -> Callable[[float, np.ndarray], float]:
         def ev(t: float, y: np.ndarray) -> float:
             return float(y[6 + i])
-        ev.terminal = True          # type: ignore[attr-defined]
+        ev.terminal = True          # type: ignore[attr-defined]  # solve_ivp reads this attribute of an event function
         return ev
     events = [crossing(i) for i in range(n_thr)]
     for k in range(len(grid) - 1):

@@ -44,7 +44,8 @@ Matrix3 = tuple[tuple[float, float, float], tuple[float, float, float], tuple[fl
 
 def matrix3(a: Any) -> Matrix3:
     """A 3x3 array as nested tuples of floats (for frozen, hashable dataclasses)."""
-    return tuple(tuple(float(x) + 0.0 for x in row) for row in np.asarray(a, float))  # type: ignore[return-value]
+    r1, r2, r3 = ((float(r[0]) + 0.0, float(r[1]) + 0.0, float(r[2]) + 0.0) for r in np.asarray(a, float))
+    return r1, r2, r3
 
 
 @dataclass(frozen=True)

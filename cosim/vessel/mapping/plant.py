@@ -14,11 +14,12 @@ __all__ = ["MappedPlant", "mapped_plant"]
 import ctypes
 import dataclasses
 import math
+import os
 from collections.abc import Mapping
 from pathlib import Path
 
 from cosim.core.errors import ConfigError
-from cosim.core.slave import Port, Slave
+from cosim.core.slave import Port, VariableSlave
 from cosim.vessel.mapping.resolve import Resolution, _allocator, resolve_mapping
 from cosim.vessel.mapping.schema import (
     _BODY_OUT,
@@ -34,9 +35,12 @@ from cosim.vessel.names import A_EXT, ETA, ETA_LF, NU, TAU, TAU_ALLOCATED, TAU_D
 from cosim.vessel.observer.kalman import PoseObserver
 from cosim.vessel.observer.settings import SeaState, observer_tuning
 
-
 # -- the slave --------------------------------------------------------------------------------------
-class MappedPlant(Slave):
+#: an earth-frame rate output: (index in the inner outputs, gain, bias), sign included
+_Rate = tuple[int, float, float]
+
+
+class MappedPlant(VariableSlave):
     """An external FMU slave presented with the plant interface (see the module doc).
 
     Per step: the mapped inputs are converted (unit gain and bias, frame sign) into the inner
@@ -48,7 +52,7 @@ class MappedPlant(Slave):
 
     Parameters
     ----------
-    inner : Slave
+    inner : VariableSlave
         The FMU slave (:func:`cosim.fmi.importer.open_fmu_slave`).
     resolution : Resolution
         :func:`resolve_mapping` of the mapping on that FMU; its first problem is raised.
@@ -60,7 +64,7 @@ class MappedPlant(Slave):
         The mapping does not fit the FMU (first problem of the resolution).
     """
 
-    def __init__(self, inner: Slave, resolution: Resolution, name: str = "plant"):
+    def __init__(self, inner: VariableSlave, resolution: Resolution, name: str = "plant"):
         resolution.check()
         self.name = name
         self.inner = inner
@@ -74,11 +78,13 @@ class MappedPlant(Slave):
         frame = {**_BODY_OUT[m.body], **_EARTH_OUT[m.earth]}
         present = [k for k in NU + ETA if res.get("outputs", frame[k][0]) is not None]
         # earth-frame velocities: plant x_dot y_dot psi_dot = sign * (gain * raw + bias), rotated into BODY
-        rates = []
+        rates: list[_Rate | None] = []
         for fmu_key, sign in _EARTH_RATE[m.earth].values():
             r = res.get("outputs", fmu_key)
             rates.append(None if r is None else (out_index[r.var], sign * r.gain, sign * r.bias))
-        self._rates = tuple(rates) if rates[0] is not None else ()
+        x_rate, y_rate, psi_rate = rates      # x_dot and y_dot come together (the resolution checks)
+        self._rates: tuple[()] | tuple[_Rate, _Rate, _Rate | None] = \
+            () if x_rate is None or y_rate is None else (x_rate, y_rate, psi_rate)
         estimate = m.velocity is not None
         names = list(NU) + [k for k in ETA if k in present]
         units = {**{k: QUANTITY_UNIT[k] for k in NU + ETA}}
@@ -90,14 +96,14 @@ class MappedPlant(Slave):
             self.outputs = self.outputs + tuple(
                 Port(n, QUANTITY_UNIT[k], 0.0, f"the observer's low-frequency {k} (wave motion filtered out)")
                 for n, k in zip(ETA_LF, ETA))
-        self._out_plan = []
+        out_plan = []
         for i, n in enumerate(names):
             key, sign, off = frame[n]
             r = res.get("outputs", key)
             if r is None:
                 continue        # an estimated velocity
-            self._out_plan.append((i, out_index[r.var], sign * r.gain, sign * r.bias + off))
-        self._out_plan = tuple(self._out_plan)
+            out_plan.append((i, out_index[r.var], sign * r.gain, sign * r.bias + off))
+        self._out_plan = tuple(out_plan)
         self._i_psi = names.index("psi") if "psi" in names else -1
         self._i_eta = tuple(names.index(k) for k in ETA) if set(ETA) <= set(names) else ()
         self._estimate = m.velocity
@@ -130,7 +136,7 @@ class MappedPlant(Slave):
             self.free_dofs = self._alloc.free_dofs
             th = []
             for t in m.thrusters:
-                cmd = res.get("thrusters", f"{t.name} {'rpm' if t.rpm is not None else 'force'}")
+                cmd = res.require("thrusters", f"{t.name} {'rpm' if t.rpm is not None else 'force'}")
                 ang = res.get("thrusters", f"{t.name} angle")
                 th.append((in_index[cmd.var], 1.0 / cmd.gain, -cmd.bias / cmd.gain, t.k or 0.0,
                            t.k_reverse or t.k or 0.0, t.max_rpm,
@@ -149,7 +155,7 @@ class MappedPlant(Slave):
                 # per thruster: (thrust src, gain, bias, k | 0, k reverse, angle src | -1, gain, bias, Thruster)
                 dl = []
                 for t, thr in zip(m.thrusters, self._alloc.thrusters):
-                    f = res.get("thrusters", f"{t.name} delivered_{'rpm' if t.delivered_rpm is not None else 'force'}")
+                    f = res.require("thrusters", f"{t.name} delivered_{'rpm' if t.delivered_rpm is not None else 'force'}")
                     a = res.get("thrusters", f"{t.name} delivered_angle")
                     dl.append((out_index[f.var], f.gain, f.bias, t.k if t.delivered_rpm is not None else 0.0,
                                t.k_reverse or t.k or 0.0, out_index[a.var] if a else -1,
@@ -215,7 +221,7 @@ class MappedPlant(Slave):
 
     # -- construction from files ----------------------------------------------------------------
     @classmethod
-    def from_files(cls, plant: str | Path, mapping: str | Path | PlantMapping, name: str = "plant",
+    def from_files(cls, plant: str | os.PathLike, mapping: str | os.PathLike | PlantMapping, name: str = "plant",
                    parameters: Mapping[str, float] | None = None,
                    out_of_process: bool | None = None) -> MappedPlant:
         """Open the FMU ``plant`` (path, or one of our fidelities) and wrap it with ``mapping``;
@@ -233,15 +239,14 @@ class MappedPlant(Slave):
         m = mapping if isinstance(mapping, PlantMapping) else load_mapping(mapping)
         if out_of_process is not None:
             m = dataclasses.replace(m, out_of_process=out_of_process)
-        inner: Slave
+        inner: VariableSlave
         if is_system_plant(plant):
             # a system file (hull, thrusters, sensors): one slave, its variables Component.variable
-            from cosim.system.subsystem import open_system_slave, system_model_description
-            inner = open_system_slave(plant, name=name, algorithm=m.algorithm, out_of_process=m.out_of_process)
+            from cosim.system.subsystem import open_system_slave
+            system = open_system_slave(Path(plant), name=name, algorithm=m.algorithm, out_of_process=m.out_of_process)
+            inner = system
             try:
-                system = inner.system       # type: ignore[attr-defined]
-                res = resolve_mapping(m, system_model_description(system.description,
-                                                                  {c.dst for c in system.connections}))
+                res = resolve_mapping(m, system.model_description())
                 res.check()
             except BaseException:
                 inner.terminate()
@@ -268,7 +273,7 @@ class MappedPlant(Slave):
 
     def variable_names(self) -> list[str]:
         """The plant initial-state names the mapping handles, then the FMU's own variables."""
-        inner = self.inner.variable_names() if hasattr(self.inner, "variable_names") else []
+        inner = self.inner.variable_names()
         return list(self._init_plan) + [n for n in inner if n not in self._init_plan]
 
     def set_parameters(self, values: Mapping[str, float]) -> None:
@@ -448,7 +453,7 @@ class MappedPlant(Slave):
         for i, v in enumerate(y):
             self.y[i] = v
         self._psi_raw, self._psi_cont, self._hist, self._nu_f = psi_raw, psi_cont, list(hist), list(nu_f)
-        if angles is not None:
+        if angles is not None and self._alloc is not None:
             self._alloc.reset(angles)
         if obs is not None and self._observer is not None:
             self._observer.set_state(obs)

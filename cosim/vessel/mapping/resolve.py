@@ -140,6 +140,13 @@ class Resolution:
     def get(self, section: str, key: str) -> ResolvedSignal | None:
         return self.signals.get(f"{section} {key}")
 
+    def require(self, section: str, key: str) -> ResolvedSignal:
+        """:meth:`get` for a signal a checked resolution has (a thruster's command, its delivered force)."""
+        r = self.get(section, key)
+        if r is None:
+            raise ConfigError(f"{self.mapping.source}: {section} {key}: not resolved against the FMU")
+        return r
+
     @property
     def overrides(self) -> list[UnitOverride]:
         """Every mapped variable whose unit the mapping sets against the FMU's declaration."""

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -332,7 +333,7 @@ def _thruster(src: str, i: int, t) -> ThrusterSpec:
                         delivered.get("delivered_angle"))
 
 
-def load_mapping(path: str | Path) -> PlantMapping:
+def load_mapping(path: str | os.PathLike) -> PlantMapping:
     """Read and check a plant mapping TOML file (ConfigError naming the file and the key)."""
     p = Path(path)
     if not p.exists():

@@ -16,7 +16,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from cosim.core.errors import ConfigError
-from cosim.core.slave import Port, Slave
+from cosim.core.slave import Port, Slave, VariableSlave
 from cosim.vessel.names import ETA, ETA_LF, ETA_MEASURED, NU, NU_HAT, TAU, TAU_DELIVERED
 from cosim.vessel.observer.kalman import PoseObserver
 from cosim.vessel.observer.settings import ObserverSettings, SeaState
@@ -26,7 +26,7 @@ __all__ = ["ObservedPlant"]
 _UNITS = {"u_hat": "m/s", "v_hat": "m/s", "r_hat": "rad/s", "x_lf": "m", "y_lf": "m", "psi_lf": "rad"}
 
 
-class ObservedPlant(Slave):
+class ObservedPlant(VariableSlave):
     """``inner`` with the observer of ``settings`` on its pose (see the module doc).
 
     The inner slave works on the wrapper's own buffers (its inputs are the wrapper's, its outputs
