@@ -278,7 +278,7 @@ class LockstepLoop:
         """The first n instances, each bound to its own row of the FMU buffers (grown as needed)."""
         from cosim.fmi.cs_slave import FMUSlave
         from cosim.fmi.instance import extract_fmu
-        plant = self.template.plant
+        plant: Any = self.template.plant       # an FMUSlave: Lockstep takes FMU plants only
         if self._unzipped is None:
             self._unzipped = extract_fmu(Path(plant.path))
         if n > self._ybuf.shape[0]:
@@ -300,8 +300,8 @@ class LockstepLoop:
 
     def _bind(self, inst: Any, j: int) -> None:
         import ctypes
-        u = (ctypes.c_double * self.n_in).from_buffer(self._ubuf, j * self.n_in * 8)
-        y = (ctypes.c_double * self.n_out).from_buffer(self._ybuf, j * self.n_out * 8)
+        u = (ctypes.c_double * self.n_in).from_buffer(self._ubuf.data, j * self.n_in * 8)
+        y = (ctypes.c_double * self.n_out).from_buffer(self._ybuf.data, j * self.n_out * 8)
         inst.bind(u, y)
 
     def close(self) -> None:
@@ -403,7 +403,10 @@ class _BatchRun:
         ref = batch.ref
         self.ref_rows = [ref.row_index(k, self.t0, self.h) for k in range(self.n + 1)]
         self.ref_table = ref.table
-        self.dist_rows = self.dist_shared = self.dist_member = None
+        # None without a disturbance source; Any so that the step loop indexes them unchecked
+        self.dist_rows: Any = None
+        self.dist_shared: Any = None
+        self.dist_member: Any = None
         dist = tpl.disturbance
         if dist is not None:
             self.dist_rows = [dist.row_index(k, self.t0, self.h) for k in range(self.n + 1)]
@@ -426,13 +429,13 @@ class _BatchRun:
         self.failed: dict[int, FMUError] = {}
         self.rerun: set[int] = set()
         self.keep = np.array([j for j, mb in enumerate(members) if mb.keep_series], dtype=np.intp)
-        self.kept = np.zeros((self.n + 1, len(self.keep), batch.U0)) if len(self.keep) else None
+        self.kept: Any = np.zeros((self.n + 1, len(self.keep), batch.U0)) if len(self.keep) else None
         # running sums of the metrics (cosim.vessel.metrics.MetricSums)
         z = lambda: np.zeros((N, 3), order="F")   # noqa: E731
         self.e, self.e2, self.t2, self.var, self.peak, self.tmp, self.prev = z(), z(), z(), z(), z(), z(), z()
         self.sat = np.zeros(N)
-        self.demand = np.zeros(N) if batch.alloc is not None else None
-        self.demand_k = np.zeros(N) if batch.alloc is not None else None
+        self.demand: Any = np.zeros(N) if batch.alloc is not None else None
+        self.demand_k: Any = np.zeros(N) if batch.alloc is not None else None
 
     # -- start -------------------------------------------------------------------------------------
     def _start(self) -> None:
@@ -465,7 +468,9 @@ class _BatchRun:
         if not b.u_from_dist:
             return None
         if not b.dist_before_plant:
-            return np.array([p.start for p in b.template.disturbance.outputs], dtype=float)
+            source = b.template.disturbance
+            assert source is not None, "u_from_dist implies a disturbance source"
+            return np.array([p.start for p in source.outputs], dtype=float)
         return self._dist(0)
 
     def _dist(self, k: int) -> np.ndarray:
@@ -503,8 +508,8 @@ class _BatchRun:
         R = np.zeros((N, 3), order="F")
         # the law groups, each on its slice of the arrays (LockstepLoop.run puts a group's members together)
         out = self.out
-        d = out[:, b.delivered_cols[0]:b.delivered_cols[0] + 3] if b.delivered_cols else None
-        a = out[:, b.allocated_cols[0]:b.allocated_cols[0] + 3] if b.allocated_cols else None
+        d: Any = out[:, b.delivered_cols[0]:b.delivered_cols[0] + 3] if b.delivered_cols else None
+        a: Any = out[:, b.allocated_cols[0]:b.allocated_cols[0] + 3] if b.allocated_cols else None
         for cols in (b.delivered_cols, b.allocated_cols):
             if cols is not None and cols != list(range(cols[0], cols[0] + 3)):
                 raise NotLockstep("the delivered or allocated force is not three adjacent outputs")
@@ -669,8 +674,8 @@ class _BatchRun:
     def _failed(self, k: int) -> None:
         """Members whose FMU call failed at step k (cosim_lockstep cleared their ``alive``)."""
         t = self.t0 + k * self.h
-        for j in np.nonzero((self.alive == 0) & ~self.ended)[0]:
-            j = int(j)
+        for jj in np.nonzero((self.alive == 0) & ~self.ended)[0]:
+            j = int(jj)
             try:
                 self.lock.raise_failure(j, t, self.h)
             except SimulationTerminated:
@@ -721,9 +726,9 @@ class _BatchRun:
             return RunResult(series=pd.DataFrame(), metrics=None, failed=True, message=str(err),
                              diverged_at=err.time, **meta)
         if j in self.diverged:
-            err = self.diverged[j]
-            return RunResult(series=pd.DataFrame(), metrics=None, diverged=True, diverged_at=err.time,
-                             message=str(err), **meta)
+            div = self.diverged[j]
+            return RunResult(series=pd.DataFrame(), metrics=None, diverged=True, diverged_at=div.time,
+                             message=str(div), **meta)
         alloc = self.b.alloc
         sums = MetricSums(self.n, self.e2[j].copy(), self.t2[j].copy(), self.var[j].copy(), self.peak[j].copy(),
                           None if alloc is None else int(self.sat[j]),

@@ -156,8 +156,8 @@ def metric_sums(e: np.ndarray, tau: np.ndarray, saturated: np.ndarray | None = N
                       np.max(np.abs(tau), axis=0), count, demand)
 
 
-def metrics_from_sums(sums: MetricSums, step: float, Q: Sequence[float] = DEFAULT_Q,
-                      R: Sequence[float] = DEFAULT_R) -> Metrics:
+def metrics_from_sums(sums: MetricSums, step: float, Q: Sequence[float] | np.ndarray = DEFAULT_Q,
+                      R: Sequence[float] | np.ndarray = DEFAULT_R) -> Metrics:
     """The metrics of docs/closed_loop.md from their sums; ``Q``, ``R`` the diagonals of eq. 42's weights."""
     e2, t2, var, peak = sums.e2, sums.tau2, sums.variation, sums.peak
     q0, q1, q2 = (float(x) for x in Q)

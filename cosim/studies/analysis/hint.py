@@ -20,7 +20,7 @@ import logging
 import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal, overload
 
 import control as ct
 import numpy as np
@@ -84,6 +84,14 @@ def _estimator(mapping, observer=None, sea=None) -> Callable[[Any], ct.StateSpac
     return None
 
 
+@overload
+def plant_model(plant: str | os.PathLike, *, mapping=None, T: float = 0.01, fmi_version: int = 2,
+                out: str | os.PathLike | None = None, identify: Literal[True] = True, observer=None,
+                sea=None) -> tuple[LoopPlant, str]: ...
+@overload
+def plant_model(plant: str | os.PathLike, *, mapping=None, T: float = 0.01, fmi_version: int = 2,
+                out: str | os.PathLike | None = None, identify: bool, observer=None,
+                sea=None) -> tuple[LoopPlant, str] | None: ...
 def plant_model(plant: str | os.PathLike, *, mapping=None, T: float = 0.01, fmi_version: int = 2,
                 out: str | os.PathLike | None = None, identify: bool = True, observer=None,
                 sea=None) -> tuple[LoopPlant, str] | None:
@@ -99,7 +107,7 @@ def plant_model(plant: str | os.PathLike, *, mapping=None, T: float = 0.01, fmi_
         thrusters = lin.T_motor is not None
         return LoopPlant(lin.lag_free_system(), lin.actuator_time_constants, "mean" if thrusters else None,
                          _estimator(None, observer, sea)), "linearised"
-    from cosim.studies.designs import identified_design
+    from cosim.studies.identified_designs import identified_design
     d = identified_design(plant, out if out is not None else ".", mapping=mapping, fmi_version=fmi_version, T=T,
                           cached_only=not identify)
     if d is None:
@@ -125,7 +133,8 @@ def pair_system(M, D, T: float) -> ct.StateSpace:
 
 def _worst(P: LoopPlant, gains_list: Sequence[Any], model, tde: int, tde_input: str | None, actuator) -> float | None:
     radii = [P.radius(g, model, tde, tde_input, actuator) for g in gains_list]
-    return None if any(r is None for r in radii) else max(radii)   # type: ignore[type-var]
+    known = [r for r in radii if r is not None]
+    return max(known) if len(known) == len(radii) else None
 
 
 def stability_hint(plant: str | os.PathLike, controllers: Sequence[Any], *, nominal: str | None = None,
@@ -144,7 +153,7 @@ def stability_hint(plant: str | os.PathLike, controllers: Sequence[Any], *, nomi
     from cosim.vessel.library import design_source
     designs_of = design_source(plant)    # a library vessel's built-in design models are its own
     if nominal == "identified":
-        from cosim.studies.designs import identified_design
+        from cosim.studies.identified_designs import identified_design
         nominal, design = None, identified_design(plant, out if out is not None else ".", mapping=mapping,
                                                   fmi_version=fmi_version, T=T)
     ctrls = [make_controller(c, T=T, nominal=nominal, design=design, tde_order=tde_order, tde_input=tde_input,
@@ -183,7 +192,7 @@ def stability_hint(plant: str | os.PathLike, controllers: Sequence[Any], *, nomi
         except ConfigError:               # a library vessel without this pair
             pass
     if mapping is not None:
-        from cosim.studies.designs import identified_design
+        from cosim.studies.identified_designs import identified_design
         d = identified_design(plant, out if out is not None else ".", mapping=mapping, fmi_version=fmi_version, T=T,
                               cached_only=True)
         if d is not None:
