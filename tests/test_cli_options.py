@@ -119,6 +119,11 @@ def test_the_option_tuples_agree_with_the_controllers_package():
     assert options.TDE_CHOICES == TDE_ORDERS
 
 
+def test_the_experiment_choices_agree_with_the_identification_package():
+    from cosim.vessel.identification import EXPERIMENTS
+    assert options.EXPERIMENT_CHOICES == EXPERIMENTS
+
+
 def test_log_level_reaches_the_cosim_loggers(capsys):
     import logging
     assert main(["build-fmus", "--plants", "nominal", "--fmi-version", "2", "--log-level", "error"]) == 0

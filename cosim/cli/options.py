@@ -28,12 +28,12 @@ from typing import Any
 from cosim.vessel.names import FIDELITIES, LIBRARY_PLANTS, NOMINAL_CHOICES, NOMINAL_OPTIONS
 
 __all__ = [
-    "ArgumentParser", "CONTROLLER_CHOICES", "FMI_VERSIONS", "HelpFormatter", "LOG_LEVELS", "PLANT_HELP",
+    "ArgumentParser", "CONTROLLER_CHOICES", "EXPERIMENT_CHOICES", "FMI_VERSIONS", "HelpFormatter", "LOG_LEVELS", "PLANT_HELP",
     "REFERENCE_CHOICES", "RESULT_FORMATS", "TDE_CHOICES", "TDE_INPUT_CHOICES", "add_common_options",
     "add_controller_options", "add_controllers_option", "add_environment_option", "add_executor_options",
     "add_figures_option", "add_fmi_version_option", "environment_option", "add_mapping_option",
     "add_observer_design_option", "add_observer_options", "add_out_option", "add_output_options",
-    "add_plant_options", "add_points_option",
+    "add_identification_options", "add_plant_options", "add_points_option",
     "add_progress_option", "add_scenarios_option", "apply_common_options", "comma_list", "design_option",
     "int_in_range", "parse_point", "positive_float", "positive_int", "split_list",
 ]
@@ -50,6 +50,9 @@ LOG_LEVELS: tuple[str, ...] = ("debug", "info", "warning", "error")
 #: the closed loop's observer (cosim.vessel.observer.settings.OBSERVER_KINDS, repeated for --help;
 #: tests check they agree)
 OBSERVER_CHOICES: tuple[str, ...] = ("none", "pose", "waves")
+#: the identification's experiments (cosim.vessel.identification.experiment.EXPERIMENTS, repeated for
+#: --help; tests check they agree)
+EXPERIMENT_CHOICES: tuple[str, ...] = ("auto", "short", "long")
 
 PLANT_HELP = (f"plant fidelity ({', '.join(FIDELITIES)}), a library vessel ({', '.join(LIBRARY_PLANTS)}; "
               "vessel-cosim vessels), PATH.fmu, a system of FMUs (SYSTEM.ssd, .ssp or OspSystemStructure.xml, "
@@ -183,6 +186,19 @@ def environment_option(args: argparse.Namespace) -> Any:
     from cosim.vessel.sea.environment import CALM, load_environment
     path = getattr(args, "environment", None)
     return CALM if path is None else load_environment(path)
+
+
+def add_identification_options(p: argparse.ArgumentParser) -> None:
+    """``--pose-only`` and ``--experiment``: what an identification reads and which experiment it runs
+    (docs/design_models.md, "identify")."""
+    p.add_argument("--pose-only", action="store_true",
+                   help="fit from the pose alone, never the plant's velocity outputs: a library vessel is read at "
+                        "its sensors (x_meas y_meas psi_meas: the noise, bias and drift of --environment's [sensors]); "
+                        "a mapping with [velocity] is pose-only anyway")
+    p.add_argument("--experiment", choices=EXPERIMENT_CHOICES, default="auto",
+                   help="short: seconds of excitation (a small vessel in calm water); long: minutes below the wave "
+                        "band, for a large, slow vessel or one that a sea moves; auto (default): short unless the "
+                        "plant moves on its own, its thrusters cannot give the short excitation or they lag too much")
 
 
 def add_fmi_version_option(p: argparse.ArgumentParser, multiple: bool = False) -> None:

@@ -8,7 +8,10 @@ the output folder
 * ``identification.json``: every number (per point: A, B, c, M_hat, D_hat, f0, the excitation,
   the fit quality);
 * ``report.md``: the fit quality on held-out data (one-step and free-run prediction error per
-  DOF, the regression's condition number, the linear-range check), with the command line;
+  DOF, the regression's condition number, the linear-range check), with the command line; for the
+  long experiment (docs/design_models.md) how much of the low-frequency motion the model explains
+  on the held-out record, the wave-frequency motion it does not, the plant's own motion, the probe
+  and the design;
 * ``fit.png``: measured against predicted velocities on the held-out record.
 
 A fit that is no vessel model (M_hat not positive definite) is written to the report and then
@@ -40,6 +43,8 @@ __all__ = ["POOR_ONE_STEP", "POOR_FREE_RUN", "run_identification", "design_file_
 #: held-out relative errors above which the report calls the linear model poor
 POOR_ONE_STEP = 0.01
 POOR_FREE_RUN = 0.2
+#: the long experiment: a share of the held-out low-frequency motion explained below which it is poor
+POOR_EXPLAINED = 0.8
 _UNITS = ("m/s", "m/s", "rad/s")
 
 
@@ -55,11 +60,12 @@ def is_vessel_model(M: np.ndarray) -> bool:
 def run_identification(plant: str, out: str | Path, *, mapping: str | None = None,
                        points: Sequence[Sequence[float]] = ((0.0, 0.0, 0.0),), fmi_version: int = 2,
                        settings: IdentificationSettings | None = None, command: str = "vessel-cosim identify",
-                       figures: bool = True, environment: Environment | None = None) -> Identification:
-    """Identify ``plant`` (in ``environment``, default calm: docs/sea.md) and write the files of the
-    module doc into ``out``."""
+                       figures: bool = True, environment: Environment | None = None,
+                       pose_only: bool = False) -> Identification:
+    """Identify ``plant`` (in ``environment``, default calm: docs/sea.md; from its pose alone with
+    ``pose_only``) and write the files of the module doc into ``out``."""
     ident = identify_plant(plant, mapping=mapping, points=points, fmi_version=fmi_version, settings=settings,
-                           environment=environment)
+                           environment=environment, pose_only=pose_only)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     bad = [i for i, p in enumerate(ident.points) if not is_vessel_model(p.experiment.M)]
@@ -86,6 +92,11 @@ def _point(nu0) -> str:
 def poor(quality: dict) -> list[str]:
     """What makes a fit poor, in words (empty when it is good)."""
     out = []
+    if "explained" in quality:          # the long experiment: judged by what it explains
+        for j, name in enumerate(DOF_NAMES):
+            if quality["producible"][j] and quality["explained"][j] < POOR_EXPLAINED:
+                out.append(f"{name}: {quality['explained'][j]:.0%} of the low-frequency motion explained")
+        return out
     for j, name in enumerate(DOF_NAMES):
         if quality["one_step_rel"][j] > POOR_ONE_STEP:
             out.append(f"{name}: one-step error {quality['one_step_rel'][j]:.1%} of the signal")
@@ -98,6 +109,9 @@ def _json(ident: Identification) -> dict[str, Any]:
     pts = []
     for p in ident.points:
         e, q = p.experiment, p.quality
+        if e.long is not None:
+            pts.append(_json_long(p))
+            continue
         pts.append({
             "nu0": e.nu0.tolist(), "M_hat": e.M.tolist(), "D_hat": e.D.tolist(), "f0": e.f0.tolist(),
             "A": e.fit.A.tolist(), "B": e.fit.B.tolist(), "c": e.fit.c.tolist(),
@@ -115,6 +129,36 @@ def _json(ident: Identification) -> dict[str, Any]:
                          "band": [ident.settings.design.f_min, ident.settings.design.f_max],
                          "linearity_tol": ident.settings.linearity_tol,
                          "hold_time_constant": ident.settings.hold_time_constant}}
+
+
+def _plain(x: Any) -> Any:
+    """JSON-ready: arrays as lists, numpy numbers as floats, inf and nan as strings."""
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _plain(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        v = float(x)
+        return v if math.isfinite(v) else str(v)
+    if isinstance(x, (np.integer, np.bool_)):
+        return x.item()
+    return x
+
+
+def _json_long(p) -> dict[str, Any]:
+    e, q, L = p.experiment, p.quality, p.experiment.long
+    return _plain({
+        "experiment": "long", "nu0": e.nu0, "M_hat": e.M, "D_hat": e.D, "f0": e.f0,
+        "A_c": L.fit.A, "B_c": L.fit.B, "E": L.fit.E, "actuator_tc": L.fit.actuator_tc, "cond": L.fit.cond,
+        "iv_iterations": L.fit.iterations, "M_hat_least_squares": np.linalg.pinv(L.fit.ls_B),
+        "excitation_rms": e.force_rms, "response_rms": e.velocity_rms, "consistency": L.consistency,
+        "scale_M_hat": L.scale[0], "scale_D_hat": L.scale[1],
+        "quiet": L.quiet, "probe": L.probe, "design": L.design, "notes": e.notes,
+        "quality": {k: v for k, v in q.items() if k not in ("simulated", "one_step_pred", "measured")},
+        "vessel_model": is_vessel_model(e.M),
+    })
 
 
 def _matrix_md(name: str, X: np.ndarray) -> list[str]:
@@ -138,6 +182,9 @@ def report_markdown(ident: Identification, command: str, figures: Sequence[str],
     for i, p in enumerate(ident.points):
         e, q = p.experiment, p.quality
         L += [f"## P{i}: nu0 = {_point(e.nu0)}" + (" — design.toml" if i == 0 else f" — {design_file_name(i)}"), ""]
+        if e.long is not None:
+            L += _report_long(p, i in bad, ident.pose_only)
+            continue
         if i in bad:
             L += ["**No design model: the fitted M_hat is not positive definite, which no vessel has; no design "
                   "file was written for this point.**", ""]
@@ -173,6 +220,68 @@ def report_markdown(ident: Identification, command: str, figures: Sequence[str],
     return "\n".join(L)
 
 
+def _report_long(p, bad: bool, pose_only: bool) -> list[str]:
+    """The long experiment's part of the report (docs/design_models.md)."""
+    e, q, Lr = p.experiment, p.quality, p.experiment.long
+    d, quiet, probe = Lr.design, Lr.quiet, Lr.probe
+    tau_units = ("N", "N", "N m")
+    L = ["The **long experiment** (docs/design_models.md): open loop, multisines below the wave band designed "
+         "from the vessel's own time constants and its thrusters' capacity, fitted below the cutoff with the "
+         "environment's regressors (a constant, cos psi, sin psi) by instrumental variables.", ""]
+    if bad:
+        L += ["**No design model: the fitted M_hat is not positive definite, which no vessel has; no design "
+              "file was written for this point.**", ""]
+    L += ["```", *_matrix_md("M_hat", e.M), *_matrix_md("D_hat", e.D),
+          f"    f0    = [{' '.join(f'{x:.5g}' for x in e.f0)}]  (N, N, N m: the environment's mean force on the "
+          "vessel at rest, at the mean heading)", "```", ""]
+    src = ("the measured pose alone" if pose_only else "the velocities")
+    force = ("the force the thrusters report delivering" if d["delivered"] else
+             "the applied force" + (f" through a first-order lag of {e.fit.actuator_tc:.3g} s" if e.fit.actuator_tc
+                                    else ""))
+    L += [f"Fitted from {src} and {force}. Below the cutoff omega_c = {d['cutoff']:.3g} rad/s "
+          + (f"(the quiet record's waves peak at {quiet['wave_peak']:.3g} rad/s, their band starts near "
+             f"{quiet['wave_edge']:.3g} rad/s)" if quiet["wave_peak"] else "(no waves in the quiet record)")
+          + f"; records of {d['period']:g} s (estimation, then held out), lines up to {d['top']:.3g} rad/s; "
+          f"time constants from the scale record ({d['scale_period']:g} s): "
+          + ", ".join(f"{n} {t:.3g} s" for n, t in zip(DOF_NAMES, d["time_constants"]) if math.isfinite(t)) + ".", ""]
+    L += ["| DOF | excitation RMS | low-frequency response RMS | low-frequency motion explained (held out) | "
+          "wave-frequency motion RMS (not explained) | share of the motion explained |", "|---|---|---|---|---|---|"]
+    for j, name in enumerate(DOF_NAMES):
+        if not q["producible"][j]:
+            L.append(f"| {name} | no force (the thrusters cannot push it) | {e.velocity_rms[j]:.3g} {_UNITS[j]} | "
+                     f"{q['explained'][j]:.1%} | {q['wave_rms'][j]:.3g} {_UNITS[j]} | {q['explained_total'][j]:.1%} |")
+            continue
+        L.append(f"| {name} | {e.force_rms[j]:.3g} {tau_units[j]} | {e.velocity_rms[j]:.3g} {_UNITS[j]} | "
+                 f"{q['explained'][j]:.1%} | {q['wave_rms'][j]:.3g} {_UNITS[j]} | {q['explained_total'][j]:.1%} |")
+    L += ["", "The model runs free over the held-out record from its first low-frequency velocity, driven by that "
+          "record's force (its environment's three coefficients fitted again there: the environment is no part "
+          "of the vessel's model; with the estimation record's own, "
+          + ", ".join(f"{x:.1%}" for x in q["explained_strict"]) + "). *Explained* is 1 - mean((w - w_model)^2) / "
+          "var(w) of the low-frequency velocity w; the wave-frequency motion (the velocity between omega_c and three "
+          "times the waves' peak) is what no low-frequency model explains, and the last column the share of the "
+          "motion below that top that the model explains."
+          + (" The pose's motion above omega_c (waves and the sensors' noise): "
+             + ", ".join(f"{x:.3g}" for x in q["pose_wave_rms"]) + " (m, m, rad RMS)." if "pose_wave_rms" in q else ""),
+          "", f"Consistency: (M_hat, D_hat) fitted on the held-out record differ from these by {e.linearity:.2%} "
+          f"(entry-wise). Condition number of the regression: {e.fit.cond:.3g}.", ""]
+    L += ["The plant's own motion, measured first (" + f"{quiet['seconds']:g} s without excitation): "
+          "low-frequency velocity RMS " + ", ".join(f"{x:.3g}" for x in quiet["lf_rms"])
+          + ", wave-frequency " + ", ".join(f"{x:.3g}" for x in quiet["wave_rms"]) + " (m/s, m/s, rad/s). "
+          "The probe (mirrored doublets; accepted above 3 times the quiet record's statistic): "
+          + "; ".join(f"{n} {a:.3g} {u} for {dd:.3g} s, response {r:.3g} against {qq:.3g}"
+                      for n, a, u, dd, r, qq, ok in zip(DOF_NAMES, probe["amplitudes"], tau_units, probe["durations"],
+                                                        probe["response"], probe["quiet"], q["producible"]) if ok)
+          + " (velocity per impulse, m/s per N s or rad/s per N m s).", ""]
+    verdict = poor(q)
+    if verdict:
+        L += ["**The linear model explains little here**: " + "; ".join(verdict) + ".", ""]
+    for n in e.notes:
+        L.append(f"- {n}")
+    if e.notes:
+        L.append("")
+    return L
+
+
 def fit_figure_file(ident: Identification, out: Path) -> str:
     from cosim.studies import plots
     fig = fit_figure(ident)
@@ -187,6 +296,9 @@ def fit_figure(ident: Identification):
     fig, axes = plt.subplots(3, n, figsize=(5.2 * n, 7.2), squeeze=False, sharex="col")
     for i, p in enumerate(ident.points):
         q = p.quality
+        if p.experiment.long is not None:
+            _figure_long(axes, i, p)
+            continue
         sim, one = q["simulated"], q["one_step_pred"]
         t = np.arange(sim.shape[0]) * ident.T
         meas = sim * math.nan
@@ -212,6 +324,35 @@ def fit_figure(ident: Identification):
     fig.suptitle(f"Identification of {ident.plant}: held-out record, measured against predicted")
     fig.tight_layout()
     return fig
+
+
+def _figure_long(axes, i: int, p) -> None:
+    """The long experiment's held-out record: the measured velocity (up to three times the waves'
+    peak), its low-frequency part and the model's free run."""
+    from cosim.vessel.identification.lowfreq import lowpass
+    q, Lr = p.quality, p.experiment.long
+    sig = Lr.signals
+    a, b = Lr.records["validation"]
+    Td = sig.T_d
+    w, sim = q["measured"], q["simulated"]
+    t = np.arange(w.shape[0]) * Td
+    peak = Lr.quiet["wave_peak"]
+    top = 3.0 * peak if peak else 2.0 * Lr.design["cutoff"]
+    raw = lowpass(sig.w_raw[a:b], min(top, 0.4 * math.pi / sig.T), sig.T)
+    tr = np.arange(raw.shape[0]) * sig.T
+    k = max(1, raw.shape[0] // 20000)
+    for j, name in enumerate(DOF_NAMES):
+        ax = axes[j][i]
+        ax.plot(tr[::k], raw[::k, j], color="0.75", lw=0.5, label=f"measured (below {top:.2g} rad/s)")
+        ax.plot(t, w[:, j], color="0.15", lw=1.3, label=f"low-frequency (below {Lr.design['cutoff']:.2g} rad/s)")
+        ax.plot(t, sim[:, j], color="#D55E00", lw=1.0, ls="--", label="model, free run")
+        ax.set_ylabel(f"{name} {'uvr'[j]} ({_UNITS[j]})")
+        if j == 0:
+            ax.set_title(f"P{i}: long experiment, held out\nlow-frequency motion explained "
+                         + ", ".join(f"{x:.1%}" for x in q["explained"]), fontsize=8.5)
+        if j == 2:
+            ax.set_xlabel("time in the held-out record (s)")
+    axes[0][i].legend(loc="upper right", fontsize=7)
 
 
 def identified_nominal(ident: Identification, label: str = "identified") -> NominalModel:

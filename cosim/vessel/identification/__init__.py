@@ -26,17 +26,19 @@ from cosim.core.errors import ConfigError
 from cosim.vessel.identification.excitation import MultisineDesign
 from cosim.vessel.identification.experiment import (
     DOF_NAMES,
+    EXPERIMENTS,
     IdentificationError,
     IdentificationSettings,
     PointExperiment,
     run_point,
 )
+from cosim.vessel.identification.long import LongSettings
 from cosim.vessel.identification.rig import PlantRig
 from cosim.vessel.nominal import NominalModel
 from cosim.vessel.sea.environment import Environment
 
-__all__ = ["DOF_NAMES", "IdentificationError", "IdentificationSettings", "IdentifiedPoint", "Identification",
-           "MultisineDesign", "identify_plant"]
+__all__ = ["DOF_NAMES", "EXPERIMENTS", "IdentificationError", "IdentificationSettings", "IdentifiedPoint",
+           "Identification", "LongSettings", "MultisineDesign", "identify_plant"]
 
 
 @dataclass
@@ -87,7 +89,7 @@ def _check_points(points: Sequence[Sequence[float]]) -> list[tuple[float, float,
 def identify_plant(plant: str | os.PathLike, *, mapping: str | os.PathLike | None = None,
                    points: Sequence[Sequence[float]] = ((0.0, 0.0, 0.0),), fmi_version: int = 2,
                    settings: IdentificationSettings | None = None, label: str = "identified",
-                   environment: Environment | None = None) -> Identification:
+                   environment: Environment | None = None, pose_only: bool = False) -> Identification:
     """Identify (M_hat, D_hat) of ``plant`` at each operating point (see the module doc).
 
     Parameters
@@ -100,6 +102,10 @@ def identify_plant(plant: str | os.PathLike, *, mapping: str | os.PathLike | Non
     environment : Environment, optional
         The sea the experiments run in (docs/sea.md; default calm): a library vessel takes all of
         it, the paper's F3 the current, other plants none (a ConfigError unless calm).
+    pose_only : bool
+        Fit from the pose alone, never the plant's velocity outputs: a library vessel's measured
+        pose ``x_meas y_meas psi_meas`` (its sensors' noise, bias and drift), else ``x y psi``
+        (a mapping with ``[velocity]`` is pose-only anyway).
 
     Raises
     ------
@@ -130,21 +136,16 @@ def identify_plant(plant: str | os.PathLike, *, mapping: str | os.PathLike | Non
     lib = library_plant(plant)
     # a library vessel driven through its thrusters: the allocation the closed loop inserts
     alloc = lib.vessel.allocation() if lib is not None and lib.thruster_driven else None
-    if alloc is not None and len(lib.vessel.producible) < 3:
-        slave.terminate()
-        lacking = ", ".join(n for n in ("tau_X", "tau_Y", "tau_N") if n not in lib.vessel.producible)
-        raise ConfigError(f"plant {plant}: its thrusters cannot make {lacking}, so that DOF cannot be identified "
-                          f"through them; identify the generalised-force plant {lib.vessel.name} (the same hull)")
     # every matrix here is tiny (3x3 to 1000x30): BLAS threads would only contend (see pyproject)
     with threadpool_limits(limits=1, user_api="blas"):
-        return _identify(slave, name, mapping, pts, settings, label, t0, alloc)
+        return _identify(slave, name, mapping, pts, settings, label, t0, alloc, pose_only)
 
 
-def _identify(slave, name, mapping, pts, settings, label, t0, alloc=None) -> Identification:
+def _identify(slave, name, mapping, pts, settings, label, t0, alloc=None, pose_only=False) -> Identification:
     results: list[IdentifiedPoint] = []
     steps = 0
     try:
-        rig = PlantRig(slave, settings.T, name, allocation=alloc)
+        rig = PlantRig(slave, settings.T, name, allocation=alloc, pose_only=pose_only)
         if rig.pose_only and not rig.has_pose:
             raise ConfigError(f"plant {name!r}: its velocities are estimated, but it has no pose x y psi to fit from")
         for nu0 in pts:
@@ -182,5 +183,7 @@ def _provenance(name, mapping, nu0, exp: PointExperiment, q, settings) -> dict[s
         "excitation_rms": r(exp.force_rms), "response_rms": r(exp.velocity_rms),
         "one_step_rel": r(q["one_step_rel"]), "free_run_rel": r(q["free_run_rel"]),
         "free_run_window": float(q["window"]), "cond": float(exp.fit.cond), "linearity": float(exp.linearity),
-        "actuator_tc": float(exp.fit.actuator_tc),
+        "actuator_tc": float(exp.fit.actuator_tc), "experiment": exp.design,
+        **({"explained": r(q["explained"]), "cutoff": float(exp.long.design["cutoff"]),
+            "period": float(exp.long.design["period"])} if exp.long is not None else {}),
     }

@@ -28,6 +28,15 @@ needs it: one continuous experiment per operating point nu0, in five phases.
 At every sample the experiment checks that the velocities stay finite and within bounds around
 their reference; leaving them is an :class:`IdentificationError` naming the DOF, its value, the
 time and the excitation amplitudes.
+
+**Short or long.** This is the *short* experiment, designed on the paper's 125 kg hull in calm
+water. A vessel it does not suit gets the *long* one (:mod:`~cosim.vessel.identification.long`:
+minutes of excitation below the wave band, open loop, a probe a wave cannot fool, a fit that
+separates the environment's forces): with ``experiment = "auto"`` (the default) when the plant
+moves on its own in the first second without excitation (a sea, a current, noisy sensors), when
+the short excitation would need more than the thrusters' capacity to reach its velocity targets
+(or saturates them in every record), or when its actuators lag so much that the short band would
+have to be excited below its lowest line. ``"short"`` and ``"long"`` choose one.
 """
 from __future__ import annotations
 
@@ -49,9 +58,15 @@ from cosim.vessel.identification.fit import (
     prediction_errors,
     velocities_from_pose,
 )
+from cosim.vessel.identification.long import LongResult, LongSettings, run_long
 from cosim.vessel.identification.rig import PlantRig
 
-__all__ = ["IdentificationError", "IdentificationSettings", "Record", "PointExperiment", "run_point"]
+__all__ = ["IdentificationError", "IdentificationSettings", "Record", "PointExperiment", "run_point", "EXPERIMENTS"]
+
+#: the experiments (module doc): ``auto`` chooses
+EXPERIMENTS = ("auto", "short", "long")
+#: the short experiment's quiet start, s: long enough to see a plant move on its own
+QUIET_START = 1.0
 
 DOF_NAMES = ("surge", "sway", "yaw")
 _NU_UNITS = ("m/s", "m/s", "rad/s")
@@ -91,6 +106,10 @@ class IdentificationSettings:
         smallest held-out one-step error is taken, and 0 when that is as good.
     seed : int
         Phases of the multisines.
+    experiment : str
+        ``auto``, ``short`` or ``long`` (module doc).
+    long : LongSettings
+        The long experiment's design.
     """
 
     T: float = 0.01
@@ -102,6 +121,8 @@ class IdentificationSettings:
     max_halvings: int = 3
     max_actuator_tc: float = 1.0
     seed: int = 0
+    experiment: str = "auto"
+    long: LongSettings = field(default_factory=LongSettings)
 
 
 @dataclass
@@ -136,6 +157,8 @@ class PointExperiment:
     quality: dict                    #: :func:`~cosim.vessel.identification.fit.prediction_errors` on validation
     lag_errors: dict[str, float]     #: held-out one-step error (mean relative) without and with the actuator lag
     notes: list[str] = field(default_factory=list)
+    design: str = "short"            #: the experiment that ran: ``short`` or ``long``
+    long: LongResult | None = None   #: the long experiment's records and figures
 
 
 class _Hold:
@@ -169,6 +192,7 @@ class _Runner:
     def __init__(self, rig: PlantRig, settings: IdentificationSettings, where: str):
         self.rig, self.s, self.where = rig, settings, where
         self.amplitude = np.zeros(3)
+        self.capacity = rig.capacity()
 
     def run(self, n: int, ref: np.ndarray | None, hold: _Hold | None, excitation: np.ndarray | None,
             bound: np.ndarray, what: str) -> Record:
@@ -215,9 +239,14 @@ def _probe(runner: _Runner, settings: IdentificationSettings) -> tuple[np.ndarra
     """Phase 1: doublets per DOF at rest -> rough B (3 x 3) and the probe's amplitudes."""
     rig, T = runner.rig, settings.T
     m = max(2, int(round(0.05 / T)))
-    quiet = runner.run(m, None, None, None, np.full(3, np.inf), "the quiet start")
+    quiet = runner.run(max(m, int(round(QUIET_START / T))), None, None, None, np.full(3, np.inf), "the quiet start")
     noise = np.max(np.abs(quiet.nu - quiet.nu[0]), axis=0)
-    floor = np.maximum(1e-9 * (1.0 + np.abs(quiet.nu[-1])), 100.0 * noise)
+    numerical = 1e-9 * (1.0 + np.abs(quiet.nu[-1]))
+    if settings.experiment == "auto" and np.any(noise > numerical):
+        j = int(np.argmax(noise / numerical))
+        raise _Unsuited(f"the plant moves on its own: {_NU_SYMBOLS[j]} changed by {noise[j]:.3g} {_NU_UNITS[j]} "
+                        f"in the first {QUIET_START:g} s without excitation")
+    floor = np.maximum(numerical, 100.0 * noise)
     B = np.zeros((3, 3))
     amplitudes = np.zeros(3)
     probe_start = rig.time
@@ -333,6 +362,10 @@ class _Diverged(IdentificationError):
     """The guard's error: the experiment left its bounds (the hold loop may be too slow)."""
 
 
+class _Unsuited(IdentificationError):
+    """The short experiment does not suit the plant (module doc): ``auto`` runs the long one."""
+
+
 @dataclass
 class _Excited:
     records: dict[str, Record]
@@ -355,12 +388,16 @@ def _excite(runner: _Runner, hold: _Hold, nu0: np.ndarray, design: MultisineDesi
     # 3. scaling: one period at a first guess (inertia-dominated response), then to the target RMS
     omega = np.concatenate(design.lines(T))
     a = target * np.abs(np.diag(M_r)) * math.sqrt(float(np.mean(omega ** 2)))
+    # a first guess far beyond the thrusters (a heavy vessel, or actuators so slow that the probe
+    # saw a fraction of its force): no scaling run at that amplitude
+    _check_capacity(runner, base["est"] * a, a, settings, 100.0)
     bound = np.maximum(40.0 * target, 0.05 * np.abs(nu0))
     for _ in range(2):
         runner.amplitude = a
         rec = runner.run(n, np.tile(nu0, (n, 1)), hold, base["est"] * a, 10 * bound, "the amplitude scaling")
         rms = np.sqrt(np.mean((rec.nu - rec.nu.mean(axis=0)) ** 2, axis=0))
         a = a * np.clip(target / np.where(rms > 0, rms, target), 0.01, 100.0)
+    _check_capacity(runner, base["est"] * a, a, settings, 1.0)
     # 4.-5. records and the linear range
     halvings = 0
     pose = rig.pose_only
@@ -368,8 +405,9 @@ def _excite(runner: _Runner, hold: _Hold, nu0: np.ndarray, design: MultisineDesi
         recs = _records(runner, hold, nu0, base, a, bound, ("est", "val", "est2"))
         if recs["est2"].saturated or recs["est"].saturated or recs["val"].saturated:
             if halvings >= settings.max_halvings + 3:
-                raise IdentificationError(f"{where}: the thrusters saturate even at excitation RMS "
-                                          f"{_fmt3(a, _TAU_UNITS)} (t = {rig.time:.2f} s)")
+                cls = _Unsuited if settings.experiment == "auto" else IdentificationError
+                raise cls(f"{where}: the thrusters saturate even at excitation RMS "
+                          f"{_fmt3(a, _TAU_UNITS)} (t = {rig.time:.2f} s)")
             a, bound, halvings = a / 2, bound / 2, halvings + 1
             continue
         tc, lag_errors = (0.0, {}) if pose else _choose_actuator(recs["est"], recs["val"], settings)
@@ -382,10 +420,25 @@ def _excite(runner: _Runner, hold: _Hold, nu0: np.ndarray, design: MultisineDesi
         a, bound, halvings = a / 2, bound / 2, halvings + 1
 
 
+def _check_capacity(runner: _Runner, excitation: np.ndarray, a: np.ndarray, settings: IdentificationSettings,
+                    limit: float) -> None:
+    """``auto``: the short excitation must stay within ``limit`` times the thrusters' capacity."""
+    cap = runner.capacity
+    if settings.experiment != "auto" or cap is None or not cap.limited:
+        return
+    peak = float(np.max(cap.reach(excitation)))
+    if peak > limit:
+        raise _Unsuited(f"the short excitation would need {peak:.3g} times the thrusters' capacity (excitation RMS "
+                        f"{_fmt3(a, _TAU_UNITS)}) to reach its velocity targets")
+
+
 def _attempt(rig: PlantRig, nu0: np.ndarray, settings: IdentificationSettings, where: str,
              hold_tc: float) -> PointExperiment:
     T = settings.T
     runner = _Runner(rig, settings, where)
+    if settings.experiment == "auto" and not all(runner.capacity.producible):
+        lacking = ", ".join(n for n, ok in zip(DOF_NAMES, runner.capacity.producible) if not ok)
+        raise _Unsuited(f"the thrusters cannot push {lacking}, which the short experiment excites")
     B_r, probe = _probe(runner, settings)
     M_r = T * np.linalg.inv(B_r)
     hold = _Hold(M_r, hold_tc, T)
@@ -407,6 +460,9 @@ def _attempt(rig: PlantRig, nu0: np.ndarray, settings: IdentificationSettings, w
         # an actuator lag distorts the high lines most (and a thruster's k n|n| is far from linear
         # when its rpm crosses zero): excite again below the actuator's bandwidth
         band = 0.25 / ex.actuator_tc
+        if settings.experiment == "auto" and band < 2.0 * settings.design.f_min:
+            raise _Unsuited(f"the plant's actuators lag (time constant {ex.actuator_tc:.3g} s): below their "
+                            f"bandwidth ({band:.3g} rad/s) the short band has no line")
         if band < settings.design.f_max:
             design = dataclasses.replace(settings.design, f_max=band, period=max(settings.design.period, 20.48))
             first = ex
@@ -439,16 +495,44 @@ def run_point(rig: PlantRig, nu0, settings: IdentificationSettings, where: str) 
     """The experiment of the module doc at ``nu0`` (m/s, m/s, rad/s), on a started rig at rest.
 
     A plant that leaves its bounds under the hold loop is tried again from rest with a hold loop
-    three times faster (an unstable vessel at speed needs it), up to three times.
+    three times faster (an unstable vessel at speed needs it), up to three times. With
+    ``experiment = "auto"`` a plant the short experiment does not suit gets the long one, from
+    rest again (module doc).
     """
     nu0 = np.asarray(nu0, float)
+    if settings.experiment == "long":
+        return _long(rig, nu0, settings, where, None)
     tc = settings.hold_time_constant
     for attempt in range(4):
         try:
             return _attempt(rig, nu0, settings, where, tc)
+        except _Unsuited as why:
+            rig.start()
+            return _long(rig, nu0, settings, where, str(why))
         except _Diverged:
             if attempt == 3:
                 raise
             tc /= 3.0
             rig.start()
     raise AssertionError("unreachable")
+
+
+def _long(rig: PlantRig, nu0: np.ndarray, settings: IdentificationSettings, where: str,
+          why: str | None) -> PointExperiment:
+    """The long experiment as a :class:`PointExperiment` (``why``: what made ``auto`` choose it)."""
+    res = run_long(rig, nu0, settings.long, where, rig.capacity())
+    lay = res.records
+    sig = res.signals
+    est, val = res.est, res.val
+    q = dict(res.quality)
+    notes = ([f"the long experiment (for large, slow vessels and seas): {why}"] if why else
+             ["the long experiment (asked for)"]) + list(res.notes)
+    A, B = res.fit.A, res.fit.B
+    fit = DiscreteFit(A, B, np.zeros(3), res.fit.cond, res.fit.actuator_tc)
+
+    def record(key: str, s_: slice) -> Record:
+        a, _b = lay[key]
+        return Record(a * settings.T, sig.w[s_], sig.force(res.fit.actuator_tc)[s_], None, False)
+    return PointExperiment(nu0, record("estimation", est), record("validation", val), fit, res.M, res.D, res.f0, 0.0,
+                           res.force_rms, res.velocity_rms, res.consistency, 0, res.probe,
+                           sig.force(res.fit.actuator_tc)[est].mean(axis=0), q, res.lag_errors, notes, "long", res)

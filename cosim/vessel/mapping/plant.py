@@ -210,6 +210,11 @@ class MappedPlant(Slave):
             self._estimate = "backward"
 
     @property
+    def allocator(self):
+        """The thrust allocation of the mapping's ``[[thrusters]]`` (a ThrusterAllocator), None without."""
+        return self._alloc
+
+    @property
     def observer(self) -> PoseObserver | None:
         return self._observer
 
