@@ -177,8 +177,9 @@ def report_markdown(ident: Identification, command: str, figures: Sequence[str],
         L += [f"The plant was seen through its mapping `{ident.mapping}`"
               + (" from its pose alone (the mean velocity over each sample, an exact formulation for a held "
                  "input)." if ident.pose_only else "."), ""]
-    L += ["Model: v(k+1) = A v(k) + B tau(k) + c fitted by least squares, and the design pair of the "
-          "continuous model it is the zero-order-hold discretisation of: M_hat nu_dot + D_hat nu = tau + f0.", ""]
+    if any(p.experiment.long is None for p in ident.points):
+        L += ["Model: v(k+1) = A v(k) + B tau(k) + c fitted by least squares, and the design pair of the "
+              "continuous model it is the zero-order-hold discretisation of: M_hat nu_dot + D_hat nu = tau + f0.", ""]
     for i, p in enumerate(ident.points):
         e, q = p.experiment, p.quality
         L += [f"## P{i}: nu0 = {_point(e.nu0)}" + (" — design.toml" if i == 0 else f" — {design_file_name(i)}"), ""]
@@ -293,7 +294,8 @@ def fit_figure(ident: Identification):
     """Measured against one-step and free-run predicted velocities on the held-out record(s)."""
     import matplotlib.pyplot as plt
     n = len(ident.points)
-    fig, axes = plt.subplots(3, n, figsize=(5.2 * n, 7.2), squeeze=False, sharex="col")
+    wide = 9.0 if any(p.experiment.long is not None for p in ident.points) else 5.2
+    fig, axes = plt.subplots(3, n, figsize=(wide * n, 7.2), squeeze=False, sharex="col")
     for i, p in enumerate(ident.points):
         q = p.quality
         if p.experiment.long is not None:

@@ -78,7 +78,17 @@ def log_lines(period: float, bands: list[tuple[float, float] | None], count: int
     for j in order:
         lo, hi = bands[j]  # type: ignore[misc]
         k_lo, k_hi = max(1, int(round(lo / d))), max(1, int(round(hi / d)))
-        want = np.unique(np.round(np.geomspace(k_lo, max(k_hi, k_lo), count)).astype(int))
+        k_hi = max(k_hi, k_lo)
+        # log-spaced grid lines, as many as asked where the grid has them (at its coarse low end
+        # log spacing gives the same line twice: more points are drawn until it gives enough)
+        want = np.unique(np.round(np.geomspace(k_lo, k_hi, count)).astype(int))
+        for n_pts in range(count + 1, 8 * count):
+            if want.size >= min(count, k_hi - k_lo + 1):
+                break
+            want = np.unique(np.round(np.geomspace(k_lo, k_hi, n_pts)).astype(int))
+        while want.size > count:                      # the pair closest in log drops its upper line
+            i = int(np.argmin(np.diff(np.log(want))))
+            want = np.delete(want, i + 1 if i + 1 < want.size - 1 else i)
         ks = []
         for k in want:
             for step in range(0, 4 * count + 8):

@@ -242,10 +242,14 @@ def _probe(runner: _Runner, settings: IdentificationSettings) -> tuple[np.ndarra
     quiet = runner.run(max(m, int(round(QUIET_START / T))), None, None, None, np.full(3, np.inf), "the quiet start")
     noise = np.max(np.abs(quiet.nu - quiet.nu[0]), axis=0)
     numerical = 1e-9 * (1.0 + np.abs(quiet.nu[-1]))
-    if settings.experiment == "auto" and np.any(noise > numerical):
-        j = int(np.argmax(noise / numerical))
-        raise _Unsuited(f"the plant moves on its own: {_NU_SYMBOLS[j]} changed by {noise[j]:.3g} {_NU_UNITS[j]} "
-                        f"in the first {QUIET_START:g} s without excitation")
+    if settings.experiment == "auto":
+        erratic = _erratic(quiet.nu)
+        if erratic is not None:
+            j, res = erratic
+            raise _Unsuited(f"the plant moves on its own (waves, gusts, noisy sensors): {_NU_SYMBOLS[j]}"
+                            + (" (from the pose)" if rig.pose_only else "")
+                            + f" changed by {noise[j]:.3g} {_NU_UNITS[j]} in the first {QUIET_START:g} s without "
+                            f"excitation, {res:.2g} of it as no constant force would move it")
     floor = np.maximum(numerical, 100.0 * noise)
     B = np.zeros((3, 3))
     amplitudes = np.zeros(3)
@@ -297,6 +301,27 @@ def _probe(runner: _Runner, settings: IdentificationSettings) -> tuple[np.ndarra
             f"{_fmt3(amplitudes, _TAU_UNITS)} (from t = {probe_start:.2f} s) move the vessel as no mass matrix "
             f"would; the thrusters (or the mapping of tau_{'XYN'[j]}) cannot produce {DOF_NAMES[j]}")
     return B, {"amplitudes": amplitudes.tolist(), "floor": floor.tolist(), "B_rough": B.tolist()}
+
+
+def _erratic(nu: np.ndarray) -> tuple[int, float] | None:
+    """Whether a record without excitation shows motion the short experiment cannot work against.
+
+    A constant force (the matrix plant's f0, a current at a steady heading) moves a linear vessel
+    as nu(k+1) = Phi nu(k) + gamma exactly, so such a record is fitted by that regression to the
+    round-off; waves, gusts and a noisy pose leave a residual (at sea, over one second: 1e-5 of the
+    motion with the velocities measured, the size of the motion from a noisy pose). Returns (DOF,
+    share of its range not fitted) where the residual exceeds 1e-7 of the motion's range (and the
+    round-off), None otherwise.
+    """
+    X = np.hstack([nu[:-1], np.ones((nu.shape[0] - 1, 1))])
+    theta = np.linalg.lstsq(X, nu[1:], rcond=None)[0]
+    res = np.max(np.abs(nu[1:] - X @ theta), axis=0)
+    span = np.ptp(nu, axis=0)
+    bad = res > 1e-7 * span + 1e-12 * (1.0 + np.max(np.abs(nu), axis=0))
+    if not np.any(bad):
+        return None
+    j = int(np.argmax(np.where(bad, res / np.where(span > 0, span, 1.0), -1.0)))
+    return j, float(res[j] / span[j]) if span[j] > 0 else 1.0
 
 
 def _ramp(x0: np.ndarray, x1: np.ndarray, n: int) -> np.ndarray:

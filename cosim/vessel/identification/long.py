@@ -69,7 +69,7 @@ from cosim.vessel.identification.lowfreq import (
 )
 from cosim.vessel.identification.rig import PlantRig
 
-__all__ = ["LongSettings", "LongResult", "run_long"]
+__all__ = ["LongSettings", "LongResult", "run_long", "wave_band", "complete_inverse_mass"]
 
 _log = logging.getLogger("cosim.identify")
 
@@ -250,8 +250,9 @@ def _motion(rec: _Recorder, pose: bool) -> np.ndarray:
 
 
 
-def _sea(w: np.ndarray, T: float) -> dict:
-    """The wave band of the quiet record's velocities (module doc, phase 1)."""
+def wave_band(w: np.ndarray, T: float) -> dict:
+    """The wave band of a record's velocities ``w`` (n, 3) sampled every T (module doc, phase 1):
+    ``peak`` and ``edge`` (rad/s, None without waves) and ``cutoff``, omega_c (rad/s)."""
     from scipy.signal import welch
     n = w.shape[0]
     seg = min(n, int(round(64.0 / T)))
@@ -364,8 +365,10 @@ def _probe(rec: _Recorder, s: LongSettings, cap: Capacity, cutoff: float, quiet:
     for j in range(3):
         if not producible[j]:
             continue
-        top = s.probe_share * c[j] if math.isfinite(c[j]) else math.inf
+        # without a capacity (a generalised-force plant) from 1 N (N m), or where the last DOF
+        # answered, up to 8^6 times that
         a = c[j] / 64.0 if math.isfinite(c[j]) else (last if last is not None else 1.0)
+        top = s.probe_share * c[j] if math.isfinite(c[j]) else a * 8.0 ** 6
         a = min(a, top)
         d = d0
         while True:
@@ -444,7 +447,8 @@ def _amplitudes(lines: list[np.ndarray], M: np.ndarray, D: np.ndarray | None, s:
 
 
 def _excitation(lines, amps, T: float, n: int, seed: int, cap: Capacity, s: LongSettings) -> np.ndarray:
-    x = multisine_lines(lines, amps, T, n, seed, crest=lambda x: float(np.max(cap.reach(x))) if cap.limited else None)
+    crest = (lambda x: float(np.max(cap.reach(x)))) if cap.limited else None
+    x = multisine_lines(lines, amps, T, n, seed, crest=crest)
     if cap.limited:
         peak = float(np.max(cap.reach(x)))
         if peak > s.reach:
@@ -488,7 +492,9 @@ def run_long(rig: PlantRig, nu0: np.ndarray, s: LongSettings, where: str, cap: C
     pose = rig.pose_only
     producible = cap.producible
     if not any(producible):
-        raise _error(f"{where}: the thrusters cannot push any DOF (capacity 0)")
+        raise _error(f"{where}: surge does not respond: the thrusters give no force in any DOF (their capacity: "
+                     f"X {cap.upper[0]:.3g} N, Y {cap.upper[1]:.3g} N, N {cap.upper[2]:.3g} N m); check the mapping "
+                     "of the thrusters")
     bound = np.array([10.0, 10.0, 1.0]) * np.maximum(np.asarray(s.velocity) / np.array([0.2, 0.2, 0.005]), 1.0)
     rec = _Recorder(rig, where, bound)
     notes: list[str] = []
@@ -507,7 +513,7 @@ def _run(rec: _Recorder, s: LongSettings, cap: Capacity, producible, pose: bool,
     n_quiet = max(1, int(round(s.quiet / T)))
     rec.run(np.zeros((n_quiet, 3)), "the quiet record")
     w = _motion(rec, pose)
-    sea = _sea(w, T)
+    sea = wave_band(w, T)
     cutoff = float(sea["cutoff"])
     # filtered on its own: the zero-phase filter of the whole record would spread the probes'
     # response back into the quiet record's end; its own ends are left out of the probe's statistic
@@ -519,7 +525,8 @@ def _run(rec: _Recorder, s: LongSettings, cap: Capacity, producible, pose: bool,
     quiet_info = {"seconds": rec.k * T, "wave_peak": sea["peak"], "wave_edge": sea["edge"], "cutoff": cutoff,
                   "lf_rms": np.std(lf_q, axis=0).tolist(),
                   "wave_rms": band_rms(w, cutoff, 3.0 * (sea["peak"] or cutoff), T).tolist() if sea["peak"] else [0.0] * 3,
-                  "drift": (lf_q[-1] - lf_q[0]).tolist()}
+                  "drift": (lf_q[-1] - lf_q[0]).tolist(),
+                  "moves": bool(np.any(np.abs(w - w[0]) > 1e-9 * (1.0 + np.abs(w[0]))))}
     top = 0.6 * cutoff
     # 2. probe
     B_r, probe = _probe(rec, s, cap, cutoff, lf_quiet, pose, producible, sea["peak"] is not None)
@@ -598,15 +605,17 @@ def _run(rec: _Recorder, s: LongSettings, cap: Capacity, producible, pose: bool,
         eta = np.array(a_all["eta"], float)[va:vb + 1]   # type: ignore[index]
         eta[:, 2] = np.unwrap(eta[:, 2])
         q["pose_wave_rms"] = np.sqrt(np.mean((eta - lowpass(eta, cutoff, T)) ** 2, axis=0))
-    zbar = sig.z[est].mean(axis=0)
-    f0 = M @ (E @ zbar)
+    f0 = E @ sig.z[est].mean(axis=0)          # E is M E_c here: N per regressor
     ex = np.asarray(a_all["applied"])[ea:eb]
     if rec.saturated:
         notes.append(f"a thruster was at its limit in {rec.saturated} samples ({rec.saturated * T:.1f} s) of the "
-                     "experiment")
+                     "experiment (the allocation then gave its share to the others, or less force: the fit uses "
+                     + ("the force delivered)" if rec.layout.get("delivered") is not None else "the force allocated)"))
     if consistency > 0.1:
+        why = ("the environment's forces below the cutoff are not small against the excitation, or the plant is "
+               "not linear over it" if quiet_info["moves"] else "the plant is not linear over this excitation")
         notes.append(f"(M_hat, D_hat) fitted on the held-out record differ from the estimation's by {consistency:.1%} "
-                     "(entry-wise): the environment's forces below the cutoff are not small against the excitation")
+                     f"(entry-wise): {why}")
     design = {"cutoff": cutoff, "top": top, "scale_period": P1, "period": P, "time_constants": tau.tolist(),
               "lines": [x.tolist() for x in lines], "line_forces": [x.tolist() for x in amps],
               "sample_time": sig.T_d, "delivered": sig.delivered, "pose": pose,
