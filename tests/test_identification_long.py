@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from cli_calls import cli
 
+from cosim.core.errors import ConfigError
 from cosim.core.slave import Slave
 from cosim.vessel.identification import IdentificationError, IdentificationSettings, identify_plant
 from cosim.vessel.identification.capacity import thrust_capacity
@@ -297,3 +298,18 @@ def test_the_long_experiment_is_for_a_vessel_at_rest(tmp_path, capsys):
     assert code == 2 and len(err.strip().splitlines()) == 1
     assert "the long experiment identifies a vessel at rest only" in err
     assert not (tmp_path / "o" / "design.toml").exists()
+
+
+def test_environment_option_takes_a_scenarios_sea(tmp_path):
+    """--environment SCENARIO.toml takes the scenario's sea (its base's too), so that identify runs
+    in the sea a ladder scenario runs in; a misspelt table of an environment file is still refused."""
+    from cosim.vessel.scenario import load_scenario, load_sea
+    from cosim.vessel.sea.environment import CALM
+    path = load_scenario("supply_dp_sea").source
+    sea = load_sea(path)
+    assert sea == load_scenario("supply_dp_sea").environment and sea != CALM
+    assert sea.waves.Hs == 2.5
+    bad = tmp_path / "env.toml"
+    bad.write_text("[enviroment]\nseed = 1\n")
+    with pytest.raises(ConfigError, match=r"env\.toml: enviroment: unknown table"):
+        load_sea(bad)

@@ -177,15 +177,16 @@ def add_environment_option(p: argparse.ArgumentParser) -> None:
     (a TOML file of ``[environment]`` and ``[sensors]`` tables, docs/sea.md)."""
     p.add_argument("--environment", type=Path, default=None, metavar="FILE",
                    help="TOML file with [environment] (current, wind, waves, seed) and [sensors] tables for the "
-                        "plant (docs/sea.md): all of it for a library vessel, the current for actuated "
-                        "(default: none, a calm sea)")
+                        "plant, or a scenario file whose sea to take (docs/sea.md): all of it for a library "
+                        "vessel, the current for actuated (default: none, a calm sea)")
 
 
 def environment_option(args: argparse.Namespace) -> Any:
     """The :class:`~cosim.vessel.sea.environment.Environment` of ``--environment`` (calm when not given)."""
-    from cosim.vessel.sea.environment import CALM, load_environment
+    from cosim.vessel.scenario import load_sea
+    from cosim.vessel.sea.environment import CALM
     path = getattr(args, "environment", None)
-    return CALM if path is None else load_environment(path)
+    return CALM if path is None else load_sea(path)
 
 
 def add_identification_options(p: argparse.ArgumentParser) -> None:

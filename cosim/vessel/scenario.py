@@ -33,7 +33,7 @@ from cosim.vessel.observer.settings import ObserverSettings, parse_observer
 from cosim.vessel.sea.environment import CALM, ENVIRONMENT_TABLES, Environment, parse_environment
 
 __all__ = [
-    "Piece", "Signal", "Scenario", "load_scenario", "scenarios_dir", "available_scenarios",
+    "load_sea", "Piece", "Signal", "Scenario", "load_scenario", "scenarios_dir", "available_scenarios",
     "REFERENCE_NAMES", "DISTURBANCE_DOFS", "STATE_NAMES", "CHANNELS", "CHANNEL_INPUTS",
 ]
 
@@ -309,6 +309,18 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
         raise ConfigError(f"{path}: scenario file not found{hint}")
     data = _with_base(path, values.read_toml(path, "scenario file"), [path.resolve()])
     return _Loader(path).scenario(data)
+
+
+def load_sea(path: str | Path) -> Environment:
+    """The sea of ``--environment FILE``: an environment file (``[environment]`` and ``[sensors]``
+    only), or a scenario file, whose sea (with its base's) is taken, so that ``identify`` and
+    ``check-fmu`` run in the very sea a scenario of the ladder runs in (docs/sea.md)."""
+    from cosim.vessel.sea.environment import load_environment
+    p = Path(path)
+    data = values.read_toml(p, "environment file")
+    if any(k not in ENVIRONMENT_TABLES for k in data) and any(k in data for k in ("base", "reference", "duration")):
+        return load_scenario(p).environment
+    return load_environment(p)
 
 
 def _with_base(path: Path, data: dict[str, Any], chain: list[Path]) -> dict[str, Any]:
