@@ -40,11 +40,12 @@ options above select the kernel once (:meth:`SlidingModeController.configure`); 
 from __future__ import annotations
 
 from abc import abstractmethod
-from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
 from controllers.design_model import DesignModel, row_major
+from controllers.gains import REFERENCE_OPTIONS, Gains
 from controllers.tde import TDE_INPUTS, TimeDelayEstimator
 from cosim.core.errors import ConfigError
 from cosim.core.slave import Port, Slave
@@ -52,18 +53,12 @@ from cosim.vessel.model import VesselParameters
 from cosim.vessel.names import NU, TAU_ALLOCATED, TAU_DELIVERED
 from cosim.vessel.nominal import DesignSource, NominalModel
 
-if TYPE_CHECKING:  # gains imports this module for REFERENCE_OPTIONS
-    from controllers.gains import Gains
-
 __all__ = ["REFERENCE_OPTIONS", "ControllerState", "SlidingModeController"]
-
-REFERENCE_OPTIONS = ("preview", "causal")
-"""``v_d+`` in the control law: v_d(k+1) (eq. 17 as written) or v_d(k) (docs/controllers.md)."""
 
 # input indices of v_d+ for each reference option (port order below)
 _PLUS_INDEX = {"preview": (3, 4, 5), "causal": (0, 1, 2)}
 
-_INPUTS = (
+_INPUTS: tuple[Port, ...] = (
     Port("u_d", "m/s", description="surge speed reference at t_k"),
     Port("v_d", "m/s", description="sway speed reference at t_k"),
     Port("r_d", "rad/s", description="yaw rate reference at t_k"),
@@ -74,7 +69,7 @@ _INPUTS = (
     Port("v", "m/s", description="measured sway speed"),
     Port("r", "rad/s", description="measured yaw rate"),
 )
-_OUTPUTS = (
+_OUTPUTS: tuple[Port, ...] = (
     Port("tau_X", "N", description="surge force command"),
     Port("tau_Y", "N", description="sway force command"),
     Port("tau_N", "N.m", description="yaw moment command"),
@@ -139,6 +134,8 @@ class SlidingModeController(Slave):
 
     law: ClassVar[str]
     gains_type: ClassVar[type]
+    #: the controller's name in result rows (the closed loop sets it; else its slave name is used)
+    label: str
 
     inputs = _INPUTS
     outputs = _OUTPUTS
@@ -251,7 +248,7 @@ class SlidingModeController(Slave):
         self._aw = tuple(float(x) for x in aw) if anti_windup else None
         self._kernel = kernel
         # the master's `slave.step(t, dt)` then calls the kernel directly (instance attribute)
-        self.step = kernel
+        self.step = kernel      # type: ignore[method-assign]  # an instance attribute over the method, bound once by the master
         # bound methods hoisted once, so a step pays one attribute look-up each
         self._estimate = self.tde.estimate_uvr
         self._estimate_delivered = self.tde.estimate_delivered_uvr
@@ -267,6 +264,25 @@ class SlidingModeController(Slave):
         """The controller options, as a gains file's ``[options]`` table."""
         return {"nominal": self.nominal, "tde_order": self.tde.order, "reference": self.reference,
                 "tde_input": self.tde_input}
+
+    @property
+    def solve_constants(self) -> tuple[Any, ...]:
+        """``(preview, K_p (3), K_p A, (K_p B)^-1)`` as the step kernels use them: the diagonals
+        of K_p A and (K_p B)^-1 when the design model is diagonal (:attr:`TimeDelayEstimator.diagonal`),
+        else 9 floats each, row-major. The lockstep batch (:mod:`controllers.lockstep`) steps the
+        same numbers as arrays."""
+        return self._c
+
+    @property
+    def law_constants(self) -> tuple[float, ...]:
+        """The reaching law's constants as its own kernel uses them (set by ``_init_law``)."""
+        return getattr(self, "_lc", ())
+
+    @property
+    def anti_windup_constants(self) -> tuple[float, ...] | None:
+        """K_p B for the anti-windup's shortfall as the kernels use it (3 floats for a diagonal
+        design model, else 9 row-major), or None without the anti-windup."""
+        return self._aw
 
     # -- slave protocol -----------------------------------------------------------------------
     def start(self, start_time: float) -> None:

@@ -193,6 +193,17 @@ class TimeDelayEstimator:
         self.update_uvr(u_, v_, r_, float(tau[0]), float(tau[1]), float(tau[2]))
 
     @property
+    def delivered_weight(self) -> float:
+        """The weight w of d(k-1) in eq. 14's delivered tau(k-1) = d(k) + w (d(k-1) - d(k)): 0 or 1/2."""
+        return self._w
+
+    @property
+    def model_constants(self) -> tuple[float, ...]:
+        """A and B of eq. 7 as the estimate kernels use them: their diagonals (6 floats) when
+        :attr:`diagonal`, else 18 floats, A then B, row-major."""
+        return self._ab
+
+    @property
     def gamma_prev(self) -> tuple[float, float, float]:
         """Gamma(k-1) from the latest estimate (eq. 14), for diagnostics."""
         return self._gp
@@ -209,10 +220,12 @@ class TimeDelayEstimator:
     def set_state(self, state: tuple[Sequence[float], Sequence[float]]) -> None:
         """Restore a snapshot from :meth:`get_state`."""
         h, gp = state
-        self._h = tuple(float(x) for x in h)
-        self._gp = tuple(float(x) for x in gp)
-        if len(self._h) != 9 or len(self._gp) != 3:
+        if len(h) != 9 or len(gp) != 3:
             raise ValueError("TDE state must be (9 floats, 3 floats)")
+        p1, p2, p3, q1, q2, q3, h1, h2, h3 = map(float, h)
+        g1, g2, g3 = map(float, gp)
+        self._h = (p1, p2, p3, q1, q2, q3, h1, h2, h3)
+        self._gp = (g1, g2, g3)
 
     def __repr__(self) -> str:
         return (f"TimeDelayEstimator(order={self.order}, model={self.model.option!r}, "

@@ -29,9 +29,14 @@ def _rig(delivered: bool, **plant) -> PlantRig:
     return PlantRig(MappedPlant(inner, res), 0.01, "thruster hull")
 
 
+#: the short experiment, which these tests are about: its noise moves the hull at rest, so ``auto`` would
+#: hand it over to the long experiment (docs/design_models.md)
+SHORT = IdentificationSettings(experiment="short")
+
+
 def _identify(rig: PlantRig):
     rig.start()
-    return run_point(rig, (0.0, 0.0, 0.0), IdentificationSettings(), "identify the thruster hull")
+    return run_point(rig, (0.0, 0.0, 0.0), SHORT, "identify the thruster hull")
 
 
 def test_the_delivered_force_gives_the_hull_behind_lagging_noisy_thrusters():
@@ -61,7 +66,7 @@ def test_the_probe_finds_a_rough_mass_matrix_from_the_delivered_force(noise):
     from cosim.vessel.identification.experiment import _probe, _Runner
     rig = _rig(True, noise=noise)
     rig.start()
-    B, probe = _probe(_Runner(rig, IdentificationSettings(), "probe"), IdentificationSettings())
+    B, probe = _probe(_Runner(rig, SHORT, "probe"), SHORT)
     # rough (the hold loop's gains, the excitation's first scale): the velocity change per sample
     # against the delivered force, damping neglected; within 30 % here, where the commanded force's
     # doublets find no mass matrix at all (the test above)

@@ -275,9 +275,14 @@ def test_the_free_yaw_thrust_lines_pass_through_the_origin():
 
 @pytest.fixture(scope="module")
 def identified_whole(tmp_path_factory):
+    # the short experiment, asked for: auto hands over to the long one, since the short excitation needs
+    # 1.9 times the sway the stern pair can push along their lines (608 N), and the long one explains
+    # nothing of this hull (docs/revolt.md); the short one halves its amplitude where a thruster saturates
     from cosim.studies.identify import run_identification
+    from cosim.vessel.identification.experiment import IdentificationSettings
     out = tmp_path_factory.mktemp("ident_whole")
-    ident = run_identification(str(REVOLT / "SystemStructure.ssd"), out, mapping=str(FREE_YAW), figures=False)
+    ident = run_identification(str(REVOLT / "SystemStructure.ssd"), out, mapping=str(FREE_YAW), figures=False,
+                               settings=IdentificationSettings(experiment="short"))
     return ident, out / "design.toml"
 
 
@@ -291,6 +296,17 @@ def test_identification_through_the_whole_vessel_finds_the_hull(identified_whole
     assert exp.D[2, 2] == pytest.approx(YAW_DAMPING, rel=0.01)
     assert exp.timing == "end" and exp.free == (2,)
     assert max(exp.quality["one_step_rel"]) < 1e-3
+
+
+def test_left_to_choose_identify_hands_the_whole_vessel_to_the_long_experiment(tmp_path):
+    # auto: the short excitation would need more sway than the stern pair along their lines can push
+    # (2 x 2000 N x sin 8.746 deg = 608 N), so the long experiment runs (docs/revolt.md: its fit is not
+    # usable here, which is why the fixture above asks for the short one)
+    from cosim.studies.identify import run_identification
+    ident = run_identification(str(REVOLT / "SystemStructure.ssd"), tmp_path, mapping=str(FREE_YAW), figures=False)
+    exp = ident.points[0].experiment
+    assert exp.design == "long"
+    assert any("times the thrusters' capacity" in n for n in exp.notes), exp.notes
 
 
 def test_the_three_controllers_track_surge_and_sway_through_the_whole_vessel(identified_whole):

@@ -28,6 +28,7 @@ import math
 import re
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 
@@ -38,7 +39,7 @@ from cosim.core.errors import (
     RunError,
     SimulationTerminated,
 )
-from cosim.core.record import Layout, Record, SimulationResult
+from cosim.core.record import Layout, Record, SimulationResult, chunk_rows
 from cosim.core.schedule import Conn, Group, effective_feedthrough, is_ft_output, stepping_order
 from cosim.core.slave import Slave
 from cosim.core.steploop import CompiledLoop, Failed
@@ -46,14 +47,34 @@ from cosim.core.steploop import enabled as compiled_loop_enabled
 from cosim.core.steploop import load as load_compiled_loop
 from cosim.core.values import MAX_STEP_COUNT, step_count
 
-__all__ = ["Master", "SimulationResult", "METHODS", "Stepper"]
+__all__ = ["Master", "SimulationResult", "METHODS", "Stepper", "CHECK_EVERY", "check_block_end"]
 
 METHODS = ("gauss-seidel", "jacobi")
+
+#: steps between two checks of the record for non-finite values and bounds (Master.run's default)
+CHECK_EVERY = 50
+
+
+def check_block_end(row: int, n: int, width: int, check_every: int = CHECK_EVERY) -> int:
+    """The row after the block of raw rows that :meth:`Master.run` checks together with ``row``.
+
+    A run of ``n`` steps whose bus has ``width`` outputs checks its record in blocks of
+    ``check_every`` rows that restart at every chunk of the record; the last row ``n`` is checked
+    alone. A lockstep batch (:mod:`cosim.loop.lockstep`) uses it to end a diverging member where
+    the run alone would have noticed."""
+    if row >= n:
+        return n + 1
+    size = chunk_rows(n + 1, width)
+    base = (row // size) * size
+    return min(base + ((row - base) // check_every + 1) * check_every, base + size, n)
 
 _DOUBLE = ctypes.sizeof(ctypes.c_double)
 _ELEMENT = re.compile(r"^(.*)\[[0-9, ]+\]$")
 
 Pairs = tuple[tuple[int, int], ...]
+
+#: a slave as added: add and replace return the slave they were given, of its own type
+S = TypeVar("S", bound=Slave)
 
 
 @dataclass(frozen=True)
@@ -115,7 +136,7 @@ class Master:
         self.decoupled: dict[str, tuple[str, ...]] = {}
 
     # -- building ------------------------------------------------------------------------------
-    def add(self, slave: Slave, multiple: int = 1) -> Slave:
+    def add(self, slave: S, multiple: int = 1) -> S:
         """Add a slave that steps every ``multiple`` master steps (with dt = multiple T)."""
         if slave.name in self.slaves:
             raise ConnectionError_(f"a slave named {slave.name!r} is already in the master")
@@ -126,7 +147,7 @@ class Master:
         self._plan = None
         return slave
 
-    def replace(self, slave: Slave) -> Slave:
+    def replace(self, slave: S) -> S:
         """Swap in a slave with the same name and ports (e.g. a controller with other gains)."""
         old = self.slave(slave.name)
         if ([(p.name, p.type) for p in old.inputs], [(p.name, p.type) for p in old.outputs]) != \
@@ -327,7 +348,7 @@ class Master:
 
     # -- running ---------------------------------------------------------------------------------
     def run(self, stop_time: float, start_time: float = 0.0, record: Sequence[str] | None = None,
-            limits: Mapping[str, float] | None = None, check_every: int = 50,
+            limits: Mapping[str, float] | None = None, check_every: int = CHECK_EVERY,
             progress: Callable[[float], None] | None = None) -> SimulationResult:
         """Run from ``start_time`` to ``stop_time`` (s) and return the recorded signals.
 

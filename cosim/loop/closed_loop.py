@@ -14,10 +14,11 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -46,6 +47,9 @@ from cosim.vessel.names import INITIAL as INITIAL_PARAMETERS
 from cosim.vessel.observer import ObservedPlant, ObserverSettings, observer_option, sea_state
 from cosim.vessel.plants import layout_from
 from cosim.vessel.scenario import CHANNEL_INPUTS, REFERENCE_NAMES, Scenario, load_scenario
+
+if TYPE_CHECKING:
+    from controllers.base import SlidingModeController
 
 #: Divergence bounds on the plant's body velocities (documented in docs/closed_loop.md): a run
 #: whose |u|, |v| or |r| exceeds them is stopped and reported as diverged. They are ~7-20x the
@@ -155,8 +159,8 @@ def loop_feedback(plant: Slave, allocation: Slave | None = None) -> Feedback:
     return Feedback(free_dofs=free_dofs)
 
 
-def make_plant(plant: str | Path, *, fmi_version: int = 2, parameters: Mapping[str, float] | None = None,
-               mapping: str | Path | None = None, name: str = "plant", isolated: bool = False) -> Slave:
+def make_plant(plant: str | os.PathLike, *, fmi_version: int = 2, parameters: Mapping[str, float] | None = None,
+               mapping: str | os.PathLike | None = None, name: str = "plant", isolated: bool = False) -> Slave:
     """A plant slave: a fidelity name (our FMU, built on demand) or a path to an FMU.
 
     With ``mapping`` (a plant mapping TOML, see docs/plant_mapping.md) an external FMU is wrapped
@@ -168,7 +172,7 @@ def make_plant(plant: str | Path, *, fmi_version: int = 2, parameters: Mapping[s
                       isolated=isolated)
 
 
-def plant_label(plant: str | Path) -> str:
+def plant_label(plant: str | os.PathLike) -> str:
     """How results name a plant: a fidelity name, an FMU's (or system file's) stem, or a design model's plant label
     (``identified:<plant>`` or ``linear:<design label>``, :class:`cosim.vessel.linear_plant.LinearPlantModel`)."""
     p = str(plant)
@@ -231,6 +235,8 @@ class ClosedLoop:
             plant.use_sea(sea_state(scenario))
         self.plant = plant
         self.controller = controller
+        #: how results name the plant (build_loop: :func:`plant_label` of its spec)
+        self.plant_label = plant_label or plant.name
         self.scenario = scenario
         self.master = m = Master(scenario.step, method=method)
         in_names = {p.name for p in plant.inputs}
@@ -239,7 +245,6 @@ class ClosedLoop:
         if missing:
             raise ConfigError(f"plant {plant.name!r}: no output {', '.join(missing)} "
                               f"(outputs: {', '.join(sorted(out_names)) or 'none'}); map it with --mapping")
-        self._initial = {}
         from cosim.vessel.sea.plants import environment_start_values
         variables = getattr(plant, "variable_names", lambda: ())() if hasattr(plant, "set_parameters") else ()
         env = environment_start_values(variables, scenario.environment, plant_label or plant.name)
@@ -248,7 +253,7 @@ class ClosedLoop:
                     if INITIAL_PARAMETERS[k] in variables}
             plant.set_parameters({**init, **env, **(plant_parameters or {})})
         m.add(plant)
-        self.allocation = None
+        self.allocation: ThrustAllocation | None = None
         commands: list[str] = []
         if allocation is not None:
             # a library vessel's allocation: its command outputs name the plant's inputs
@@ -268,7 +273,7 @@ class ClosedLoop:
             raise ConfigError(f"plant {plant.name!r}: needs inputs tau_X tau_Y tau_N or n_port n_stbd n_bow "
                               f"(inputs: {', '.join(sorted(in_names)) or 'none'}); map it with --mapping")
         self.feedback = loop_feedback(plant, self.allocation)
-        self._configure(controller)
+        self.configure_controller(controller)
         m.add(controller)
         self._give_model(controller)
         m.add(self._reference_source(scenario))
@@ -308,11 +313,11 @@ class ClosedLoop:
 
     def set_controller(self, controller: Slave) -> None:
         """Swap the controller (same name and ports), keeping the loaded plant."""
-        self._configure(controller)
+        self.configure_controller(controller)
         self.controller = self.master.replace(controller)
         self._give_model(controller)
 
-    def _configure(self, controller: Slave) -> None:
+    def configure_controller(self, controller: Slave) -> None:
         """Give a sliding-mode controller what this plant offers: the TDE's input, the anti-windup,
         the free DOFs (docs/controllers.md); other slaves are left as they are."""
         configure = getattr(controller, "configure", None)
@@ -331,8 +336,14 @@ class ClosedLoop:
     def _connect_feedback(self, controller: Slave) -> None:
         fb, m = self.feedback, self.master
         if getattr(controller, "tde_input", "commanded") == "delivered":
+            if fb.delivered is None:       # _configure refuses the option on such a plant
+                raise ConfigError(f"controller {controller.name!r} takes the delivered force, which plant "
+                                  f"{self.plant.name!r} does not report")
             m.connect_all(fb.delivered, controller.name, dict(zip(fb.delivered_ports, TAU_DELIVERED)))
         if getattr(controller, "anti_windup", False):
+            if fb.allocated is None:
+                raise ConfigError(f"controller {controller.name!r} has the anti-windup, which needs an allocation "
+                                  f"before plant {self.plant.name!r}")
             m.connect_all(fb.allocated, controller.name, TAU_ALLOCATED)
 
     def _give_model(self, controller: Slave) -> None:
@@ -347,12 +358,7 @@ class ClosedLoop:
 
     def run(self, **labels) -> RunResult:
         """Run once and compute the metrics (a diverged run is reported, not raised)."""
-        opts = getattr(self.controller, "options", {}) or {}
-        meta = dict(scenario=self.scenario.name, plant=labels.pop("plant", self.plant.name),
-                    controller=labels.pop("controller", getattr(self.controller, "label", self.controller.name)),
-                    reference=opts.get("reference", ""), nominal=opts.get("nominal", ""),
-                    tde_order=opts.get("tde_order", 0), labels=labels, tde_input=opts.get("tde_input", ""),
-                    free_dofs=" ".join(getattr(self.controller, "free_dofs", ())))
+        meta = self.result_meta(self.controller, labels)
         try:
             sim = self.simulate()
         except DivergenceError as err:
@@ -365,15 +371,7 @@ class ClosedLoop:
                 # Fatal: the user asked to stop, not for the next run
                 self.plant.terminate()
                 raise KeyboardInterrupt from None
-            # the plant refused a step without a visible divergence first (e.g. an external
-            # FMU's own error): a failed run, reported with the FMU's message. The instance may be
-            # unusable now: free it, so that the next run instantiates a fresh one.
-            self.plant.terminate()
-            message = str(err)
-            if err.fatal and not getattr(self.plant, "isolated", False):
-                message += self._isolate_plant()
-            return RunResult(series=pd.DataFrame(), metrics=None, failed=True, message=message,
-                             diverged_at=err.time, **meta)
+            return self.failed_result(err, meta)
         series = self._series(sim)
         if sim.terminated is not None:
             # the plant FMU ended the simulation before the scenario's end: the series stops
@@ -381,6 +379,29 @@ class ClosedLoop:
             return RunResult(series=series, metrics=None, failed=True, message=sim.message,
                              diverged_at=sim.terminated.time, **meta)
         return RunResult(series=series, metrics=self._metrics(series), **meta)
+
+    def result_meta(self, controller: Slave, labels: Mapping[str, Any]) -> dict[str, Any]:
+        """What a :class:`RunResult` of ``controller`` says besides its results: scenario, plant and
+        controller labels (``labels`` may name them: ``plant=``, ``controller=``), options, labels."""
+        labels = dict(labels)
+        opts = getattr(controller, "options", {}) or {}
+        return dict(scenario=self.scenario.name, plant=labels.pop("plant", self.plant.name),
+                    controller=labels.pop("controller", getattr(controller, "label", controller.name)),
+                    reference=opts.get("reference", ""), nominal=opts.get("nominal", ""),
+                    tde_order=opts.get("tde_order", 0), labels=labels, tde_input=opts.get("tde_input", ""),
+                    free_dofs=" ".join(getattr(controller, "free_dofs", ())))
+
+    def failed_result(self, err: FMUError, meta: Mapping[str, Any]) -> RunResult:
+        """The result of a run whose plant refused a step (``err``) without a visible divergence
+        first (e.g. an external FMU's own error), with the FMU's message. The instance may be
+        unusable now: it is freed, so that the next run instantiates a fresh one (after Fatal, in
+        a worker process)."""
+        self.plant.terminate()
+        message = str(err)
+        if err.fatal and not getattr(self.plant, "isolated", False):
+            message += self._isolate_plant()
+        return RunResult(series=pd.DataFrame(), metrics=None, failed=True, message=message,
+                         diverged_at=err.time, **meta)
 
     #: builds the same plant in a worker process (set by :func:`build_loop`), for after a Fatal
     reopen_isolated: Callable[[], Slave] | None = None
@@ -409,42 +430,7 @@ class ClosedLoop:
         return "; the next runs use a fresh copy of the FMU in a worker process"
 
     def _series(self, sim) -> pd.DataFrame:
-        d = sim.data
-        p, c = self.plant.name, self.controller.name
-        cols: dict[str, np.ndarray] = {}
-        for n in REFERENCE_NAMES:
-            cols[n] = d[f"ref.{n}"].to_numpy()
-        for n in NU + ETA + ETA_MEASURED + NU_HAT + ETA_LF:   # measured pose beside the truth; estimates
-            key = f"{p}.{n}"
-            if key in d:
-                cols[n] = d[key].to_numpy()
-        for n in TAU:
-            cols[n] = d[f"{c}.{n}"].to_numpy()
-        for dof, ref in zip(NU, REFERENCE_NAMES):
-            cols[f"e_{dof}"] = cols[ref] - cols[dof]
-        if self.allocation is not None:
-            a = self.allocation
-            for port in a.outputs:
-                cols[port.name] = d[f"{a.name}.{port.name}"].to_numpy()
-            # what the law asked of each thruster before the limits, over its limit
-            tau = np.column_stack([cols[n] for n in TAU])
-            cols[THRUST_DEMAND] = a.demand(tau)
-            # the thrust of command n_<name> is the plant's output T_<name> (F3: T_port T_stbd T_bow)
-            thrusts = [f"T_{name[2:]}" for name in a.commands if name.startswith("n_")]
-            if thrusts and all(f"{p}.{n}" in d for n in thrusts):
-                T = np.column_stack([d[f"{p}.{n}"].to_numpy() for n in thrusts])
-                for n in thrusts:
-                    cols[n] = d[f"{p}.{n}"].to_numpy()
-                if all(f"{p}.{n}" in d for n in TAU_DELIVERED):
-                    for n in TAU_DELIVERED:       # the plant's own B_thr T
-                        cols[n] = d[f"{p}.{n}"].to_numpy()
-                else:
-                    for n, col in zip(TAU_DELIVERED, (T @ a.B.T).T):
-                        cols[n] = col
-        elif f"{p}.saturated" in d:
-            # a mapped plant with [[thrusters]] allocates itself and says when a thruster is at its limit
-            cols["saturated"] = d[f"{p}.saturated"].to_numpy()
-        return pd.DataFrame(cols, index=d.index)
+        return loop_series(sim.data, self.plant.name, self.controller.name, self.allocation)
 
     def _metrics(self, series: pd.DataFrame) -> Metrics:
         return series_metrics(series, self.scenario.n_steps, self.scenario.step)
@@ -457,6 +443,45 @@ class ClosedLoop:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def loop_series(d: pd.DataFrame, p: str, c: str, allocation: ThrustAllocation | None) -> pd.DataFrame:
+    """A run's series (:class:`RunResult`) from its master record ``d`` (columns ``slave.port``,
+    feedthrough outputs shifted), the plant slave ``p``, the controller ``c`` and the allocation."""
+    cols: dict[str, np.ndarray] = {}
+    for n in REFERENCE_NAMES:
+        cols[n] = d[f"ref.{n}"].to_numpy()
+    for n in NU + ETA + ETA_MEASURED + NU_HAT + ETA_LF:   # measured pose beside the truth; estimates
+        key = f"{p}.{n}"
+        if key in d:
+            cols[n] = d[key].to_numpy()
+    for n in TAU:
+        cols[n] = d[f"{c}.{n}"].to_numpy()
+    for dof, ref in zip(NU, REFERENCE_NAMES):
+        cols[f"e_{dof}"] = cols[ref] - cols[dof]
+    if allocation is not None:
+        a = allocation
+        for port in a.outputs:
+            cols[port.name] = d[f"{a.name}.{port.name}"].to_numpy()
+        # what the law asked of each thruster before the limits, over its limit
+        tau = np.column_stack([cols[n] for n in TAU])
+        cols[THRUST_DEMAND] = a.demand(tau)
+        # the thrust of command n_<name> is the plant's output T_<name> (F3: T_port T_stbd T_bow)
+        thrusts = [f"T_{name[2:]}" for name in a.commands if name.startswith("n_")]
+        if thrusts and all(f"{p}.{n}" in d for n in thrusts):
+            T = np.column_stack([d[f"{p}.{n}"].to_numpy() for n in thrusts])
+            for n in thrusts:
+                cols[n] = d[f"{p}.{n}"].to_numpy()
+            if all(f"{p}.{n}" in d for n in TAU_DELIVERED):
+                for n in TAU_DELIVERED:       # the plant's own B_thr T
+                    cols[n] = d[f"{p}.{n}"].to_numpy()
+            else:
+                for n, col in zip(TAU_DELIVERED, (T @ a.B.T).T):
+                    cols[n] = col
+    elif f"{p}.saturated" in d:
+        # a mapped plant with [[thrusters]] allocates itself and says when a thruster is at its limit
+        cols["saturated"] = d[f"{p}.saturated"].to_numpy()
+    return pd.DataFrame(cols, index=d.index)
 
 
 def series_metrics(series: pd.DataFrame, n_steps: int, step: float) -> Metrics:
@@ -513,7 +538,7 @@ def build_loop(scenario: str | Path | Scenario, plant: str | Path = "nonlinear",
     return loop
 
 
-def make_labelled_controller(spec, T: float, **options) -> Slave:
+def make_labelled_controller(spec, T: float, **options) -> SlidingModeController:
     """``controllers.make_controller(spec, T=T, name="ctrl", ...)`` labelled for the metrics rows."""
     from controllers import make_controller
     ctrl = make_controller(spec, T=T, name="ctrl", **options)
@@ -562,9 +587,8 @@ def run_controllers(scenario, plant="nonlinear", controllers=("ga-dsta", "dsta",
         for i, spec in enumerate(specs):
             if i:
                 loop.set_controller(make_labelled_controller(spec, loop.scenario.step, **options))
-            if labels is not None:
-                loop.controller.label = labels[i]
-            results.append(loop.run(plant=loop.plant_label))
+            named = {"controller": labels[i]} if labels is not None else {}
+            results.append(loop.run(plant=loop.plant_label, **named))
     finally:
         loop.close()
     return results

@@ -39,6 +39,16 @@ the fit takes the one (end, or the mean of start and end) that predicts the held
 better. **Free DOFs** (the thrusters cannot produce them: :attr:`PlantRig.free`) get no probe, no
 hold loop and no excitation, and only their finiteness is guarded; their rows are fitted from the
 delivered force too, which a thruster's jitter about its direction excites.
+
+**Short or long.** This is the *short* experiment, designed on the paper's 125 kg hull in calm
+water. A vessel it does not suit gets the *long* one (:mod:`~cosim.vessel.identification.long`:
+minutes of excitation below the wave band, open loop, a probe a wave cannot fool, a fit that
+separates the environment's forces): with ``experiment = "auto"`` (the default) when the plant
+moves on its own in the first second without excitation (a sea, a current, noisy sensors), when
+the short excitation would need more than the thrusters' capacity to reach its velocity targets
+(or saturates them in every record), or when its actuators lag so much that the short band would
+have to be excited below its lowest line; a free DOF is no reason. ``"short"`` and ``"long"``
+choose one.
 """
 from __future__ import annotations
 
@@ -48,8 +58,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cosim.core.errors import CosimError
 from cosim.core.values import step_count
+from cosim.vessel.identification.errors import IdentificationError
 from cosim.vessel.identification.excitation import MultisineDesign, multisine
 from cosim.vessel.identification.fit import (
     DiscreteFit,
@@ -60,19 +70,20 @@ from cosim.vessel.identification.fit import (
     prediction_errors,
     velocities_from_pose,
 )
+from cosim.vessel.identification.long import LongResult, LongSettings, run_long
 from cosim.vessel.identification.rig import PlantRig
 
-__all__ = ["IdentificationError", "IdentificationSettings", "Record", "PointExperiment", "run_point"]
+__all__ = ["IdentificationError", "IdentificationSettings", "Record", "PointExperiment", "run_point", "EXPERIMENTS"]
+
+#: the experiments (module doc): ``auto`` chooses
+EXPERIMENTS = ("auto", "short", "long")
+#: the short experiment's quiet start, s: long enough to see a plant move on its own
+QUIET_START = 1.0
 
 DOF_NAMES = ("surge", "sway", "yaw")
 _NU_UNITS = ("m/s", "m/s", "rad/s")
 _TAU_UNITS = ("N", "N", "N m")
 _NU_SYMBOLS = ("u", "v", "r")
-
-
-class IdentificationError(CosimError):
-    """An identification that cannot give a model: a DOF that does not respond, a diverging
-    experiment, a fit without information. The message names the DOF, amplitude and time."""
 
 
 @dataclass(frozen=True)
@@ -102,6 +113,10 @@ class IdentificationSettings:
         smallest held-out one-step error is taken, and 0 when that is as good.
     seed : int
         Phases of the multisines.
+    experiment : str
+        ``auto``, ``short`` or ``long`` (module doc).
+    long : LongSettings
+        The long experiment's design.
     """
 
     T: float = 0.01
@@ -113,6 +128,8 @@ class IdentificationSettings:
     max_halvings: int = 3
     max_actuator_tc: float = 1.0
     seed: int = 0
+    experiment: str = "auto"
+    long: LongSettings = field(default_factory=LongSettings)
 
 
 @dataclass
@@ -135,6 +152,12 @@ class Record:
         if d is None or not timing:
             return self.tau
         return d[1:] if timing == "end" else 0.5 * (d[:-1] + d[1:])
+
+    def pose(self) -> np.ndarray:
+        """The pose record (n + 1, 3); a record of velocities only has none (ValueError)."""
+        if self.eta is None:
+            raise ValueError("this record has no pose: the plant's velocities were recorded, not its pose")
+        return self.eta
 
 
 #: how a delivered force read after each step is taken (:meth:`Record.applied`)
@@ -162,6 +185,8 @@ class PointExperiment:
     quality: dict                    #: :func:`~cosim.vessel.identification.fit.prediction_errors` on validation
     lag_errors: dict[str, float]     #: held-out one-step error (mean relative) without and with the actuator lag
     notes: list[str] = field(default_factory=list)
+    design: str = "short"            #: the experiment that ran: ``short`` or ``long``
+    long: LongResult | None = None   #: the long experiment's records and figures
     #: the force fitted: "" the commanded tau; "end" / "mean" the delivered force (:meth:`Record.applied`)
     timing: str = ""
     free: tuple[int, ...] = ()       #: DOFs the thrusters cannot produce (indices), not excited
@@ -200,6 +225,7 @@ class _Runner:
         self.amplitude = np.zeros(3)
         #: per DOF: held within its bounds (a free DOF is only checked to stay finite)
         self.held = tuple(j not in rig.free for j in range(3))
+        self.capacity = rig.capacity()
 
     def run(self, n: int, ref: np.ndarray | None, hold: _Hold | None, excitation: np.ndarray | None,
             bound: np.ndarray, what: str) -> Record:
@@ -252,9 +278,21 @@ def _probe(runner: _Runner, settings: IdentificationSettings) -> tuple[np.ndarra
     zero) and the probe's amplitudes."""
     rig, T = runner.rig, settings.T
     m = max(2, int(round(0.05 / T)))
-    quiet = runner.run(m, None, None, None, np.full(3, np.inf), "the quiet start")
+    quiet = runner.run(max(m, int(round(QUIET_START / T))), None, None, None, np.full(3, np.inf), "the quiet start")
     noise = np.max(np.abs(quiet.nu - quiet.nu[0]), axis=0)
-    floor = np.maximum(1e-9 * (1.0 + np.abs(quiet.nu[-1])), 100.0 * noise)
+    numerical = 1e-9 * (1.0 + np.abs(quiet.nu[-1]))
+    if settings.experiment == "auto":
+        erratic = _erratic(quiet.nu)
+        if erratic is not None:
+            j, res = erratic
+            raise _Unsuited(f"the plant moves on its own (waves, gusts, noisy sensors): {_NU_SYMBOLS[j]}"
+                            + (" (from the pose)" if rig.pose_only else "")
+                            + f" changed by {noise[j]:.3g} {_NU_UNITS[j]} in the first {QUIET_START:g} s without "
+                            f"excitation, {res:.2g} of it as no constant force would move it")
+    # the floor a doublet must move the vessel beyond: the noise over a doublet's half (m samples), the
+    # time it has to do so; over the whole quiet start, noise that accumulates (thruster models that
+    # add it to their state, docs/revolt.md) drifts further than a doublet could push
+    floor = np.maximum(numerical, 100.0 * np.max(np.abs(quiet.nu[:m + 1] - quiet.nu[0]), axis=0))
     B = np.zeros((3, 3))
     amplitudes = np.zeros(3)
     probe_start = rig.time
@@ -333,6 +371,27 @@ def _rough_mass(B_r: np.ndarray, T: float, free: tuple[int, ...]) -> np.ndarray:
     return M_r
 
 
+def _erratic(nu: np.ndarray) -> tuple[int, float] | None:
+    """Whether a record without excitation shows motion the short experiment cannot work against.
+
+    A constant force (the matrix plant's f0, a current at a steady heading) moves a linear vessel
+    as nu(k+1) = Phi nu(k) + gamma exactly, so such a record is fitted by that regression to the
+    round-off; waves, gusts and a noisy pose leave a residual (at sea, over one second: 1e-5 of the
+    motion with the velocities measured, the size of the motion from a noisy pose). Returns (DOF,
+    share of its range not fitted) where the residual exceeds 1e-7 of the motion's range (and the
+    round-off), None otherwise.
+    """
+    X = np.hstack([nu[:-1], np.ones((nu.shape[0] - 1, 1))])
+    theta = np.linalg.lstsq(X, nu[1:], rcond=None)[0]
+    res = np.max(np.abs(nu[1:] - X @ theta), axis=0)
+    span = np.ptp(nu, axis=0)
+    bad = res > 1e-7 * span + 1e-12 * (1.0 + np.max(np.abs(nu), axis=0))
+    if not np.any(bad):
+        return None
+    j = int(np.argmax(np.where(bad, res / np.where(span > 0, span, 1.0), -1.0)))
+    return j, float(res[j] / span[j]) if span[j] > 0 else 1.0
+
+
 def _ramp(x0: np.ndarray, x1: np.ndarray, n: int) -> np.ndarray:
     s = np.minimum(1.0, np.arange(1, n + 1) / max(1, n))
     return x0[None, :] + s[:, None] * (x1 - x0)[None, :]
@@ -355,14 +414,14 @@ def _records(runner: _Runner, hold: _Hold, nu0: np.ndarray, base: dict[str, np.n
 
 def _fit(rec: Record, T: float, pose: bool, actuator_tc: float, timing: str = "") -> DiscreteFit:
     tau = rec.applied(timing)
-    return fit_pose(rec.eta, tau, T) if pose else fit_velocity(rec.nu, tau, actuator_tc, T)
+    return fit_pose(rec.pose(), tau, T) if pose else fit_velocity(rec.nu, tau, actuator_tc, T)
 
 
 def _quality(fit: DiscreteFit, rec: Record, T: float, pose: bool, timing: str = "") -> dict:
     """Held-out fit quality; for a pose fit on the velocities the pose and the model imply."""
     tau = rec.applied(timing)
     if pose:
-        nu = velocities_from_pose(fit, rec.eta, tau, T)
+        nu = velocities_from_pose(fit, rec.pose(), tau, T)
         return prediction_errors(fit, nu, tau[:-1], T)
     return prediction_errors(fit, rec.nu, tau, T)
 
@@ -373,7 +432,7 @@ def _choose_timing(est: Record, val: Record, T: float, pose: bool) -> str:
     def err(timing: str) -> float:
         fit = _fit(est, T, pose, 0.0, timing)
         tau = val.applied(timing)
-        nu = velocities_from_pose(fit, val.eta, tau, T) if pose else val.nu
+        nu = velocities_from_pose(fit, val.pose(), tau, T) if pose else val.nu
         q = prediction_errors(fit, nu, tau[:-1] if pose else tau, T, free_run=False)
         return float(np.mean(q["one_step_rel"]))
     errors = [err(t) for t in DELIVERED_TIMINGS]
@@ -411,6 +470,10 @@ class _Diverged(IdentificationError):
     """The guard's error: the experiment left its bounds (the hold loop may be too slow)."""
 
 
+class _Unsuited(IdentificationError):
+    """The short experiment does not suit the plant (module doc): ``auto`` runs the long one."""
+
+
 @dataclass
 class _Excited:
     records: dict[str, Record]
@@ -434,12 +497,16 @@ def _excite(runner: _Runner, hold: _Hold, nu0: np.ndarray, design: MultisineDesi
     # 3. scaling: one period at a first guess (inertia-dominated response), then to the target RMS
     omega = np.concatenate(design.lines(T))
     a = target * np.abs(np.diag(M_r)) * math.sqrt(float(np.mean(omega ** 2)))
+    # a first guess far beyond the thrusters (a heavy vessel, or actuators so slow that the probe
+    # saw a fraction of its force): no scaling run at that amplitude
+    _check_capacity(runner, base["est"] * a, a, settings, 100.0)
     bound = np.maximum(40.0 * target, 0.05 * np.abs(nu0))
     for _ in range(2):
         runner.amplitude = a
         rec = runner.run(n, np.tile(nu0, (n, 1)), hold, base["est"] * a, 10 * bound, "the amplitude scaling")
         rms = np.sqrt(np.mean((rec.nu - rec.nu.mean(axis=0)) ** 2, axis=0))
         a = a * np.clip(target / np.where(rms > 0, rms, target), 0.01, 100.0)
+    _check_capacity(runner, base["est"] * a, a, settings, 1.0)
     # 4.-5. records and the linear range
     halvings = 0
     pose = rig.pose_only
@@ -447,10 +514,12 @@ def _excite(runner: _Runner, hold: _Hold, nu0: np.ndarray, design: MultisineDesi
         recs = _records(runner, hold, nu0, base, a, bound, ("est", "val", "est2"))
         if recs["est2"].saturated or recs["est"].saturated or recs["val"].saturated:
             if halvings >= settings.max_halvings + 3:
-                raise IdentificationError(f"{where}: the thrusters saturate even at excitation RMS "
-                                          f"{_fmt3(a, _TAU_UNITS)} (t = {rig.time:.2f} s)")
+                cls = _Unsuited if settings.experiment == "auto" else IdentificationError
+                raise cls(f"{where}: the thrusters saturate even at excitation RMS "
+                          f"{_fmt3(a, _TAU_UNITS)} (t = {rig.time:.2f} s)")
             a, bound, halvings = a / 2, bound / 2, halvings + 1
             continue
+        lag_errors: dict[str, float]
         if rig.reports_delivered:
             # the force the thrusters delivered: their lag is not in it (no actuator to fit)
             timing, tc, lag_errors = _choose_timing(recs["est"], recs["val"], T, pose), 0.0, {}
@@ -466,10 +535,28 @@ def _excite(runner: _Runner, hold: _Hold, nu0: np.ndarray, design: MultisineDesi
         a, bound, halvings = a / 2, bound / 2, halvings + 1
 
 
+def _check_capacity(runner: _Runner, excitation: np.ndarray, a: np.ndarray, settings: IdentificationSettings,
+                    limit: float) -> None:
+    """``auto``: the short excitation must stay within ``limit`` times the thrusters' capacity."""
+    cap = runner.capacity
+    if settings.experiment != "auto" or cap is None or not cap.limited:
+        return
+    peak = float(np.max(cap.reach(excitation)))
+    if peak > limit:
+        raise _Unsuited(f"the short excitation would need {peak:.3g} times the thrusters' capacity (excitation RMS "
+                        f"{_fmt3(a, _TAU_UNITS)}) to reach its velocity targets")
+
+
 def _attempt(rig: PlantRig, nu0: np.ndarray, settings: IdentificationSettings, where: str,
              hold_tc: float) -> PointExperiment:
     T = settings.T
     runner = _Runner(rig, settings, where)
+    # a free DOF (the thrusters cannot produce it: docs/controllers.md) is left out of the short
+    # experiment, not a reason to hand over to the long one
+    lacking = ", ".join(n for j, (n, ok) in enumerate(zip(DOF_NAMES, runner.capacity.producible))
+                        if not ok and j not in rig.free)
+    if settings.experiment == "auto" and lacking:
+        raise _Unsuited(f"the thrusters cannot push {lacking}, which the short experiment excites")
     B_r, probe = _probe(runner, settings)
     M_r = _rough_mass(B_r, T, rig.free)
     hold = _Hold(M_r, hold_tc, T)
@@ -491,6 +578,9 @@ def _attempt(rig: PlantRig, nu0: np.ndarray, settings: IdentificationSettings, w
         # an actuator lag distorts the high lines most (and a thruster's k n|n| is far from linear
         # when its rpm crosses zero): excite again below the actuator's bandwidth
         band = 0.25 / ex.actuator_tc
+        if settings.experiment == "auto" and band < 2.0 * settings.design.f_min:
+            raise _Unsuited(f"the plant's actuators lag (time constant {ex.actuator_tc:.3g} s): below their "
+                            f"bandwidth ({band:.3g} rad/s) the short band has no line")
         if band < settings.design.f_max:
             design = dataclasses.replace(settings.design, f_max=band, period=max(settings.design.period, 20.48))
             first = ex
@@ -524,23 +614,51 @@ def _attempt(rig: PlantRig, nu0: np.ndarray, settings: IdentificationSettings, w
     quality = _quality(ex.fit, ex.records["val"], T, rig.pose_only, ex.timing)
     return PointExperiment(nu0, est, ex.records["val"], ex.fit, M, D, f0, imag, ex.amplitude.copy(), rms,
                            ex.change, ex.halvings, probe, est.tau.mean(axis=0), quality, ex.lag_errors, notes,
-                           ex.timing, tuple(rig.free))
+                           timing=ex.timing, free=tuple(rig.free))
 
 
 def run_point(rig: PlantRig, nu0, settings: IdentificationSettings, where: str) -> PointExperiment:
     """The experiment of the module doc at ``nu0`` (m/s, m/s, rad/s), on a started rig at rest.
 
     A plant that leaves its bounds under the hold loop is tried again from rest with a hold loop
-    three times faster (an unstable vessel at speed needs it), up to three times.
+    three times faster (an unstable vessel at speed needs it), up to three times. With
+    ``experiment = "auto"`` a plant the short experiment does not suit gets the long one, from
+    rest again (module doc).
     """
     nu0 = np.asarray(nu0, float)
+    if settings.experiment == "long":
+        return _long(rig, nu0, settings, where, None)
     tc = settings.hold_time_constant
     for attempt in range(4):
         try:
             return _attempt(rig, nu0, settings, where, tc)
+        except _Unsuited as why:
+            rig.start()
+            return _long(rig, nu0, settings, where, str(why))
         except _Diverged:
             if attempt == 3:
                 raise
             tc /= 3.0
             rig.start()
     raise AssertionError("unreachable")
+
+
+def _long(rig: PlantRig, nu0: np.ndarray, settings: IdentificationSettings, where: str,
+          why: str | None) -> PointExperiment:
+    """The long experiment as a :class:`PointExperiment` (``why``: what made ``auto`` choose it)."""
+    res = run_long(rig, nu0, settings.long, where, rig.capacity())
+    lay = res.records
+    sig = res.signals
+    est, val = res.est, res.val
+    q = dict(res.quality)
+    notes = ([f"the long experiment (for large, slow vessels and seas): {why}"] if why else
+             ["the long experiment (asked for)"]) + list(res.notes)
+    A, B = res.fit.A, res.fit.B
+    fit = DiscreteFit(A, B, np.zeros(3), res.fit.cond, res.fit.actuator_tc)
+
+    def record(key: str, s_: slice) -> Record:
+        a, _b = lay[key]
+        return Record(a * settings.T, sig.w[s_], sig.force(res.fit.actuator_tc)[s_], None, False)
+    return PointExperiment(nu0, record("estimation", est), record("validation", val), fit, res.M, res.D, res.f0, 0.0,
+                           res.force_rms, res.velocity_rms, res.consistency, 0, res.probe,
+                           sig.force(res.fit.actuator_tc)[est].mean(axis=0), q, res.lag_errors, notes, "long", res)
