@@ -313,3 +313,15 @@ def test_environment_option_takes_a_scenarios_sea(tmp_path):
     bad.write_text("[enviroment]\nseed = 1\n")
     with pytest.raises(ConfigError, match=r"env\.toml: enviroment: unknown table"):
         load_sea(bad)
+
+
+def test_a_long_fit_that_explains_nothing_is_poor_and_gives_no_design():
+    """A share explained that is NaN (an overflowing model) or below zero is poor, and
+    explains_nothing names the DOF; a DOF the thrusters cannot push is not judged."""
+    from cosim.studies.identify import explains_nothing, poor
+    q = {"explained": [0.97, float("nan"), -0.4], "producible": [True, True, False]}
+    assert explains_nothing(q) == ["sway"]
+    assert [v.split(":")[0] for v in poor(q)] == ["sway"]
+    q["explained"][0] = -2.0
+    assert explains_nothing(q) == ["surge", "sway"]
+    assert explains_nothing({"one_step_rel": [0.0] * 3, "free_run_rel": [0.0] * 3}) == []

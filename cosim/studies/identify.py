@@ -79,6 +79,12 @@ def run_identification(plant: str, out: str | Path, *, mapping: str | None = Non
             f"identify {ident.plant} at nu0 = {_point(p.nu0)}: the fitted model is no vessel model (M_hat not "
             f"positive definite); a linear first-order model predicts one sample with "
             f"{float(np.mean(q['one_step_rel'])):.2%} error here (held out); see {out / 'report.md'}")
+    for p in ident.points:
+        if nothing := explains_nothing(p.quality):
+            raise IdentificationError(
+                f"identify {ident.plant} at nu0 = {_point(p.nu0)}: the long experiment's model explains none of "
+                f"the held-out low-frequency motion of {', '.join(nothing)} (its prediction is worse than the "
+                f"mean); no design file; see {out / 'report.md'} (a small vessel in calm water: --experiment short)")
     for i, p in enumerate(ident.points):
         save_design(out / design_file_name(i), p.nominal,
                     comment=f"written by `{command}`\n{p.nominal.description}")
@@ -94,7 +100,8 @@ def poor(quality: dict) -> list[str]:
     out = []
     if "explained" in quality:          # the long experiment: judged by what it explains
         for j, name in enumerate(DOF_NAMES):
-            if quality["producible"][j] and quality["explained"][j] < POOR_EXPLAINED:
+            # not >=: a share that is NaN (a model that overflows) is poor too
+            if quality["producible"][j] and not quality["explained"][j] >= POOR_EXPLAINED:
                 out.append(f"{name}: {quality['explained'][j]:.0%} of the low-frequency motion explained")
         return out
     for j, name in enumerate(DOF_NAMES):
@@ -103,6 +110,15 @@ def poor(quality: dict) -> list[str]:
         if quality["free_run_rel"][j] > POOR_FREE_RUN:
             out.append(f"{name}: free-run error {quality['free_run_rel'][j]:.0%} of the signal")
     return out
+
+
+def explains_nothing(quality: dict) -> list[str]:
+    """The DOFs (of a long experiment's fit) whose held-out low-frequency motion the model does not
+    explain at all: a share <= 0 or not finite. Such a model is worse than its mean; no design file."""
+    if "explained" not in quality:
+        return []
+    return [name for j, name in enumerate(DOF_NAMES)
+            if quality["producible"][j] and not (math.isfinite(quality["explained"][j]) and quality["explained"][j] > 0)]
 
 
 def _json(ident: Identification) -> dict[str, Any]:
