@@ -57,7 +57,8 @@ def _resolve(spec: str | Path | Gains) -> tuple[Gains, dict[str, Any]]:
 def make_controller(spec: str | Path | Gains, *, params: VesselParameters | DesignSource | None = None,
                     T: float = 0.01, nominal: str | None = None, tde_order: int | None = None,
                     reference: str | None = None, design: NominalModel | str | Path | None = None,
-                    tde_input: str | None = None, name: str = "ctrl") -> SlidingModeController:
+                    tde_input: str | None = None, tde_filter: float | tuple[float, ...] | None = None,
+                    name: str = "ctrl") -> SlidingModeController:
     """Build a controller slave from a preset name, a gains TOML file, or a gains object.
 
     Options are resolved in the order :data:`DEFAULT_OPTIONS` < the file's ``[options]`` (and
@@ -82,6 +83,9 @@ def make_controller(spec: str | Path | Gains, *, params: VesselParameters | Desi
         has a thrust allocation, else commanded).
     design : NominalModel or path, optional
         A design model (M_hat, D_hat) or a design file (docs/design_models.md); not with ``nominal``.
+    tde_filter : float or 3 floats, optional
+        T_f of the low-pass filter on the TDE's estimate, s, for all DOFs or per DOF (u, v, r)
+        (docs/controllers.md); 0: none (the paper's TDE).
     name : str
         Slave name.
 
@@ -99,7 +103,8 @@ def make_controller(spec: str | Path | Gains, *, params: VesselParameters | Desi
         design = load_design(design)
     if design is None and nominal is None and "nominal" not in options:
         design = file_design
-    explicit = {"nominal": nominal, "tde_order": tde_order, "reference": reference, "tde_input": tde_input}
+    explicit = {"nominal": nominal, "tde_order": tde_order, "reference": reference, "tde_input": tde_input,
+                "tde_filter": tde_filter}
     # a vessel other than the paper's (a library vessel) says which of its design models is the default
     defaults = {**DEFAULT_OPTIONS, "nominal": getattr(params, "default_nominal", DEFAULT_OPTIONS["nominal"])}
     options = {**defaults, **options,

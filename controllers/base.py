@@ -45,7 +45,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple
 import numpy as np
 
 from controllers.design_model import DesignModel, row_major
-from controllers.tde import TDE_INPUTS, TimeDelayEstimator
+from controllers.tde import TDE_INPUTS, TimeDelayEstimator, filter_option
 from cosim.core.errors import ConfigError
 from cosim.core.slave import Port, Slave
 from cosim.vessel.model import VesselParameters
@@ -121,6 +121,9 @@ class SlidingModeController(Slave):
         (docs/design_models.md); its label becomes the ``nominal`` option.
     tde_order : ``0 | 1 | 2``
         TDE order (eqs. 14-16); 0 switches the TDE off.
+    tde_filter : float or 3 floats
+        Time constant T_f of a first-order low-pass filter on the TDE's estimate, s, for every DOF
+        or per DOF (u, v, r) (:mod:`controllers.tde`); 0 (default): none, the paper's TDE.
     reference : ``"preview" | "causal"``
         v_d+ = v_d(k+1) or v_d(k).
     tde_input : ``"commanded" | "delivered"``, optional
@@ -147,7 +150,8 @@ class SlidingModeController(Slave):
     def __init__(self, gains: Gains, *, params: VesselParameters | DesignSource | None = None, T: float = 0.01,
                  nominal: str = "paper", tde_order: int = 2, reference: str = "preview",
                  design: NominalModel | None = None, tde_input: str | None = None,
-                 free_dofs: tuple[str, ...] | list[str] = (), name: str = "ctrl") -> None:
+                 free_dofs: tuple[str, ...] | list[str] = (), tde_filter: float | tuple[float, ...] = 0.0,
+                 name: str = "ctrl") -> None:
         if not isinstance(gains, self.gains_type):
             raise ConfigError(f"{type(self).__name__} needs {self.gains_type.__name__}, "
                               f"got {type(gains).__name__}")
@@ -172,7 +176,7 @@ class SlidingModeController(Slave):
         self.reference = reference
         #: the tde_input option as given (None: the closed loop decides, see :meth:`configure`)
         self.tde_input_option = tde_input
-        self.tde = TimeDelayEstimator(self.model, tde_order)
+        self.tde = TimeDelayEstimator(self.model, tde_order, filter_time=tde_filter)
 
         Kp = np.diag(gains.K_p)
         KpA = Kp @ self.model.A
@@ -263,10 +267,18 @@ class SlidingModeController(Slave):
         return self.tde.order
 
     @property
+    def tde_filter(self) -> tuple[float, float, float]:
+        """T_f of the TDE's low-pass filter per DOF (u, v, r), s (0: none)."""
+        return self.tde.filter_time
+
+    @property
     def options(self) -> dict[str, Any]:
-        """The controller options, as a gains file's ``[options]`` table."""
-        return {"nominal": self.nominal, "tde_order": self.tde.order, "reference": self.reference,
-                "tde_input": self.tde_input}
+        """The controller options, as a gains file's ``[options]`` table (``tde_filter`` only when set)."""
+        opts: dict[str, Any] = {"nominal": self.nominal, "tde_order": self.tde.order, "reference": self.reference,
+                                "tde_input": self.tde_input}
+        if self.tde.filtered:
+            opts["tde_filter"] = filter_option(self.tde.filter_time)
+        return opts
 
     # -- slave protocol -----------------------------------------------------------------------
     def start(self, start_time: float) -> None:
@@ -477,4 +489,5 @@ class SlidingModeController(Slave):
     def __repr__(self) -> str:
         return (f"{type(self).__name__}(name={self.name!r}, gains={self.gains!r}, T={self.T}, "
                 f"nominal={self.nominal!r}, tde_order={self.tde.order}, "
-                f"reference={self.reference!r}, tde_input={self.tde_input!r})")
+                f"reference={self.reference!r}, tde_input={self.tde_input!r}"
+                + (f", tde_filter={self.tde.filter_time}" if self.tde.filtered else "") + ")")

@@ -18,6 +18,7 @@ A gains file looks like::
     tde_order = 2
     reference = "preview"
     tde_input = "delivered"   # optional; without it the closed loop chooses from the plant
+    tde_filter = 10.0         # optional, s (or [u, v, r]): a low-pass filter on the TDE's estimate (0: none)
 
 and may carry its own design model instead of ``nominal`` (the tables of a design file,
 docs/design_models.md)::
@@ -40,7 +41,7 @@ import numpy as np
 import tomli_w
 
 from controllers.base import REFERENCE_OPTIONS
-from controllers.tde import TDE_INPUTS, TDE_ORDERS
+from controllers.tde import TDE_INPUTS, TDE_ORDERS, check_filter_time, filter_option
 from cosim.core.errors import ConfigError
 from cosim.core.values import describe, read_toml
 from cosim.vessel.names import NOMINAL_OPTIONS
@@ -195,14 +196,24 @@ OPTION_CHOICES: dict[str, tuple] = {
 }
 """Controller options a gains file may set, with their valid values."""
 
+def _filter_value(value: Any, where: str) -> float | list[float]:
+    return filter_option(check_filter_time(value, where))
+
+
+VALUE_OPTIONS: dict[str, Any] = {"tde_filter": _filter_value}
+"""Controller options with a value rather than a choice, and the check of each (returns the value)."""
+
 
 def check_options(options: Mapping[str, Any], where: str = "options") -> dict[str, Any]:
     """Validate controller options (keys and values of :data:`OPTION_CHOICES`); returns a copy."""
     out: dict[str, Any] = {}
     for key, value in options.items():
+        if key in VALUE_OPTIONS:
+            out[key] = VALUE_OPTIONS[key](value, f"{where}: {key}")
+            continue
         if key not in OPTION_CHOICES:
             raise ConfigError(f"{where}: unknown option {key!r}; valid options: "
-                              f"{', '.join(OPTION_CHOICES)}")
+                              f"{', '.join((*OPTION_CHOICES, *VALUE_OPTIONS))}")
         choices = OPTION_CHOICES[key]
         # bool is an int in Python; `tde_order = true` must not pass as 1; a list is unhashable
         if isinstance(value, bool) or not isinstance(value, (str, int)) or value not in choices:

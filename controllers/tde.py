@@ -33,6 +33,23 @@ is given, at t_k, a sample d(k) of the force delivered instead
                                               the trapezoidal mean over the interval).
 
 The history slot of tau(k-1) then holds d(k-1).
+
+**The filtered estimate** (``filter_time`` T_f > 0 s; 0, the default, is the paper's TDE). The
+estimate above reacts within one sample to whatever the velocities did over the last one: on a
+vessel whose velocities come from an observer of a noisy pose in waves, that is the estimate's
+noise and the wave-frequency motion it leaves, and with B = T M_hat^-1 the command takes them
+with the gain M_hat / T (6.8e8 N per m/s in surge for the 6000 t supply vessel). A first-order
+low-pass filter on the estimate,
+
+    Gamma_f(k) = a Gamma_f(k-1) + (1 - a) Gamma_hat(k),   a = exp(-T / T_f),   Gamma_f(-1) = 0,
+
+per DOF (T_f may differ between u, v and r; T_f = 0 leaves that DOF unfiltered), makes the
+estimate's bandwidth a design parameter, as the Q-filter of a disturbance observer does
+(Ohnishi, Shibata & Murakami, *IEEE/ASME Trans. Mechatronics* 1(1), 1996; the TDE of eq. 14 is
+such an observer with a one-sample filter; docs/controllers.md): the laws then use Gamma_f(k) in
+place of Gamma_hat(k). It passes a constant or slowly varying perturbation unchanged (gain 1 at
+zero frequency) and the estimate's variation faster than 1 / T_f attenuated. ``filter_time = 0``
+binds the unfiltered kernels themselves, so the paper's path is unchanged to the bit.
 """
 from __future__ import annotations
 
@@ -43,7 +60,7 @@ import numpy as np
 from controllers.design_model import DesignModel, row_major
 from cosim.core.errors import ConfigError
 
-__all__ = ["TDE_INPUTS", "TDE_ORDERS", "TimeDelayEstimator"]
+__all__ = ["TDE_INPUTS", "TDE_ORDERS", "TimeDelayEstimator", "check_filter_time", "filter_option"]
 
 TDE_ORDERS = (0, 1, 2)
 """Valid TDE orders: 0 (off), 1 (eq. 14), 2 (eqs. 15-16)."""
@@ -55,6 +72,35 @@ _ZERO3 = (0.0, 0.0, 0.0)
 _ZERO9 = (0.0,) * 9
 
 
+def check_filter_time(value, where: str = "tde_filter") -> tuple[float, float, float]:
+    """The TDE filter's time constants T_f per DOF (u, v, r), s: one number for all three or three
+    numbers, each finite and >= 0 (0: no filter in that DOF)."""
+    import math
+    import numbers
+    items = list(value) if isinstance(value, (list, tuple)) else [value]
+    if len(items) not in (1, 3):
+        raise ConfigError(f"{where}: the TDE filter's time constant is one number of seconds or three "
+                          f"(u, v, r), got {len(items)} numbers")
+    out = []
+    for x in items:
+        if isinstance(x, bool) or not isinstance(x, numbers.Real):
+            raise ConfigError(f"{where}: the TDE filter's time constant must be a number of seconds (0: none), "
+                              f"got {type(x).__name__} {x!r}"[:200])
+        f = float(x)
+        if not (math.isfinite(f) and f >= 0.0):
+            raise ConfigError(f"{where}: the TDE filter's time constant must be finite and >= 0 s (0: none), got {f}")
+        out.append(f)
+    if len(out) == 1:
+        out *= 3
+    return (out[0], out[1], out[2])
+
+
+def filter_option(filter_time: Sequence[float]) -> float | list[float]:
+    """How a gains file writes per-DOF time constants: one number when they are equal."""
+    t = [float(x) for x in filter_time]
+    return t[0] if t[0] == t[1] == t[2] else t
+
+
 class TimeDelayEstimator:
     """TDE of order 0, 1 or 2 on a :class:`~controllers.design_model.DesignModel`.
 
@@ -64,14 +110,20 @@ class TimeDelayEstimator:
         Supplies A and B of eq. 7.
     order : int
         0, 1 or 2 (see module doc).
+    delivered_mean : bool
+        The delivered sample's tau(k-1) is the mean of two samples (see module doc).
+    filter_time : float or 3 floats
+        T_f of the low-pass filter on the estimate, s, for all DOFs or per DOF (u, v, r) (module
+        doc); 0 (default): none, the paper's.
 
     Units: v in (m/s, m/s, rad/s), tau in (N, N, N m), Gamma in (m/s, m/s, rad/s) per sample.
     """
 
     __slots__ = ("model", "order", "diagonal", "estimate_uvr", "estimate_delivered_uvr", "delivered_mean",
-                 "_w", "_ab", "_h", "_gp")
+                 "filter_time", "_w", "_ab", "_h", "_gp", "_a", "_gf", "_raw", "_raw_delivered")
 
-    def __init__(self, model: DesignModel, order: int = 2, delivered_mean: bool = False) -> None:
+    def __init__(self, model: DesignModel, order: int = 2, delivered_mean: bool = False,
+                 filter_time: float | Sequence[float] = 0.0) -> None:
         if isinstance(order, bool) or order not in TDE_ORDERS:
             raise ConfigError(f"unknown TDE order {order!r}; choose one of "
                               f"{', '.join(map(str, TDE_ORDERS))}")
@@ -89,11 +141,28 @@ class TimeDelayEstimator:
             self._ab = row_major(A) + row_major(B)
             self.estimate_uvr = self._estimate_full
             self.estimate_delivered_uvr = self._delivered_full
+        self.filter_time = check_filter_time(filter_time)
+        if self.filtered:
+            # the filtered estimate wraps the kernel chosen above (bound methods, so it pickles);
+            # a = exp(-T / T_f) per DOF, 0 (no filter) where T_f = 0
+            self._a = tuple(float(np.exp(-model.T / t)) if t > 0.0 else 0.0 for t in self.filter_time)
+            self._raw, self._raw_delivered = self.estimate_uvr, self.estimate_delivered_uvr
+            self.estimate_uvr = self._estimate_filtered
+            self.estimate_delivered_uvr = self._delivered_filtered
+        else:
+            self._a = _ZERO3
+            self._raw = self._raw_delivered = None
         self.set_delivered_mean(delivered_mean)
         # _h = v(k-1) (3), tau(k-1) (3), Gamma(k-2) (3); _gp = Gamma(k-1) computed by the
         # latest estimate, cached so that update does not recompute it.
         self._h = _ZERO9
         self._gp = _ZERO3
+        self._gf = _ZERO3          # Gamma_f(k-1) of the filter (module doc)
+
+    @property
+    def filtered(self) -> bool:
+        """True when the estimate is low-pass filtered in some DOF (``filter_time`` > 0)."""
+        return any(t > 0.0 for t in self.filter_time)
 
     def set_delivered_mean(self, mean: bool) -> None:
         """Eq. 14's delivered tau(k-1): the mean of the samples at t_k-1 and t_k (True) or the sample
@@ -173,6 +242,22 @@ class TimeDelayEstimator:
             return gp
         return _ZERO3
 
+    # the filtered estimate (filter_time > 0): Gamma_f(k) = Gamma_hat(k) + a (Gamma_f(k-1) - Gamma_hat(k))
+
+    def _estimate_filtered(self, u: float, v: float, r: float) -> tuple[float, float, float]:
+        g1, g2, g3 = self._raw(u, v, r)
+        a1, a2, a3 = self._a
+        f1, f2, f3 = self._gf
+        gf = self._gf = (g1 + a1 * (f1 - g1), g2 + a2 * (f2 - g2), g3 + a3 * (f3 - g3))
+        return gf
+
+    def _delivered_filtered(self, u: float, v: float, r: float, X: float, Y: float, N: float) -> tuple[float, float, float]:
+        g1, g2, g3 = self._raw_delivered(u, v, r, X, Y, N)
+        a1, a2, a3 = self._a
+        f1, f2, f3 = self._gf
+        gf = self._gf = (g1 + a1 * (f1 - g1), g2 + a2 * (f2 - g2), g3 + a3 * (f3 - g3))
+        return gf
+
     def update_uvr(self, u: float, v: float, r: float, X: float, Y: float, N: float) -> None:
         """Shift the histories after tau(k) = (X, Y, N) was applied at v(k) = (u, v, r).
 
@@ -198,22 +283,33 @@ class TimeDelayEstimator:
         return self._gp
 
     def reset(self) -> None:
-        """Zero the histories v(k-1), tau(k-1), Gamma(k-2)."""
+        """Zero the histories v(k-1), tau(k-1), Gamma(k-2) (and the filter's Gamma_f(k-1))."""
         self._h = _ZERO9
         self._gp = _ZERO3
+        self._gf = _ZERO3
 
-    def get_state(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
-        """Snapshot (immutable tuples of floats)."""
+    def get_state(self) -> tuple[tuple[float, ...], ...]:
+        """Snapshot (immutable tuples of floats): (histories, Gamma(k-1)), and with a filter Gamma_f(k-1)."""
+        if self.filtered:
+            return (self._h, self._gp, self._gf)
         return (self._h, self._gp)
 
-    def set_state(self, state: tuple[Sequence[float], Sequence[float]]) -> None:
+    def set_state(self, state: tuple[Sequence[float], ...]) -> None:
         """Restore a snapshot from :meth:`get_state`."""
-        h, gp = state
+        if len(state) != (3 if self.filtered else 2):
+            raise ValueError("TDE state must be (9 floats, 3 floats), and 3 floats more with a filter")
+        h, gp = state[0], state[1]
         self._h = tuple(float(x) for x in h)
         self._gp = tuple(float(x) for x in gp)
         if len(self._h) != 9 or len(self._gp) != 3:
             raise ValueError("TDE state must be (9 floats, 3 floats)")
+        if len(state) == 3:
+            gf = tuple(float(x) for x in state[2])
+            if len(gf) != 3:
+                raise ValueError("the TDE filter's state must be 3 floats")
+            self._gf = gf
 
     def __repr__(self) -> str:
         return (f"TimeDelayEstimator(order={self.order}, model={self.model.option!r}, "
-                f"delivered_mean={self.delivered_mean})")
+                f"delivered_mean={self.delivered_mean}"
+                + (f", filter_time={self.filter_time}" if self.filtered else "") + ")")

@@ -58,6 +58,8 @@ class VesselController(SlaveFMU):
                             f"exported as {export.get('label', law)!r}")
         cls = CONTROLLERS[law]
         self._tde_input = options.get("tde_input", "commanded")
+        # the TDE filter's time constant goes with the gains it was chosen with (not a parameter)
+        self._tde_filter = options.get("tde_filter", 0.0)
         probe = make_controller(gains, tde_input=self._tde_input)      # its ports for this TDE input
         self.declare_ports(probe.inputs, cls.outputs, cls.feedthrough)
         gtype = GAINS_TYPES[law]
@@ -82,7 +84,7 @@ class VesselController(SlaveFMU):
         design = self._design if self._design is not None and self.nominal == self._design.label else None
         ctrl = make_controller(gains, T=self.step_size, nominal=None if design else self.nominal,
                                tde_order=int(self.tde_order), reference=self.reference, design=design,
-                               tde_input=self._tde_input, name=self.instance_name)
+                               tde_input=self._tde_input, tde_filter=self._tde_filter, name=self.instance_name)
         if self._tde_input == "delivered":
             ctrl.configure("delivered", delivered_mean=True)     # a plant FMU's output, sampled at t_k
         return ctrl

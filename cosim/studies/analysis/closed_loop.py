@@ -51,6 +51,19 @@ become d(k-1), d(k-2), and since W K_p B = I
 
     tau(k) = W [ ... as above without the tau terms ] + c1 tau_del(k-1) + c2 tau_del(k-2).
 
+The TDE's low-pass filter
+-------------------------
+With ``tde_filter`` T_f > 0 (docs/controllers.md) the laws use Gamma_f(k) = alpha Gamma_f(k-1) +
+(I - alpha) Gamma_hat(k), alpha = diag(exp(-T / T_f,i)) (0 where T_f,i = 0), instead of
+Gamma_hat(k). Gamma_hat(k) is linear in the controller's states and inputs, Gamma_hat = G_x x_c +
+G_u u_c (from eq. 14 and the histories above), so one more state x_f = Gamma_f(k-1) gives
+
+    tau_f(k) = tau(k) + W K_p alpha (G_x x_c + G_u u_c - x_f),
+    x_f+ = alpha x_f + (I - alpha)(G_x x_c + G_u u_c),
+
+and, for the commanded TDE, the history tau(k-1)+ takes tau_f(k). ``tests/test_tde_filter.py``
+checks this realisation against the Python controller sample by sample.
+
 The actuator
 ------------
 Between the command and the hull the analysis can put the actuators' bandwidth: a first-order lag
@@ -172,8 +185,74 @@ class Matrices(NamedTuple):
 
 
 def controller_matrices(gains, A: np.ndarray, B: np.ndarray, T: float, tde_order: int = 2,
-                        tde_input: str = "commanded", delivered_mean: bool = False) -> Matrices:
-    """The matrices of :func:`controller_lti` for the design pair's discrete (A, B) (the module doc)."""
+                        tde_input: str = "commanded", delivered_mean: bool = False,
+                        tde_filter=None) -> Matrices:
+    """The matrices of :func:`controller_lti` for the design pair's discrete (A, B) (the module doc);
+    ``tde_filter`` (T_f per DOF, s; None or 0: none) adds the TDE filter's three states."""
+    m = _unfiltered_matrices(gains, A, B, T, tde_order, tde_input, delivered_mean)
+    alpha = _filter_poles(tde_filter, T)
+    if alpha is None:
+        return m
+    return _filtered_matrices(m, gains, A, B, tde_order, tde_input, delivered_mean, alpha)
+
+
+def _filter_poles(tde_filter, T: float) -> np.ndarray | None:
+    """diag(exp(-T / T_f)) of a TDE filter (0 where T_f = 0), or None without one."""
+    if tde_filter is None:
+        return None
+    tf = np.broadcast_to(np.asarray(tde_filter, dtype=float), (3,))
+    if not np.any(tf > 0.0):
+        return None
+    return np.diag([np.exp(-T / t) if t > 0.0 else 0.0 for t in tf])
+
+
+def _tde_map(A: np.ndarray, B: np.ndarray, tde_order: int, delivered: bool, mean: bool,
+             nx: int, nu: int) -> tuple[np.ndarray, np.ndarray]:
+    """(G_x, G_u) with Gamma_hat(k) = G_x x_c + G_u u_c in the states and inputs of the module doc."""
+    c1, c2 = TDE_COEFFICIENTS[int(tde_order)]
+    Gx, Gu = np.zeros((3, nx)), np.zeros((3, nu))
+    # Gamma(k-1) = v - A v(k-1) - B tau_del(k-1),  Gamma(k-2) = v(k-1) - A v(k-2) - B tau_del(k-2)
+    Gu[:, 6:9] = c1 * _I3
+    Gx[:, 0:3] = c2 * _I3 - c1 * A
+    Gx[:, 3:6] = -c2 * A
+    if delivered:
+        a0, a1 = (0.5, 0.5) if mean else (1.0, 0.0)   # tau_del(k-1) = a0 d(k) + a1 d(k-1)
+        Gu[:, 15:18] = -c1 * a0 * B
+        Gx[:, 6:9] = -(c1 * a1 + c2 * a0) * B
+        Gx[:, 9:12] = -c2 * a1 * B
+    else:
+        Gx[:, 6:9] = -c1 * B
+        Gx[:, 9:12] = -c2 * B
+    return Gx, Gu
+
+
+def _filtered_matrices(m: Matrices, gains, A: np.ndarray, B: np.ndarray, tde_order: int, tde_input: str,
+                       mean: bool, alpha: np.ndarray) -> Matrices:
+    """``m`` with the TDE filter's states x_f = Gamma_f(k-1) appended (module doc)."""
+    nx, nu = m.A.shape[0], m.B.shape[1]
+    delivered = tde_input == "delivered"
+    Gx, Gu = _tde_map(A, B, tde_order, delivered, mean, nx, nu)
+    Kp = np.diag(gains.K_p)
+    with np.errstate(over="ignore", invalid="ignore"):
+        WKa = np.linalg.inv(Kp @ B) @ Kp @ alpha
+        C = np.hstack([m.C + WKa @ Gx, -WKa])
+        D = m.D + WKa @ Gu
+    Ac = np.zeros((nx + 3, nx + 3))
+    Bc = np.zeros((nx + 3, nu))
+    Ac[:nx, :nx] = m.A
+    Bc[:nx] = m.B
+    Ac[nx:, :nx] = (_I3 - alpha) @ Gx
+    Ac[nx:, nx:] = alpha
+    Bc[nx:] = (_I3 - alpha) @ Gu
+    if not delivered:
+        Ac[6:9, :] = C           # tau(k-1)+ = the filtered law's tau(k)
+        Bc[6:9, :] = D
+    check_finite(gains, "the controller's linear form", Ac, Bc, C, D)
+    return Matrices(Ac, Bc, C, D)
+
+
+def _unfiltered_matrices(gains, A: np.ndarray, B: np.ndarray, T: float, tde_order: int,
+                         tde_input: str, delivered_mean: bool) -> Matrices:
     if tde_input == "delivered":
         return _delivered_matrices(gains, A, B, T, tde_order, delivered_mean)
     c1, c2 = TDE_COEFFICIENTS[int(tde_order)]
@@ -277,7 +356,7 @@ def actuated_loop_matrix(plant: ct.StateSpace, controller: Matrices | ct.StateSp
 
 
 def controller_lti(gains, model, tde_order: int = 2, *, name: str = "ctrl", tde_input: str = "commanded",
-                   delivered_mean: bool = False) -> ct.StateSpace:
+                   delivered_mean: bool = False, tde_filter=None) -> ct.StateSpace:
     """The controller's linear part as a discrete LTI system (derivation in the module doc).
 
     Parameters
@@ -286,22 +365,25 @@ def controller_lti(gains, model, tde_order: int = 2, *, name: str = "ctrl", tde_
     model : controllers.DesignModel
         Supplies A, B and T (eq. 7).
     tde_order : 0, 1 or 2
+    tde_filter : T_f of the TDE's low-pass filter per DOF (or one for all), s; None or 0: none
 
     Returns
     -------
     control.StateSpace
         ``dt = T``; inputs ``r_plus[i] r[i] v[i] n1[i] n2[i]`` (v_d+, v_d(k), measured v,
         |s|^(1/2) sgn s, sgn s), outputs ``tau[i]`` (N, N, N m), states ``v_m1[i] v_m2[i]
-        tau_m1[i] tau_m2[i]`` and, for the DSTA, ``zeta[i]``.
+        tau_m1[i] tau_m2[i]``, for the DSTA ``zeta[i]``, and with a filter ``gamma_f[i]``.
     """
     A, B, T = np.asarray(model.A), np.asarray(model.B), model.T
-    m = controller_matrices(gains, A, B, T, tde_order, tde_input, delivered_mean)
+    m = controller_matrices(gains, A, B, T, tde_order, tde_input, delivered_mean, tde_filter)
     Ac, Bc, C, D = m.A, m.B, m.C, m.D
-    has_zeta = Ac.shape[0] == 15
+    has_zeta = gains.law == "dsta"
     hist = "d" if tde_input == "delivered" else "tau"
     states = signal_names("v_m1") + signal_names("v_m2") + signal_names(f"{hist}_m1") + signal_names(f"{hist}_m2")
     if has_zeta:
         states += signal_names("zeta")
+    if _filter_poles(tde_filter, T) is not None:
+        states += signal_names("gamma_f")
     inputs = (signal_names("r_plus") + signal_names("r") + signal_names("v") + signal_names("n1")
               + signal_names("n2") + (signal_names("tau_act") if tde_input == "delivered" else []))
     return ct.ss(Ac, Bc, C, D, dt=T, inputs=inputs, outputs=signal_names("tau"), states=states, name=name)
@@ -464,22 +546,23 @@ class LoopPlant:
         return self._actuated[key]
 
     def radius(self, gains, model, tde_order: int, tde_input: str | None = None,
-               design_actuator=None) -> float | None:
+               design_actuator=None, tde_filter=None) -> float | None:
         """The loop's spectral radius with this controller (None: a case not modelled, a pose
-        estimator with an actuator or the delivered TDE)."""
+        estimator with an actuator or the delivered TDE); ``tde_filter``: the TDE filter's T_f, s."""
         ti = self.tde_input(tde_input)
         act = self.actuator if self.actuator is not None else design_actuator
         if ti == "commanded" and act is None:
+            ctrl = controller_lti(gains, model, tde_order, tde_filter=tde_filter)
             if self.estimator is None:
-                return loop_radius(self.system, controller_lti(gains, model, tde_order))
+                return loop_radius(self.system, ctrl)
             from cosim.studies.analysis.linearize import with_pose
             if "pose" not in self._actuated:
                 self._actuated["pose"] = with_pose(self.system)
-            return loop_radius(self._actuated["pose"], controller_lti(gains, model, tde_order), self.estimator(model))
+            return loop_radius(self._actuated["pose"], ctrl, self.estimator(model))
         if self.estimator is not None:
             return None
         ctrl = controller_matrices(gains, np.asarray(model.A), np.asarray(model.B), model.T, tde_order, ti,
-                                   self.delivered == "mean")
+                                   self.delivered == "mean", tde_filter)
         return actuated_radius(self.actuated(act), ctrl, ti == "delivered")
 
 

@@ -123,8 +123,10 @@ def pair_system(M, D, T: float) -> ct.StateSpace:
                  states=list(NU), name="plant")
 
 
-def _worst(P: LoopPlant, gains_list: Sequence[Any], model, tde: int, tde_input: str | None, actuator) -> float | None:
-    radii = [P.radius(g, model, tde, tde_input, actuator) for g in gains_list]
+def _worst(P: LoopPlant, gains_list: Sequence[Any], model, tde: int, tde_input: str | None, actuator,
+           filters: Sequence[Any] | None = None) -> float | None:
+    filters = filters or [None] * len(gains_list)
+    radii = [P.radius(g, model, tde, tde_input, actuator, f) for g, f in zip(gains_list, filters)]
     return None if any(r is None for r in radii) else max(radii)   # type: ignore[type-var]
 
 
@@ -161,7 +163,7 @@ def stability_hint(plant: str | os.PathLike, controllers: Sequence[Any], *, nomi
     for n, c in zip(names, ctrls):
         act = c.design.actuator_time_constant if c.design is not None else None
         with gains_of(n):
-            r = P.radius(c.gains, c.model, c.tde_order, c.tde_input_option, act)
+            r = P.radius(c.gains, c.model, c.tde_order, c.tde_input_option, act, c.tde_filter)
         if r is None:
             LOG.debug(f"no stability hint for {plant}: its velocities come from the pose and its TDE takes the "
                       "delivered force, a loop the linear analysis does not model")
@@ -176,6 +178,7 @@ def stability_hint(plant: str | os.PathLike, controllers: Sequence[Any], *, nomi
     if not hint.unstable:
         return None
     gains = [c.gains for c in ctrls]
+    filters = [c.tde_filter for c in ctrls]
     options: list[tuple[str, Any]] = []
     for o in NOMINAL_OPTIONS:
         try:
@@ -192,7 +195,7 @@ def stability_hint(plant: str | os.PathLike, controllers: Sequence[Any], *, nomi
     alts = []
     for text, model in options:
         for tde in TDE_ORDERS:
-            radii_of = {ti: _worst(P, gains, model, tde, ti, None) for ti in inputs}
+            radii_of = {ti: _worst(P, gains, model, tde, ti, None, filters) for ti in inputs}
             same = len({None if r is None else round(r, 9) for r in radii_of.values()}) == 1
             for ti, r in radii_of.items():
                 if r is not None and r < 1.0:
