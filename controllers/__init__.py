@@ -46,6 +46,14 @@ def _resolve(spec: str | Path | Gains) -> tuple[Gains, dict[str, Any]]:
         return spec, {}
     if isinstance(spec, str) and spec in PRESETS:
         return PRESETS[spec], {}
+    if isinstance(spec, str) and ":" in spec and not spec.endswith(".toml"):
+        from controllers.vessel_presets import vessel_presets
+        found = vessel_presets()
+        if spec in found:
+            _law, gains, options = load_gains(found[spec])
+            return gains, options
+        raise ConfigError(f"unknown controller {spec!r}; the library vessels' gains are "
+                          f"{', '.join(found) or 'none'} (docs/vessels.md)")
     if isinstance(spec, Path) or (isinstance(spec, str)
                                   and (spec.endswith(".toml") or Path(spec).is_file())):
         _law, gains, options = load_gains(spec)
@@ -69,7 +77,8 @@ def make_controller(spec: str | Path | Gains, *, params: VesselParameters | Desi
     Parameters
     ----------
     spec : str | Path | DSTAGains | DSMRGains
-        ``"ga-dsta"``, ``"dsta"``, ``"dsmr"`` (Table 3), a path to a gains file, or gains.
+        ``"ga-dsta"``, ``"dsta"``, ``"dsmr"`` (Table 3), a library vessel's gains (``"supply:dsta"``,
+        :mod:`controllers.vessel_presets`), a path to a gains file, or gains.
     params : VesselParameters or DesignSource, optional
         Source of the built-in nominal models (``nominal_model(option)``); default Table 2. A
         library vessel (:class:`cosim.vessel.library.LibraryVessel`) also sets the default option.
@@ -95,6 +104,10 @@ def make_controller(spec: str | Path | Gains, *, params: VesselParameters | Desi
         Unknown preset or option value (the message lists the valid ones), or a bad gains file.
     """
     gains, options = _resolve(spec)
+    if params is None and isinstance(spec, str) and ":" in spec:
+        # a library vessel's gains file: its design models are that vessel's
+        from cosim.vessel.library import VESSELS
+        params = VESSELS.get(spec.partition(":")[0])
     file_design = options.pop("design", None)
     file_tde = "tde_order" in options
     if design is not None and nominal is not None:

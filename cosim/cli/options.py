@@ -310,8 +310,9 @@ def add_controllers_option(p: argparse.ArgumentParser, default: Sequence[str] = 
                            flag: str = "--controllers") -> None:
     """``--controllers``: a comma list of presets and/or gains TOML files."""
     p.add_argument(flag, type=comma_list(allow_empty=True), default=list(default), metavar="C1,C2",
-                   help=f"comma list of controllers: presets ({', '.join(CONTROLLER_CHOICES)}) and/or gains "
-                        f"TOML files (default: {_joined(default)})")
+                   help=f"comma list of controllers: presets ({', '.join(CONTROLLER_CHOICES)}: the paper's "
+                        "Table 3), a library vessel's gains (supply:ga-dsta, supply:dsta, ...; docs/vessels.md) "
+                        f"and/or gains TOML files (default: {_joined(default)})")
 
 
 def add_scenarios_option(p: argparse.ArgumentParser, default: Sequence[str] = ("paper_s1", "paper_s2")) -> None:

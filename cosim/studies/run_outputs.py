@@ -216,6 +216,8 @@ def _print_summary(df, results, out: Path, written, extra, pngs, options: Output
                   f"{'it is' if len(dofs) == 1 else 'they are'} left free (not controlled, its force 0); "
                   f"the {'RMSE there measures' if len(dofs) == 1 else 'RMSEs there measure'} how the vessel "
                   "drifts, not the control law")
+    for note in table3_notes(results):
+        print(note)
     for r in results:
         if r.diverged:
             print(f"{r.controller} on {r.plant}: diverged: {r.message}")
@@ -235,6 +237,24 @@ def _print_summary(df, results, out: Path, written, extra, pngs, options: Output
     print(f"wrote {out / 'metrics.csv'}, {len(written)} series in {out / 'series'} ({what}; {every})"
           + (f", {', '.join(str(p) for p in extra)}" if extra else "")
           + (f" and {len(pngs)} figures in {out}" if pngs else ""))
+
+
+def table3_notes(results) -> list[str]:
+    """A note per library vessel run with Table 3's presets: they are the paper's gains for its hull,
+    and the vessel's own gains files by name (controllers/vessel_presets.py)."""
+    from controllers import CONTROLLER_NAMES
+    from controllers.vessel_presets import presets_of
+    from cosim.vessel.library import library_plant
+    notes = []
+    for plant in dict.fromkeys(r.plant for r in results):
+        lib = library_plant(plant)
+        used = [c for c in dict.fromkeys(r.controller for r in results if r.plant == plant) if c in CONTROLLER_NAMES]
+        own = presets_of(lib.vessel.name) if lib is not None else []
+        if used and own:
+            notes.append(f"note: {', '.join(used)} on {plant} {'is' if len(used) == 1 else 'are'} the paper's Table 3 "
+                         f"gains, tuned for its 125 kg hull; {lib.vessel.name} has gains of its own: "
+                         f"--controllers {','.join(own)} (docs/vessels.md)")
+    return notes
 
 
 def _numeric(v: pd.Series) -> bool:
