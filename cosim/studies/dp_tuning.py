@@ -19,8 +19,9 @@ axis i alone (a linear programme over the allocation's thrust limits, :func:`axi
 the command's change per sample weighed against the whole capacity within the shafts' time
 constant T_n (a thruster cannot follow a faster change; a law that chatters at the sample rate
 wears the thrusters and moves nothing: without this term the GA's DSMR switched +-160 kN in
-surge every 0.01 s), and the targets of docs/results/vessel_library.md as penalties (P = 10: a candidate that asks
-beyond the limits costs more than any that does not). The loop is the DP system: the wave
+surge every 0.01 s), and the targets of docs/results/vessel_library.md as penalties (P = 1000:
+a candidate that asks 0.01 beyond the limit costs 10, more than tracking gains it). The loop is
+the DP system: the wave
 observer on the measured pose, the TDE fed the delivered force, its filter matched to each
 candidate's reaching rate (T_f = 1 / lambda, :mod:`controllers.scaling`).
 
@@ -56,7 +57,10 @@ from cosim.studies.tuning.space import GeneSpace
 __all__ = ["DPCost", "DPJob", "DPObjective", "axis_capacity", "dp_cost", "dp_space", "tune_dp",
            "PENALTY", "PEAK_LIMIT", "SATURATION_LIMIT", "RATE_BOUNDS"]
 
-PENALTY = 10.0
+PENALTY = 1000.0
+"""Weight of the targets' penalties: a candidate 0.01 beyond the peak limit costs 10, more than the
+time-scaled seed's whole J would gain from it (a first run with 10 let the GA trade a peak of 1.2 for
+tracking)."""
 PEAK_LIMIT = 1.0
 """Peak command over the thrust limit above which the penalty starts (the target allows 1.05)."""
 SATURATION_LIMIT = 0.05
@@ -288,6 +292,8 @@ def tune_dp(scenario: str, plant: str, law: str, *, executor: Executor, observer
     spec = LoopSpec.create(scenario, plant, nominal=nominal, tde_order=tde_order, reference="causal").resolved()
     cost = dp_cost(spec.load_scenario(), plant, Tp)
     lib = library_plant(plant)
+    if lib is None:
+        raise ConfigError(f"tune_dp: {plant!r} is not a library vessel (the DP cost needs its thrusters)")
     M = np.asarray(lib.vessel.nominal_model("full")[0])
     accel = [c / M[i, i] for i, c in enumerate(cost.force_scale)]
     base = seed_gains or PRESETS[law]

@@ -4,10 +4,11 @@
   **time-scaled** to the DP bandwidth ``BANDWIDTH`` (:func:`controllers.scaling.time_scaled`),
   the TDE's filter matched to it (T_f = 1 / omega_c); no simulation chooses them. The name says
   which of the paper's controllers each was carried from.
-* ``supply:tuned-dsta``, ``supply:tuned-dsmr``: the project's GA (Table 1's operators, FMU in the
-  loop) on the DP cost of :mod:`cosim.studies.dp_tuning` in the full sea (``supply_dp_sea``
-  behind the wave observer), its initial population holding the time-scaled DSTA or DSMR; the
-  TDE filter matched to each candidate's reaching rate.
+* ``supply:tuned-dsta`` (and ``supply:tuned-dsmr`` when its GA beats the seed): the project's GA
+  (Table 1's operators, FMU in the loop) on the DP cost of :mod:`cosim.studies.dp_tuning` in the
+  full sea (``supply_dp_sea`` behind the wave observer), its initial population holding the
+  time-scaled DSTA or DSMR; the TDE filter matched to each candidate's reaching rate. A GA that
+  finds nothing better than its seed writes no file (it would repeat the time-scaled one).
 
 Why omega_c = 0.05 rad/s: a DP velocity loop an order of magnitude below the wave band (the
 full sea's peak at 0.70 rad/s; Fossen 2021, ch. 13: the controller acts on the low-frequency
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Any
 
 from controllers.gains import PRESETS, save_gains
 from controllers.scaling import matched_filter, reaching_rate, time_scaled
@@ -29,11 +31,11 @@ __all__ = ["BANDWIDTH", "OPTIONS", "GA_BUDGET", "scaled_gains", "make_supply_gai
 
 BANDWIDTH = 0.05
 """The DP velocity loop's bandwidth omega_c of the time-scaled gains, rad/s."""
-OPTIONS = {"nominal": "full", "tde_order": 1, "reference": "causal"}
+OPTIONS: dict[str, Any] = {"nominal": "full", "tde_order": 1, "reference": "causal"}
 """Options of every supply gains file: the vessel's own M, D; eq. 14 (order 1: behind the filter,
 order 2's extrapolation only doubles the estimate's noise); the DP references are delivered
 sample by sample. The TDE's input is left to the loop (delivered behind the thrusters)."""
-GA_BUDGET = {"population": 20, "generations": 5, "stall": 3, "seed": 1}
+GA_BUDGET: dict[str, Any] = {"population": 20, "generations": 5, "stall": 3, "seed": 1}
 """The GA's budget (Table 1's operators): about 120 runs of 600 s, minutes on two cores."""
 T = 0.01
 
@@ -84,7 +86,13 @@ def make_supply_gains(folder: str | Path, *, executor=None, ga: bool = True, out
                    f"J = {res.best_J:.6g} (the time-scaled seed's: {seed_J:.6g}); {res.evaluations} candidates, "
                    f"{res.runs} runs, {len(res.history) - 1} generations, stop: {res.stop_reason}, {seconds:.0f} s\n"
                    "made by cosim/studies/vessel_gains.py (python benchmarks/vessel_gains.py); docs/tuning.md")
-        written[f"supply:tuned-{law}"] = save_gains(folder / f"tuned-{law}.toml", law, res.gains,
-                                                 {**OPTIONS, "tde_filter": list(tf)}, comment=comment)
+        path = folder / f"tuned-{law}.toml"
         progress(f"GA {law}: J {res.best_J:.4g} (the seed {seed_J:.4g}), {res.runs} runs, {seconds:.0f} s")
+        if not res.best_J < seed_J:
+            # the GA kept the time-scaled gains: no file of its own (it would repeat supply:<law>)
+            path.unlink(missing_ok=True)
+            progress(f"GA {law}: no candidate better than the time-scaled seed; no supply:tuned-{law}")
+            continue
+        written[f"supply:tuned-{law}"] = save_gains(path, law, res.gains, {**OPTIONS, "tde_filter": list(tf)},
+                                                    comment=comment)
     return written
