@@ -41,6 +41,12 @@ from cosim.core.errors import ConfigError
 __all__ = ["reaching_rate", "time_scaled", "matched_filter"]
 
 
+def _three(values) -> tuple[float, float, float]:
+    """Three per-DOF floats (u, v, r) as the gain dataclasses take them."""
+    a, b, c = (float(x) for x in values)
+    return (a, b, c)
+
+
 def _per_dof(value: float | Sequence[float], where: str) -> tuple[float, float, float]:
     items = list(value) if isinstance(value, Sequence) else [value] * 3
     if len(items) != 3:
@@ -71,14 +77,14 @@ def time_scaled(gains: Gains, bandwidth: float | Sequence[float], T: float) -> G
     kappa = [lam / w for lam, w in zip(reaching_rate(gains, T), wc)]
     if isinstance(gains, DSTAGains):
         return DSTAGains(K_p=gains.K_p,
-                         K_1=tuple(math.exp(-w * T) for w in wc),
-                         K_2=tuple(k2 ** (1.0 / k) for k2, k in zip(gains.K_2, kappa)),
-                         Omega_1=tuple(o / k for o, k in zip(gains.Omega_1, kappa)),
-                         Omega_2=tuple(o / k ** 2 for o, k in zip(gains.Omega_2, kappa)))
+                         K_1=_three(math.exp(-w * T) for w in wc),
+                         K_2=_three(k2 ** (1.0 / k) for k2, k in zip(gains.K_2, kappa)),
+                         Omega_1=_three(o / k for o, k in zip(gains.Omega_1, kappa)),
+                         Omega_2=_three(o / k ** 2 for o, k in zip(gains.Omega_2, kappa)))
     if isinstance(gains, DSMRGains):
         return DSMRGains(K_p=gains.K_p,
-                         q=tuple((1.0 - math.exp(-w * T)) / T for w in wc),
-                         epsilon=tuple(e / k for e, k in zip(gains.epsilon, kappa)))
+                         q=_three((1.0 - math.exp(-w * T)) / T for w in wc),
+                         epsilon=_three(e / k for e, k in zip(gains.epsilon, kappa)))
     raise ConfigError(f"no time scaling for {type(gains).__name__}")
 
 
