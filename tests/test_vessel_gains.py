@@ -105,3 +105,39 @@ def test_the_supply_vessels_gains_files_are_named_and_not_the_papers():
         assert ctrl.model.M_hat[0][0] == pytest.approx(library_plant("supply").vessel.nominal_model("full")[0][0, 0])
     with pytest.raises(ConfigError, match="unknown controller 'supply:pid'; the library vessels' gains are"):
         make_controller("supply:pid")
+
+
+def test_dp_job_runs_the_dp_system_and_its_cost():
+    """A DPJob run (10 s of the full sea): the observer's estimate feeds the controller, the cost of
+    cosim/studies/dp_tuning.py replaces eq. 42 and equals its formula on the run, the TDE filter is
+    matched to the gains, the low-frequency RMSE is in the labels."""
+    import dataclasses
+
+    from cosim.loop.jobs import LoopSpec, LoopTask
+    from cosim.studies.dp_tuning import DPJob, dp_cost
+    from cosim.vessel.observer.settings import ObserverSettings, WaveSettings
+    from cosim.vessel.scenario import load_scenario
+
+    sc = dataclasses.replace(load_scenario("supply_dp_sea"), duration=10.0)
+    spec = LoopSpec.create("supply_dp_sea", "supply:actuated", reference="causal").resolved()
+    cost = dp_cost(sc, "supply:actuated", 9.0)
+    job = DPJob(spec, observer=ObserverSettings("waves", WaveSettings(Tp=9.0)), tde_filter="matched", cost=cost,
+                lf_cutoff=lf_cutoff(9.0))
+    g = time_scaled(PRESETS["dsta"], 0.05, T)
+    ctx = job.setup()                                # what a worker does, here in this process
+    try:
+        ctx.loop.scenario = sc                       # 10 s instead of 600 s
+        r = job.run(ctx, LoopTask(g))
+    finally:
+        job.close(ctx)
+    assert r.labels["tde_filter"] == "20 20 20" and "lf_u_rmse" in r.labels
+    m = r.metrics
+    want = cost(r.series, sc.n_steps, sc.step, m.peak_thrust_demand, m.saturation_time)
+    assert m.cost_J == want
+    tau = r.series[["tau_X", "tau_Y", "tau_N"]].to_numpy()[:sc.n_steps]
+    lf = np.asarray(low_frequency_rmse(r.series, sc.n_steps, sc.step, cost.cutoff))
+    by_hand = (np.sum((lf / np.asarray(cost.error_scale)) ** 2) + np.sum(np.mean((tau / np.asarray(cost.force_scale)) ** 2, 0))
+               + np.sum(np.mean((np.diff(tau, axis=0) / np.asarray(cost.rate_scale)) ** 2, 0)))
+    assert want == pytest.approx(by_hand + 1000.0 * max(0.0, m.peak_thrust_demand - 1.0), rel=1e-12)
+    # the controller read the observer's estimate, not the FMU's velocities
+    assert "u_hat" in r.series and not np.allclose(r.series.u_hat, r.series.u)

@@ -58,6 +58,11 @@ def listing(vessels: Sequence[LibraryVessel] | None = None) -> str:
             except ConfigError:
                 designs.append(f"{o}: not available")
         out.append(f"  design models (--nominal): {', '.join(designs)}")
+        from controllers.vessel_presets import presets_of
+        own = presets_of(v.name)
+        out.append(f"  gains (--controllers): {', '.join(own)} (docs/controllers.md; ga-dsta, dsta, dsmr are "
+                   "Table 3's, for the paper's 125 kg hull)" if own else
+                   "  gains (--controllers): Table 3's ga-dsta, dsta, dsmr only (tuned for the paper's 125 kg hull)")
         for s in v.sources:
             out.append(f"  source: {s}")
         out.append("")
