@@ -221,6 +221,8 @@ def verdicts(df: pd.DataFrame, lad: Ladder) -> pd.DataFrame:
 def write_page(runs: LibraryRuns, md: Path, figures: Path, command: str, root: Path) -> Path:
     """The markdown page and its figures (``figures`` folder, PNG); returns the page's path."""
     import matplotlib.pyplot as plt
+
+    from cosim.studies import plots  # noqa: F401  (its rcParams first, then the page's dpi over them)
     figures.mkdir(parents=True, exist_ok=True)
     with plt.rc_context({"savefig.dpi": FIGURE_DPI}):
         return _write_page(runs, md, figures, command, root)
@@ -440,6 +442,20 @@ def _failures(L: list[str], df: pd.DataFrame) -> None:
         add("No cell misses a target.\n")
 
 
+def _differences(a: str, b: str) -> str:
+    """Which gains and TDE filters two shipped gains files differ in (field and DOF)."""
+    from controllers import load_gains
+    from controllers.vessel_presets import vessel_presets
+    files = vessel_presets()
+    (_, ga, oa), (_, gb, ob) = load_gains(files[a]), load_gains(files[b])
+    da, db = ga.as_dict(), gb.as_dict()
+    da["T_f"] = list(np.broadcast_to(np.asarray(oa.get("tde_filter", 0.0), float), (3,)))
+    db["T_f"] = list(np.broadcast_to(np.asarray(ob.get("tde_filter", 0.0), float), (3,)))
+    out = [f"{k} in {d} ({g(x, 5)} instead of {g(y, 5)})" for k in da if k in db
+           for d, x, y in zip("uvr", da[k], db[k]) if not math.isclose(x, y, rel_tol=1e-9)]
+    return "; ".join(out) or "nothing"
+
+
 def _wave_motion(runs: LibraryRuns, lad: Ladder, controllers: Sequence[str]) -> dict[str, np.ndarray]:
     """The wave-frequency part of the true velocity (std above the low-frequency cut-off) in the sea run of each controller."""
     out = {}
@@ -477,7 +493,8 @@ def _why(L: list[str], df: pd.DataFrame, runs: LibraryRuns) -> None:
               and all(sea.loc[c, f"lf_ratio_{d}"] <= TARGETS["ratio"] for d in "uvr")]
         worst = max(float(sea.loc[c, f"lf_ratio_{d}"]) for c in scaled for d in "uvr")
         add(f"**The time-scaled gains** ({', '.join(f'`{c}`' for c in scaled)}) "
-            f"{'meet' if len(ok) == len(scaled) else 'do not all meet'} the targets in the full sea "
+            f"{'meet' if len(ok) == len(scaled) else 'do not all meet'} the targets in the full sea with the "
+            "low-frequency RMSE "
             f"({'all' if len(ok) == len(scaled) else ', '.join(f'`{c}`' for c in ok) or 'none'}: peak at most "
             f"{g(max(sea.loc[c, 'peak'] for c in scaled))}, low-frequency RMSE at most {g(worst, 2)} x calm). They "
             "are slow by design (omega_c = 0.05 rad/s, T_f = 20 s): the calm-water error is the lag of a 20 s loop "
@@ -490,15 +507,17 @@ def _why(L: list[str], df: pd.DataFrame, runs: LibraryRuns) -> None:
     for c in tuned:
         if c not in sea.index or "supply:dsta" not in sea.index:
             continue
-        r_calm = [float(calm.loc["supply:dsta", f"lf_{d}"] / calm.loc[c, f"lf_{d}"]) for d in "uvr"]
-        r_sea = [float(sea.loc["supply:dsta", f"lf_{d}"] / sea.loc[c, f"lf_{d}"]) for d in "uvr"]
-        peak_ok = sea.loc[c, "peak"] <= TARGETS["peak"]
-        add(f"**The GA's DSTA** (`{c}`) tracks the calm reference {', '.join(g(x, 2) for x in r_calm)} times closer "
-            f"than the time-scaled DSTA (u, v, r; its sqrt and integral terms follow the ramps) and the full sea "
-            f"{', '.join(g(x, 2) for x in r_sea)} times closer: better in every sea, it misses the ratio target "
-            "because its calm-water error is so small; the ratio rewards a poor calm-water run. "
-            + ("Its peak command stays within the limit." if peak_ok else
-               f"Its peak command, {g(sea.loc[c, 'peak'])} x the limit, misses that target too.") + "\n")
+        r_calm = [float(calm.loc[c, f"lf_{d}"] / calm.loc["supply:dsta", f"lf_{d}"]) for d in "uvr"]
+        r_sea = [float(sea.loc[c, f"lf_{d}"] / sea.loc["supply:dsta", f"lf_{d}"]) for d in "uvr"]
+        r = sea.loc[c]
+        meets = (r["peak"] <= TARGETS["peak"] and r["share"] <= TARGETS["saturated"] and not r["diverged"]
+                 and all(r[f"lf_ratio_{d}"] <= TARGETS["ratio"] for d in "uvr"))
+        add(f"**The GA's DSTA** (`{c}`) differs from the time-scaled DSTA in {_differences(c, 'supply:dsta')}. "
+            f"Its low-frequency RMSE is {', '.join(g(x, 2) for x in r_calm)} times the time-scaled DSTA's in calm "
+            f"water and {', '.join(g(x, 2) for x in r_sea)} times in the full sea (u, v, r); it "
+            + ("meets" if meets else "misses") + " the targets with the low-frequency RMSE (peak "
+            f"{g(r['peak'])}). Within its budget the GA found nothing that tracks closer and stays within the thrust "
+            "limits (docs/tuning.md, \"A DP vessel\").\n")
     t3 = [c for c in ("ga-dsta", "dsta", "dsmr") if c in sea.index]
     if t3:
         add(f"**Table 3's gains as printed** put the supply vessel's thrusters at their limits "
