@@ -516,8 +516,8 @@ def _why(L: list[str], df: pd.DataFrame, runs: LibraryRuns) -> None:
             f"Its low-frequency RMSE is {', '.join(g(x, 2) for x in r_calm)} times the time-scaled DSTA's in calm "
             f"water and {', '.join(g(x, 2) for x in r_sea)} times in the full sea (u, v, r); it "
             + ("meets" if meets else "misses") + " the targets with the low-frequency RMSE (peak "
-            f"{g(r['peak'])}). Within its budget the GA found nothing that tracks closer and stays within the thrust "
-            "limits (docs/tuning.md, \"A DP vessel\").\n")
+            f"{g(r['peak'])}). Within its budget the GA found nothing lower on its cost within the thrust limits; "
+            "gains that tracked several times closer asked beyond them (docs/tuning.md, \"A DP vessel\").\n")
     t3 = [c for c in ("ga-dsta", "dsta", "dsmr") if c in sea.index]
     if t3:
         add(f"**Table 3's gains as printed** put the supply vessel's thrusters at their limits "
