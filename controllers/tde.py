@@ -151,7 +151,7 @@ class TimeDelayEstimator:
             self.estimate_delivered_uvr = self._delivered_filtered
         else:
             self._a = _ZERO3
-            self._raw = self._raw_delivered = None
+            self._raw, self._raw_delivered = self.estimate_uvr, self.estimate_delivered_uvr   # unused
         self.set_delivered_mean(delivered_mean)
         # _h = v(k-1) (3), tau(k-1) (3), Gamma(k-2) (3); _gp = Gamma(k-1) computed by the
         # latest estimate, cached so that update does not recompute it.

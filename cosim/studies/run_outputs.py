@@ -248,8 +248,10 @@ def table3_notes(results) -> list[str]:
     notes = []
     for plant in dict.fromkeys(r.plant for r in results):
         lib = library_plant(plant)
+        if lib is None:
+            continue
         used = [c for c in dict.fromkeys(r.controller for r in results if r.plant == plant) if c in CONTROLLER_NAMES]
-        own = presets_of(lib.vessel.name) if lib is not None else []
+        own = presets_of(lib.vessel.name)
         if used and own:
             notes.append(f"note: {', '.join(used)} on {plant} {'is' if len(used) == 1 else 'are'} the paper's Table 3 "
                          f"gains, tuned for its 125 kg hull; {lib.vessel.name} has gains of its own: "
