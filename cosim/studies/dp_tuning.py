@@ -155,8 +155,13 @@ class DPJob(ClosedLoopJob):
     * ``lf_cutoff`` (rad/s): the low-frequency RMSE added to the result's labels as ``lf_u_rmse
       lf_v_rmse lf_r_rmse`` (:mod:`cosim.studies.low_frequency`);
     * ``decimate``: keep every n-th sample of the series (for figures; the metrics use all).
+
+    Its runs never go in lockstep (``lockstep`` False): the cost, the low-frequency RMSE and the
+    decimation are this job's :meth:`run`'s, and a filtered TDE or an observer in the loop has no
+    vectorised form anyway.
     """
 
+    lockstep: bool = False
     observer: Any = None
     tde_filter: Any = None
     cost: DPCost | None = None
@@ -183,18 +188,22 @@ class DPJob(ClosedLoopJob):
             return list(matched_filter(gains, self.spec.load_scenario().step))
         return self.tde_filter
 
-    def run(self, context, task):
+    def _controller(self, context, task):
+        """The task's controller with this job's TDE filter, labelled for the metrics rows."""
         from controllers import make_controller
         from cosim.loop.closed_loop import controller_label
+        spec = task.controller
+        ctrl = make_controller(spec, params=self.spec.design_source, T=context.loop.scenario.step, name="ctrl",
+                               tde_filter=self.filter_for(spec), **self.spec.controller_options())
+        ctrl.label = controller_label(spec)
+        return ctrl
+
+    def run(self, context, task):
         if not isinstance(task, LoopTask):
             task = LoopTask(task)
         loop = context.loop
         self._apply_parameters(context, dict(task.plant_parameters))
-        spec = task.controller
-        ctrl = make_controller(spec, params=self.spec.design_source, T=loop.scenario.step, name="ctrl",
-                               tde_filter=self.filter_for(spec),
-                               **self.spec.controller_options())
-        ctrl.label = controller_label(spec)
+        ctrl = self._controller(context, task)
         loop.set_controller(ctrl)
         result = loop.run(plant=self.spec.plant_label, **dict(task.labels))
         m = result.metrics
