@@ -199,3 +199,13 @@ def _toml(x) -> str:
     if isinstance(x, float) and x == float("inf"):
         return "inf"
     return repr(x)
+
+
+def test_a_filtered_tde_has_no_lockstep_form():
+    """A lockstep batch (controllers/lockstep.py) steps the unfiltered TDE only: a controller with a
+    filter, the supply vessel's gains files among them, makes its batch run one task at a time
+    (docs/lockstep.md), while the same law without one keeps its vectorised form."""
+    from controllers.lockstep import vector_reason
+    assert vector_reason(make_controller("dsta", T=0.01)) is None
+    assert "tde_filter" in vector_reason(make_controller("dsta", T=0.01, tde_filter=20.0))
+    assert "tde_filter" in vector_reason(make_controller("supply:dsta", T=0.01))

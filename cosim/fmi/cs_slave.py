@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim.core.errors import ConnectionError_, FMUError, SimulationTerminated
-from cosim.core.slave import Port, Slave
+from cosim.core.slave import Port, Slave, VariableSlave
 from cosim.core.steploop import NativeStep, RaiseStop
 from cosim.fmi.access import Access, reader, writer
 from cosim.fmi.description import (
@@ -74,7 +74,7 @@ def port_assumed_feedthrough(md, outs: PortTable, path: Path | None) -> frozense
     return frozenset(p.name for p, pv in zip(outs.ports, outs.vars) if pv.var.name in undeclared)
 
 
-class FMUSlave(FMUInstance, Slave):
+class FMUSlave(FMUInstance, VariableSlave):
     """A co-simulation FMU (FMI 1.0, 2.0 or 3.0) as a slave.
 
     Parameters
@@ -90,6 +90,13 @@ class FMUSlave(FMUInstance, Slave):
         modelDescription's.
     logging : FMILogging, optional
         How the FMU's log messages are passed through (:mod:`cosim.fmi.instance`).
+    sibling : FMUSlave, optional
+        An instance of the same FMU (same ``path``) already made: this one shares its checked
+        model description and, while the sibling is instantiated, the library and FMI function
+        table loaded for it, so that many instances are cheap to make (a lockstep batch).
+    unpacked : str, optional
+        A folder into which the FMU is already extracted (someone else's: it is not removed);
+        instances of one FMU can share one.
 
     Attributes
     ----------
@@ -108,11 +115,19 @@ class FMUSlave(FMUInstance, Slave):
     can_evaluate = True
 
     def __init__(self, path: str | Path, name: str = "plant", parameters: Mapping[str, Any] | None = None,
-                 logging: FMILogging | None = None):
-        FMUInstance.__init__(self, path, name, "cs", None, logging)
+                 logging: FMILogging | None = None, sibling: FMUSlave | None = None,
+                 unpacked: str | None = None):
+        FMUInstance.__init__(self, path, name, "cs", None, logging, sibling, unpacked)
         md = self.model_description
-        self._in = port_table(md, "input")
-        self._out = port_table(md, "output")
+        self._in: PortTable
+        self._out: PortTable
+        if sibling is not None:         # the same FMU: its port tables (immutable) as they are
+            self._in, self._out = sibling._in, sibling._out
+            self.feedthrough = sibling.feedthrough
+        else:
+            self._in = port_table(md, "input")
+            self._out = port_table(md, "output")
+            self.feedthrough = port_feedthrough(md, self._in, self._out, self.path)
         self.inputs = self._in.ports
         self.outputs = self._out.ports
         self.unsupported = self._in.unsupported + self._out.unsupported

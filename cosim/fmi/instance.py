@@ -24,6 +24,7 @@ calls it drives would sit apart from each other.
 """
 from __future__ import annotations
 
+import copy
 import ctypes
 import itertools
 import logging as _logging
@@ -297,11 +298,16 @@ class FMUInstance:
     """
 
     def __init__(self, path: str | Path, name: str, kind: str, parameters: Mapping[str, Any] | None = None,
-                 logging: FMILogging | None = None):
+                 logging: FMILogging | None = None, sibling: FMUInstance | None = None,
+                 unpacked: str | None = None):
         self.path = Path(path)
         self.name = name
         self.kind = kind
-        md = read_description(self.path)
+        # an instance of an FMU already open here: its checked description and, at instantiation,
+        # the function table fmpy loaded for it (fmpy binds every FMI function per object, about
+        # 5 ms; a lockstep batch, cosim.loop.lockstep, makes hundreds of instances of one FMU)
+        self._sibling = sibling
+        md = read_description(self.path) if sibling is None else sibling.model_description
         self.model_description: ModelDescription = md
         major = md.fmiVersion.split(".")[0]
         if major not in ("1", "2", "3"):
@@ -313,7 +319,8 @@ class FMUInstance:
             raise FMUError(f"{self.path}: the FMU has no {_KIND_NAME[kind]} interface "
                            f"({' and '.join(have) + ' only' if have else 'no interface this importer uses'})",
                            path=str(self.path))
-        check_platform(self.path, md, kind)
+        if sibling is None:
+            check_platform(self.path, md, kind)
         self._life = _LIFE[(self.fmi, kind)]
         self.model_identifier: str = interface(md, kind).modelIdentifier
         self._vars: dict[str, ModelVariable] = {v.name: v for v in md.modelVariables}
@@ -322,7 +329,8 @@ class FMUInstance:
         self._last_status = 0          # FMI status of the last message (0 OK .. 4 Fatal)
         self._pylog = _logging.getLogger(f"cosim.fmi.{name}")
         self.parameters: dict[str, Any] = {}
-        self._unzipdir: str | None = None
+        # unpacked: a folder the FMU is already extracted into (someone else's: it stays)
+        self._unzipdir: str | None = unpacked
         self._owns_dir = False
         self._fmu: Any = None
         self._initialised = False
@@ -425,11 +433,21 @@ class FMUInstance:
             self._unzipdir, self._owns_dir = extract_fmu(self.path)
         kw = dict(guid=self.model_description.guid, unzipDirectory=self._unzipdir,
                   modelIdentifier=self.model_identifier, instanceName=self.name)
-        try:
-            with archive.restore_cwd():     # fmpy stays in the binary's folder when loading fails
-                fmu = self._life.fmpy_class(**kw)
-        except Exception as e:  # fmpy: "Cannot find shared library", "Failed to load"
-            raise FMUError(f"{self.path}: cannot load the FMU's binary ({e})", path=str(self.path)) from None
+        sibling = self._sibling
+        loaded = sibling._fmu if sibling is not None else None
+        if loaded is not None and sibling is not None and sibling._unzipdir == self._unzipdir:
+            # the sibling's function table, with a handle of our own on the library (freeInstance
+            # unloads it once per load) and an instance of our own
+            import ctypes
+            fmu = copy.copy(loaded)
+            fmu.dll = ctypes.cdll.LoadLibrary(loaded.dll._name)
+            fmu.instanceName, fmu.component, fmu.callbacks = self.name, None, None
+        else:
+            try:
+                with archive.restore_cwd():     # fmpy stays in the binary's folder when loading fails
+                    fmu = self._life.fmpy_class(**kw)
+            except Exception as e:  # fmpy: "Cannot find shared library", "Failed to load"
+                raise FMUError(f"{self.path}: cannot load the FMU's binary ({e})", path=str(self.path)) from None
         try:
             self._life.instantiate(self, fmu, True)
             if not fmu.component:
@@ -547,7 +565,7 @@ class FMUInstance:
         self._free()
         if self._unzipdir is not None and self._owns_dir:
             archive.remove_extracted(self._unzipdir)
-        self._unzipdir = None
+            self._unzipdir = None
 
     def __del__(self) -> None:
         try:

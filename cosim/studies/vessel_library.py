@@ -271,7 +271,9 @@ def _page(df: pd.DataFrame, runs: LibraryRuns, command: str, commit: str, rel: P
         "as the sea, its low-frequency estimate `u_hat v_hat r_hat` what the controllers read), and the TDE fed the "
         "delivered force with the anti-windup (docs/controllers.md). Causal reference; design model `full` (the "
         "vessel's own M and linear D, the library's numbers, not identified: an identified design "
-        "(`vessel-cosim identify`, `--nominal identified`) of this vessel in this sea is not used here). "
+        "(`vessel-cosim identify`, `--nominal identified`) of this vessel in this sea is not used here; with "
+        "the one identify finds from the pose in the full sea the supply vessel's files meet the targets alike: "
+        "docs/controllers.md, \"Gains for other vessels\"). "
         "T = 0.01 s.\n")
     add("| vessel | scenario ladder | calm | current | current + wind | full sea |")
     add("|---|---|---|---|---|---|")
