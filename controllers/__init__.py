@@ -46,6 +46,14 @@ def _resolve(spec: str | Path | Gains) -> tuple[Gains, dict[str, Any]]:
         return spec, {}
     if isinstance(spec, str) and spec in PRESETS:
         return PRESETS[spec], {}
+    if isinstance(spec, str) and ":" in spec and not spec.endswith(".toml"):
+        from controllers.vessel_presets import vessel_presets
+        found = vessel_presets()
+        if spec in found:
+            _law, gains, options = load_gains(found[spec])
+            return gains, options
+        raise ConfigError(f"unknown controller {spec!r}; the library vessels' gains are "
+                          f"{', '.join(found) or 'none'} (docs/vessels.md)")
     if isinstance(spec, Path) or (isinstance(spec, str)
                                   and (spec.endswith(".toml") or Path(spec).is_file())):
         _law, gains, options = load_gains(spec)
@@ -57,7 +65,8 @@ def _resolve(spec: str | Path | Gains) -> tuple[Gains, dict[str, Any]]:
 def make_controller(spec: str | Path | Gains, *, params: VesselParameters | DesignSource | None = None,
                     T: float = 0.01, nominal: str | None = None, tde_order: int | None = None,
                     reference: str | None = None, design: NominalModel | str | Path | None = None,
-                    tde_input: str | None = None, name: str = "ctrl") -> SlidingModeController:
+                    tde_input: str | None = None, tde_filter: float | tuple[float, ...] | None = None,
+                    name: str = "ctrl") -> SlidingModeController:
     """Build a controller slave from a preset name, a gains TOML file, or a gains object.
 
     Options are resolved in the order :data:`DEFAULT_OPTIONS` < the file's ``[options]`` (and
@@ -68,7 +77,8 @@ def make_controller(spec: str | Path | Gains, *, params: VesselParameters | Desi
     Parameters
     ----------
     spec : str | Path | DSTAGains | DSMRGains
-        ``"ga-dsta"``, ``"dsta"``, ``"dsmr"`` (Table 3), a path to a gains file, or gains.
+        ``"ga-dsta"``, ``"dsta"``, ``"dsmr"`` (Table 3), a library vessel's gains (``"supply:dsta"``,
+        :mod:`controllers.vessel_presets`), a path to a gains file, or gains.
     params : VesselParameters or DesignSource, optional
         Source of the built-in nominal models (``nominal_model(option)``); default Table 2. A
         library vessel (:class:`cosim.vessel.library.LibraryVessel`) also sets the default option.
@@ -82,6 +92,9 @@ def make_controller(spec: str | Path | Gains, *, params: VesselParameters | Desi
         has a thrust allocation, else commanded).
     design : NominalModel or path, optional
         A design model (M_hat, D_hat) or a design file (docs/design_models.md); not with ``nominal``.
+    tde_filter : float or 3 floats, optional
+        T_f of the low-pass filter on the TDE's estimate, s, for all DOFs or per DOF (u, v, r)
+        (docs/controllers.md); 0: none (the paper's TDE).
     name : str
         Slave name.
 
@@ -91,6 +104,10 @@ def make_controller(spec: str | Path | Gains, *, params: VesselParameters | Desi
         Unknown preset or option value (the message lists the valid ones), or a bad gains file.
     """
     gains, options = _resolve(spec)
+    if params is None and isinstance(spec, str) and ":" in spec:
+        # a library vessel's gains file: its design models are that vessel's
+        from cosim.vessel.library import VESSELS
+        params = VESSELS.get(spec.partition(":")[0])
     file_design = options.pop("design", None)
     file_tde = "tde_order" in options
     if design is not None and nominal is not None:
@@ -99,7 +116,8 @@ def make_controller(spec: str | Path | Gains, *, params: VesselParameters | Desi
         design = load_design(design)
     if design is None and nominal is None and "nominal" not in options:
         design = file_design
-    explicit = {"nominal": nominal, "tde_order": tde_order, "reference": reference, "tde_input": tde_input}
+    explicit = {"nominal": nominal, "tde_order": tde_order, "reference": reference, "tde_input": tde_input,
+                "tde_filter": tde_filter}
     # a vessel other than the paper's (a library vessel) says which of its design models is the default
     defaults = {**DEFAULT_OPTIONS, "nominal": getattr(params, "default_nominal", DEFAULT_OPTIONS["nominal"])}
     options = {**defaults, **options,
