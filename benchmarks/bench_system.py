@@ -6,7 +6,7 @@ one's yaw moment, through SSP LinearTransformations (so every input goes through
 stage), and the first vessel starts moving (u0 = 1 m/s). It is written as an ``.ssp`` archive by
 :mod:`cosim.system.writer`, then run
 
-* through ``vessel-cosim simulate`` (:func:`cosim.studies.system_run.simulate_system`, which
+* through ``vessel-cosim simulate`` (:func:`cosim.studies.systems.simulate.simulate_system`, which
   loads, runs and writes ``results.csv``), Jacobi and Gauss-Seidel, and
 * through libcosim (libcosimpy, ``CosimExecution.from_ssp_file``), whose fixed-step algorithm is Jacobi,
 
@@ -35,8 +35,8 @@ import pandas as pd
 from cosim.core.steploop import ENV as STEPLOOP_ENV
 from cosim.fmi.cs_slave import read_description
 from cosim.fmi.units import declared_unit
-from cosim.studies.libcosim_run import run_file
-from cosim.studies.system_run import simulate_system
+from cosim.studies.systems.libcosim import run_file
+from cosim.studies.systems.simulate import simulate_system
 from cosim.system.description import Component, Connection, Connector, Parameter, SystemDescription
 from cosim.system.writer import write_ssd
 from cosim.vessel.fmu_build import build_fmu, build_fmus

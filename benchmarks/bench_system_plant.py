@@ -65,7 +65,7 @@ def _hull_system(tmp: Path) -> Path:
 
 
 def _libcosim(n: int) -> float:
-    from cosim.studies.libcosim_run import run_file
+    from cosim.studies.systems.libcosim import run_file
     _df, rec = run_file(REVOLT / "HullSensors.ssd", ["Hull.OutputHullPosition[0]"], n * 0.01, 0.01)
     return rec.seconds / n
 

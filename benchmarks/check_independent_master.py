@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 from importlib.metadata import version
 
-from cosim.studies.independent_master import independent_master_check
+from cosim.studies.systems.independent_master import independent_master_check
 
 
 def main() -> int:

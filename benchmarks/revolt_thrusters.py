@@ -95,7 +95,7 @@ def yaw_spread(n: int = 300) -> tuple[float, float]:
 
 
 def identify(out: Path):
-    from cosim.studies.identify import run_identification
+    from cosim.studies.designs.identify import run_identification
     from cosim.vessel.identification.experiment import IdentificationSettings
     # the short experiment (docs/revolt.md: auto would hand over to the long one, which fails here)
     return run_identification(str(SYSTEM), out, mapping=str(REVOLT / "revolt_free_yaw.toml"), figures=False,

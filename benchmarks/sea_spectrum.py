@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.studies import plots
+from cosim.studies.figures import plots
 from cosim.vessel.scenario import load_scenario
 from cosim.vessel.sea.native import NativeSea
 from cosim.vessel.sea.parameters import sea_parameter_values

@@ -1,4 +1,4 @@
-"""The supply vessel's gains files, controllers/presets/supply/*.toml (cosim/studies/vessel_gains.py).
+"""The supply vessel's gains files, controllers/presets/supply/*.toml (cosim/studies/vessels/gains.py).
 
 Writes ``supply:ga-dsta``, ``supply:dsta`` and ``supply:dsmr`` (Table 3 time-scaled to the DP
 bandwidth, no simulation) and, unless ``--no-ga``, ``supply:tuned-dsta`` and ``supply:tuned-dsmr``
@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from cosim.parallel import LocalExecutor  # noqa: E402
-from cosim.studies.vessel_gains import make_supply_gains  # noqa: E402
+from cosim.studies.vessels.gains import make_supply_gains  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,4 +1,4 @@
-"""docs/results/vessel_library.md: the library vessels x four seas x controllers (cosim/studies/vessel_library.py).
+"""docs/results/vessel_library.md: the library vessels x four seas x controllers (cosim/studies/vessels/results.py).
 
 Runs every cell through the project's executors (two worker processes by default; a few minutes)
 and writes the page and its figures. Run from the repository root::
@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from cosim.parallel import LocalExecutor  # noqa: E402
-from cosim.studies.vessel_library import run_library, write_page  # noqa: E402
+from cosim.studies.vessels.results import run_library, write_page  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:

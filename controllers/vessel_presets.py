@@ -5,7 +5,7 @@ they stay that on every plant. A library vessel's own gains are files in
 ``controllers/presets/VESSEL/NAME.toml`` (shipped with the package), each with the options it was
 made with (design model, TDE order and filter, reference) and a comment saying how it was made:
 time-scaled from Table 3 (:mod:`controllers.scaling`) or tuned by the project's GA
-(:mod:`cosim.studies.dp_tuning`). ``make_controller("supply:dsta")`` and ``--controllers
+(:mod:`cosim.studies.vessels.dp_tuning`). ``make_controller("supply:dsta")`` and ``--controllers
 supply:dsta`` load them like any gains file.
 """
 from __future__ import annotations

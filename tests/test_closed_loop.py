@@ -9,7 +9,7 @@ import pytest
 
 from cosim.cli.main import main
 from cosim.loop.closed_loop import build_loop, run_closed_loop, run_controllers
-from cosim.studies.reproduce import decay_factor, predicted_rmse, reference_jumps
+from cosim.studies.reproduce.study import decay_factor, predicted_rmse, reference_jumps
 from cosim.vessel.scenario import load_scenario
 
 

@@ -7,7 +7,7 @@ import pytest
 
 from cosim.cli.main import main
 from cosim.parallel import LocalExecutor
-from cosim.studies.compare import CompareSettings, Perturbation, gauss_markov, run_matrix
+from cosim.studies.compare.study import CompareSettings, Perturbation, gauss_markov, run_matrix
 
 SHORT = """
 name = "short"

@@ -16,7 +16,7 @@ import pytest
 
 from cosim.cli.main import main
 from cosim.core.errors import ConfigError
-from cosim.studies.compare_plants import matrix_plants
+from cosim.studies.compare.plants import matrix_plants
 from cosim.vessel.model import VesselParameters
 from cosim.vessel.nominal import NominalModel, load_design, save_design
 
@@ -121,7 +121,7 @@ def test_plant_entries_mappings_and_labels(sea_vessel_fmu, vendor_fmus, tmp_path
 
 def test_identified_plant_takes_its_fmus_mapping(vendor_fmus, tmp_path):
     ven = str(vendor_fmus["earth"])
-    from cosim.studies.compare_plants import _assign_mappings, _parse
+    from cosim.studies.compare.plants import _assign_mappings, _parse
     parsed = _parse([f"{ven}={VENDOR}", f"identified:{ven}"])
     _assign_mappings(parsed, None)
     assert parsed[1].mapping == str(VENDOR)

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from cosim import run_closed_loop
-from cosim.studies.low_frequency import lf_cutoff, low_frequency_rmse, low_pass
+from cosim.studies.vessels.low_frequency import lf_cutoff, low_frequency_rmse, low_pass
 from cosim.vessel.observer.settings import ObserverSettings, WaveSettings
 from cosim.vessel.scenario import load_scenario
 

@@ -52,7 +52,7 @@ def _agree(a, b, rtol=1e-9):
 
 @pytest.mark.parametrize("fmt", ["ssp", "osp"])
 def test_exported_loop_runs_the_same_in_libcosim_and_in_simulate_jacobi(exported, fmt):
-    from cosim.studies.libcosim_run import run_file
+    from cosim.studies.systems.libcosim import run_file
     ssp, osp, d = exported
     system = ssp if fmt == "ssp" else osp
     lc, rec = run_file(system, NU + TAU, 40.0, 0.01, osp=fmt == "osp", feedthrough=TAU)
@@ -163,7 +163,7 @@ class _SurgeError(Slave):
 def test_the_python_api_swaps_a_component_adds_a_slave_and_gives_the_command_lines_result(dp_loop, tmp_path):
     """load_system + replace_with_controller + add/connect a Python slave, in a script: the same
     tau as ``simulate --replace`` to the last bit, and the added slave sees the loop's signals."""
-    from cosim.studies.system_replace import replace_with_controller
+    from cosim.studies.systems.replace import replace_with_controller
     from cosim.system import load_system
     cli = _simulate(dp_loop, tmp_path / "cli", "--replace", "dp=dsta", "--ports", str(dp_loop / "dsta_ports.toml"),
                     "--nominal", "full", "--reference", "causal")

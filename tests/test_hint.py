@@ -84,7 +84,7 @@ def test_the_hint_covers_the_velocity_estimator(tmp_path):
     own = plant_fmu("nonlinear")
     # a mapped FMU is never run by the hint: without its identified model there is no hint
     assert stability_hint(own, ["dsta"], nominal="full", mapping=MAPPINGS / "positions_only.toml", out=tmp_path) is None
-    from cosim.studies.designs import identified_design
+    from cosim.studies.designs.nominal import identified_design
     identified_design(own, tmp_path, mapping=MAPPINGS / "positions_only.toml")
     hint = stability_hint(own, ["dsta"], nominal="full", mapping=MAPPINGS / "positions_only.toml", out=tmp_path)
     assert hint is not None and hint.radii["dsta"] > 1.0 and "identified model" in hint.text()

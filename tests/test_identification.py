@@ -131,7 +131,7 @@ def test_the_mapped_pythonfmu_vessel_is_identified_through_its_frames_and_thrust
 
 
 def test_f3_fit_quality_says_how_far_a_linear_model_goes():
-    from cosim.studies.identify import poor
+    from cosim.studies.designs.identify import poor
     f3 = identify_plant("actuated").points[0]
     f2 = identify_plant("nonlinear").points[0]
     assert poor(f3.quality) and not poor(f2.quality)

@@ -318,7 +318,7 @@ def test_environment_option_takes_a_scenarios_sea(tmp_path):
 def test_a_long_fit_that_explains_nothing_is_poor_and_gives_no_design():
     """A share explained that is NaN (an overflowing model) or below zero is poor, and
     explains_nothing names the DOF; a DOF the thrusters cannot push is not judged."""
-    from cosim.studies.identify import explains_nothing, poor
+    from cosim.studies.designs.identify import explains_nothing, poor
     q = {"explained": [0.97, float("nan"), -0.4], "producible": [True, True, False]}
     assert explains_nothing(q) == ["sway"]
     assert [v.split(":")[0] for v in poor(q)] == ["sway"]

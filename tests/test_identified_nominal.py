@@ -8,7 +8,7 @@ import pandas as pd
 from external_fmus import MAPPINGS
 
 from cosim.cli.main import main
-from cosim.studies.designs import CACHE_FOLDER, cache_key, identified_design
+from cosim.studies.designs.nominal import CACHE_FOLDER, cache_key, identified_design
 from cosim.vessel.model import VesselParameters
 from cosim.vessel.nominal import load_design
 from cosim.vessel.plants import plant_fmu

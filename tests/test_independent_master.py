@@ -12,7 +12,7 @@ import pytest
 pytest.importorskip("libcosimpy")
 pytest.importorskip("pythonfmu")
 
-from cosim.studies.independent_master import RECORDED, independent_master_check
+from cosim.studies.systems.independent_master import RECORDED, independent_master_check
 
 STATES = [s for s in RECORDED if s.startswith("plant.")]
 TAU = [s for s in RECORDED if s.startswith("ctrl.")]

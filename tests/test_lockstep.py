@@ -228,7 +228,7 @@ def test_law_groups_equal_the_kernels(law, nominal, tde, reference, feedback, fr
 
 def test_monte_carlo_members_with_their_own_plants_and_disturbances(s1):
     """compare's Monte Carlo job: per-member Table 2 parameters and noise realisations."""
-    from cosim.studies.compare import MonteCarloJob, ParameterSpread, Perturbation
+    from cosim.studies.compare.study import MonteCarloJob, ParameterSpread, Perturbation
     pert = Perturbation((ParameterSpread("m", 0.2), ParameterSpread("N_r", 0.3)), (0.05, 0.02, 0.01), 2.0, seed=4)
     spec = LoopSpec.create(s1, "nonlinear", disturbance=False, nominal="full").resolved()
     tasks = []

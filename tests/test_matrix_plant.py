@@ -141,7 +141,7 @@ def test_linear_plant_specs(design_file, tmp_path):
 
 def test_identified_f1_as_a_plant_reproduces_f1(tmp_path):
     """identify F1, run its identified model as a plant: the same trajectory as F1 (F1 is linear)."""
-    from cosim.studies.identify import run_identification
+    from cosim.studies.designs.identify import run_identification
     ident = run_identification("linear", tmp_path / "id", points=[(0.0, 0.0, 0.0)], figures=False)
     model = LinearPlantModel.load(tmp_path / "id" / "design.toml")
     assert model.label == "identified:linear"

@@ -64,7 +64,7 @@ def test_a_hostile_metrics_row_cannot_reach_outside_the_folder(tmp_path, short_s
 
 @pytest.mark.slow
 def test_plot_redraws_a_reproduce_folder(tmp_path):
-    from cosim.studies.reproduce import DEFAULT_SETTINGS, reproduce
+    from cosim.studies.reproduce.study import DEFAULT_SETTINGS, reproduce
     out = tmp_path / "rep"
     reproduce(out, settings=[s for s in DEFAULT_SETTINGS if (s.plant, s.reference) == ("nominal", "causal")],
               figures=False, progress=False)

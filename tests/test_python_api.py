@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # compare() with two worker processes, no `if __name__ == "__main__":` guard
 COMPARE_SCRIPT = """\
-from cosim.studies.compare import CompareSettings, compare
+from cosim.studies.compare.study import CompareSettings, compare
 settings = CompareSettings(plants=["nominal"], controllers=["dsta", "dsmr"], scenarios=[{scenario!r}],
                            reference="causal")
 df, summary = compare("out", settings, progress=False, figures=False)
@@ -46,7 +46,7 @@ def test_compare_from_a_script_without_main_guard(tmp_path, short_scenario, how)
     assert df.u_rmse.notna().all() and not df.failed.any() and not df.diverged.any()
     # the same numbers as an in-process run (workers=1): the workers really ran the loops
     from cosim.parallel import LocalExecutor
-    from cosim.studies.compare import CompareSettings, run_matrix
+    from cosim.studies.compare.study import CompareSettings, run_matrix
     with LocalExecutor(1) as one:
         ref = run_matrix(CompareSettings(plants=["nominal"], controllers=["dsta", "dsmr"],
                                          scenarios=[str(short_scenario)], reference="causal"), one, progress=False)

@@ -98,7 +98,7 @@ def _agree(a, b, rtol=1e-9):
     ("thrust.ssd", HULL),
 ])
 def test_jacobi_agrees_with_libcosim_on_every_deterministic_signal(driven, name, columns):
-    from cosim.studies.libcosim_run import run_file
+    from cosim.studies.systems.libcosim import run_file
     ours, ft = _ours(driven / name)
     lc, raw = run_file(driven / name, columns, 20.0, 0.01, feedthrough=[c for c in columns if c in ft])
     assert raw.done == 2000 and not raw.message
@@ -162,7 +162,7 @@ def test_the_system_plant_steps_the_hull_as_the_hull_fmu_alone_does(tmp_path):
 
 @pytest.fixture(scope="module")
 def identified(tmp_path_factory):
-    from cosim.studies.identify import run_identification
+    from cosim.studies.designs.identify import run_identification
     out = tmp_path_factory.mktemp("ident")
     ident = run_identification(str(REVOLT / "HullSensors.ssd"), out, mapping=str(REVOLT / "hull_sensors.toml"),
                                figures=False)
@@ -278,7 +278,7 @@ def identified_whole(tmp_path_factory):
     # the short experiment, asked for: auto hands over to the long one, since the short excitation needs
     # 1.9 times the sway the stern pair can push along their lines (608 N), and the long one explains
     # nothing of this hull (docs/revolt.md); the short one halves its amplitude where a thruster saturates
-    from cosim.studies.identify import run_identification
+    from cosim.studies.designs.identify import run_identification
     from cosim.vessel.identification.experiment import IdentificationSettings
     out = tmp_path_factory.mktemp("ident_whole")
     ident = run_identification(str(REVOLT / "SystemStructure.ssd"), out, mapping=str(FREE_YAW), figures=False,
@@ -302,7 +302,7 @@ def test_left_to_choose_identify_hands_the_whole_vessel_to_the_long_experiment(t
     # auto: the short excitation would need more sway than the stern pair along their lines can push
     # (2 x 2000 N x sin 8.746 deg = 608 N), so the long experiment runs (docs/revolt.md: its fit is not
     # usable here, which is why the fixture above asks for the short one)
-    from cosim.studies.identify import run_identification
+    from cosim.studies.designs.identify import run_identification
     ident = run_identification(str(REVOLT / "SystemStructure.ssd"), tmp_path, mapping=str(FREE_YAW), figures=False)
     exp = ident.points[0].experiment
     assert exp.design == "long"

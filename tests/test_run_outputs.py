@@ -60,5 +60,5 @@ def test_bad_output_options_are_one_line_and_write_nothing(tmp_path, short_scena
 
 def test_result_formats_agree_with_the_cli():
     from cosim.cli.options import RESULT_FORMATS
-    from cosim.studies.run_outputs import FORMATS
+    from cosim.studies.runs.outputs import FORMATS
     assert RESULT_FORMATS == FORMATS

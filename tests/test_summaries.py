@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.studies.compare_summary import best_per_fidelity, cell_stats, paper_ranking, summary_markdown
+from cosim.studies.compare.summary import best_per_fidelity, cell_stats, paper_ranking, summary_markdown
 
 
 def matrix(cells, samples=0, lost=(), seed=0):
@@ -147,7 +147,7 @@ def ladder_matrix(order):
 
 
 def test_the_summary_says_which_fidelity_change_changes_the_ranking():
-    from cosim.studies.compare_summary import fidelity_changes
+    from cosim.studies.compare.summary import fidelity_changes
     paper, flipped = ("ga-dsta", "dsta", "dsmr"), ("dsta", "ga-dsta", "dsmr")
     order = {("calm", "supply"): paper, ("calm", "supply:actuated"): flipped,
              ("cur", "supply"): paper, ("cur", "supply:actuated"): flipped,
@@ -170,7 +170,7 @@ def test_the_summary_says_which_fidelity_change_changes_the_ranking():
 
 
 def test_a_cell_lost_whole_ranks_last_and_different_controllers_are_not_compared():
-    from cosim.studies.compare_summary import fidelity_changes
+    from cosim.studies.compare.summary import fidelity_changes
     df = ladder_matrix({("calm", "supply"): ("ga-dsta", "dsta"), ("cur", "supply"): ("ga-dsta", "dsta"),
                         ("wind", "supply"): ("ga-dsta",)})
     df.loc[(df.scenario == "cur") & (df.controller == "ga-dsta"), ["diverged", "cost_J"]] = [True, math.nan]

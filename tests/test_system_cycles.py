@@ -65,7 +65,7 @@ def _agree(a, b, rtol=1e-9):
 
 
 def test_jacobi_agrees_with_libcosim_on_the_osp_file(dp_ring, ring_runs):
-    from cosim.studies.libcosim_run import run_file
+    from cosim.studies.systems.libcosim import run_file
     runs, _ = ring_runs
     ours = runs[("OspSystemStructure.xml", "jacobi")]
     lc, raw = run_file(dp_ring / "OspSystemStructure.xml", list(ours.columns), 20.0, 0.01, osp=True)
@@ -214,7 +214,7 @@ def test_the_demo_cases_constructs_that_are_read(dp_ring, tmp_path):
 def test_on_the_ssd_libcosim_differs_from_jacobi_only_by_the_fmi1_parameters_it_skips(dp_ring, tmp_path):
     # libcosim's SSP loader drops the parameter values of FMI 1.0 parameters (causality
     # "internal"); our Jacobi run of the same SSD without those bindings is what it computes
-    from cosim.studies.libcosim_run import run_file
+    from cosim.studies.systems.libcosim import run_file
     d = tmp_path / "skipped"
     shutil.copytree(dp_ring, d)
     ssd = d / "SystemStructure.ssd"

@@ -26,7 +26,7 @@ KNOT = 1852.0 / 3600.0
 @pytest.fixture(scope="session")
 def fleet_runs(fleet):
     """Our Jacobi and Gauss-Seidel runs of the fleet, our run of the libcosim file, and libcosim's."""
-    from cosim.studies.libcosim_run import run_file
+    from cosim.studies.systems.libcosim import run_file
     runs = {}
     for alg in ("jacobi", "gauss-seidel"):
         m = load_system(fleet, algorithm=alg)
@@ -209,7 +209,7 @@ def osp_fleet(fleet, tmp_path_factory) -> Path:
 
 
 def test_osp_configuration_matches_libcosim(osp_fleet):
-    from cosim.studies.libcosim_run import run_file
+    from cosim.studies.systems.libcosim import run_file
     m = load_system(osp_fleet, algorithm="jacobi")
     try:
         assert m.multiples == {"pilot": 5, "hull": 1, "twin": 1}

@@ -13,8 +13,8 @@ from controllers import PRESETS, DSMRGains, DSTAGains, load_gains, make_controll
 from controllers.scaling import matched_filter, reaching_rate, time_scaled
 from controllers.vessel_presets import presets_of, vessel_presets
 from cosim.core.errors import ConfigError
-from cosim.studies.dp_tuning import axis_capacity
-from cosim.studies.low_frequency import lf_cutoff, low_frequency_rmse, low_pass
+from cosim.studies.vessels.dp_tuning import axis_capacity
+from cosim.studies.vessels.low_frequency import lf_cutoff, low_frequency_rmse, low_pass
 from cosim.vessel.library import library_plant
 
 T = 0.01
@@ -109,12 +109,12 @@ def test_the_supply_vessels_gains_files_are_named_and_not_the_papers():
 
 def test_dp_job_runs_the_dp_system_and_its_cost():
     """A DPJob run (10 s of the full sea): the observer's estimate feeds the controller, the cost of
-    cosim/studies/dp_tuning.py replaces eq. 42 and equals its formula on the run, the TDE filter is
+    cosim/studies/vessels/dp_tuning.py replaces eq. 42 and equals its formula on the run, the TDE filter is
     matched to the gains, the low-frequency RMSE is in the labels."""
     import dataclasses
 
     from cosim.loop.jobs import LoopSpec, LoopTask
-    from cosim.studies.dp_tuning import DPJob, dp_cost
+    from cosim.studies.vessels.dp_tuning import DPJob, dp_cost
     from cosim.vessel.observer.settings import ObserverSettings, WaveSettings
     from cosim.vessel.scenario import load_scenario
 

@@ -309,7 +309,7 @@ def design_option(args: argparse.Namespace, plant: Any = None, out: Any = None, 
     or (``--nominal identified``, ``robust``) the design found for the plant, its work kept in the
     folder ``out``. ``out=None`` for a command whose ``--out`` is one file (an FMU, an .ssp): the
     work then goes to a temporary folder removed afterwards, never beside that file."""
-    from cosim.studies.designs import resolve_nominal
+    from cosim.studies.designs.nominal import resolve_nominal
 
     def resolve(folder: Any, progress: Any) -> tuple[str | None, Any]:
         return resolve_nominal(args.nominal, getattr(args, "design", None), plant=plant,
@@ -366,7 +366,7 @@ def add_out_option(p: argparse.ArgumentParser, default: str | Path | None = None
                        help=f"{what} (default: {default})")
 
 
-#: result formats of ``--format`` (the list of cosim.studies.run_outputs.FORMATS, kept here so that
+#: result formats of ``--format`` (the list of cosim.studies.runs.outputs.FORMATS, kept here so that
 #: ``--help`` does not import pandas; a test checks they agree)
 RESULT_FORMATS: tuple[str, ...] = ("csv", "mat", "hdf5")
 

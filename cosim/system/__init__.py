@@ -19,8 +19,8 @@ Layers inside the package, from the file to the master:
   master: a vessel plant assembled from vendor FMUs).
 
 The package needs only :mod:`cosim.core` and :mod:`cosim.fmi`; swapping in the project's
-controllers and exporting closed loops live above it (:mod:`cosim.studies.system_replace`,
-:mod:`cosim.studies.export_system`). See ``docs/systems.md``.
+controllers and exporting closed loops live above it (:mod:`cosim.studies.systems.replace`,
+:mod:`cosim.studies.systems.export`). See ``docs/systems.md``.
 """
 from __future__ import annotations
 

@@ -40,7 +40,7 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     from cosim.core.errors import ConfigError
     from cosim.parallel import make_executor
-    from cosim.studies.compare import CompareSettings, Perturbation, best_per_fidelity, compare
+    from cosim.studies.compare.study import CompareSettings, Perturbation, best_per_fidelity, compare
     if args.samples < 0:
         raise ConfigError("--samples: expected a non-negative number")
     if not args.controllers:
@@ -51,7 +51,7 @@ def run(args) -> int:
     from cosim.vessel.names import DERIVED_NOMINALS
     # identified and robust are per matrix: each plant's own model, or one model for all of them
     nominal, design = (args.nominal, None) if args.nominal in DERIVED_NOMINALS else design_option(args)
-    from cosim.studies.compare_plants import matrix_plants
+    from cosim.studies.compare.plants import matrix_plants
     from cosim.vessel.scenario import load_scenario
     if not args.scenarios:
         raise ConfigError("--scenarios: give at least one")

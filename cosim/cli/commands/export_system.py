@@ -18,7 +18,7 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     from cosim.core.errors import ConfigError
-    from cosim.studies.export_system import export_system
+    from cosim.studies.systems.export import export_system
     if args.mapping is not None:
         raise ConfigError("--mapping: a mapped plant runs through the project's Python wrapper, which cannot be "
                           "exported; export-system takes a plant FMU with inputs tau_X tau_Y tau_N")

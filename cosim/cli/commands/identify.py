@@ -10,7 +10,7 @@ automatically), and fitted by least squares; a large, slow vessel, or one that a
 long experiment (minutes of excitation below the wave band, a fit that separates the environment's
 forces). Writes ``DIR/design.toml`` (use it with ``--design``),
 ``design_P1.toml ...`` for further points, ``report.md`` (fit quality on held-out data),
-``fit.png`` and ``identification.json`` (:mod:`cosim.studies.identify`, docs/design_models.md).
+``fit.png`` and ``identification.json`` (:mod:`cosim.studies.designs.identify`, docs/design_models.md).
 """
 from __future__ import annotations
 
@@ -38,7 +38,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cosim.studies.identify import design_file_name, poor, run_identification
+    from cosim.studies.designs.identify import design_file_name, poor, run_identification
     from cosim.vessel.identification import IdentificationSettings
     points = [parse_point(a) for a in args.at] if args.at else [(0.0, 0.0, 0.0)]
     parts = ["vessel-cosim identify", f"--plant {args.plant}"]

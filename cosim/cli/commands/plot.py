@@ -1,7 +1,7 @@
 """``vessel-cosim plot DIR``: redraw the figures of a result folder from its files.
 
 Works on the folders of ``run``, ``compare``, ``tune`` and ``reproduce`` (see
-:mod:`cosim.studies.redraw`): after ``--no-figures``, after an upgrade of the figures, or on
+:mod:`cosim.studies.figures.redraw`): after ``--no-figures``, after an upgrade of the figures, or on
 results copied from another machine. Figures go into ``DIR`` or ``--out``.
 """
 from __future__ import annotations
@@ -18,7 +18,7 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     from cosim.core.outdir import claim_output_folder
-    from cosim.studies.redraw import folder_kind, redraw
+    from cosim.studies.figures.redraw import folder_kind, redraw
     folder_kind(args.folder)           # a folder of nothing we know fails here, before any claim
     target = args.out if args.out is not None else args.folder
     if args.out is None:

@@ -13,7 +13,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from cosim.studies.reproduce import reproduce, verdict_rows
+    from cosim.studies.reproduce.study import reproduce, verdict_rows
     t0 = time.perf_counter()
     rep, report = reproduce(args.out, figures=not args.no_figures, progress=not args.quiet)
     for r in verdict_rows(rep):

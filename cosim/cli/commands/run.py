@@ -12,7 +12,7 @@ from cosim.cli.options import (
     comma_list,
     design_option,
 )
-from cosim.studies.run_outputs import write_run_outputs
+from cosim.studies.runs.outputs import write_run_outputs
 
 
 def add_arguments(p) -> None:
@@ -32,7 +32,7 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     from cosim.core.errors import ConfigError
     from cosim.loop.closed_loop import controller_label, run_controllers
-    from cosim.studies.run_outputs import OutputOptions, unique_labels
+    from cosim.studies.runs.outputs import OutputOptions, unique_labels
     specs = list(args.controllers) + list(args.gains)
     if not specs:
         raise ConfigError("--controllers: give at least one controller")

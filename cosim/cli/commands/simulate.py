@@ -43,8 +43,8 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     from cosim.core.errors import ConfigError
-    from cosim.studies.system_replace import parse_replacements
-    from cosim.studies.system_run import simulate_system
+    from cosim.studies.systems.replace import parse_replacements
+    from cosim.studies.systems.simulate import simulate_system
     overrides = {}
     for item in args.set_values:
         key, eq, value = item.partition("=")

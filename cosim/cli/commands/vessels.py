@@ -12,7 +12,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from cosim.studies.vessels import listing, write_figures
+    from cosim.studies.vessels.listing import listing, write_figures
     print(listing())
     if args.out is not None:
         for path in write_figures(args.out):

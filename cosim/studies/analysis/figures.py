@@ -18,7 +18,7 @@ import numpy as np  # noqa: E402
 from matplotlib.colors import TwoSlopeNorm  # noqa: E402
 
 from cosim.core.io import atomic_path  # noqa: E402
-from cosim.studies.plots import annotate_bars  # noqa: E402
+from cosim.studies.figures.plots import annotate_bars  # noqa: E402
 from cosim.vessel.model import VesselParameters  # noqa: E402
 from cosim.vessel.names import NOMINAL_OPTIONS  # noqa: E402
 

@@ -111,7 +111,7 @@ def plant_model(plant: str | os.PathLike, *, mapping=None, T: float = 0.01, fmi_
         thrusters = lin.T_motor is not None
         return LoopPlant(lin.lag_free_system(), lin.actuator_time_constants, "mean" if thrusters else None,
                          _estimator(None, observer, sea)), "linearised"
-    from cosim.studies.identified_designs import identified_design
+    from cosim.studies.designs.identified import identified_design
     d = identified_design(plant, out if out is not None else ".", mapping=mapping, fmi_version=fmi_version, T=T,
                           cached_only=not identify)
     if d is None:
@@ -159,7 +159,7 @@ def stability_hint(plant: str | os.PathLike, controllers: Sequence[Any], *, nomi
     from cosim.vessel.library import design_source
     designs_of = design_source(plant)    # a library vessel's built-in design models are its own
     if nominal == "identified":
-        from cosim.studies.identified_designs import identified_design
+        from cosim.studies.designs.identified import identified_design
         nominal, design = None, identified_design(plant, out if out is not None else ".", mapping=mapping,
                                                   fmi_version=fmi_version, T=T)
     ctrls = [make_controller(c, T=T, nominal=nominal, design=design, tde_order=tde_order, tde_input=tde_input,
@@ -199,7 +199,7 @@ def stability_hint(plant: str | os.PathLike, controllers: Sequence[Any], *, nomi
         except ConfigError:               # a library vessel without this pair
             pass
     if mapping is not None:
-        from cosim.studies.identified_designs import identified_design
+        from cosim.studies.designs.identified import identified_design
         d = identified_design(plant, out if out is not None else ".", mapping=mapping, fmi_version=fmi_version, T=T,
                               cached_only=True)
         if d is not None:

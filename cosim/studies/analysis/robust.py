@@ -201,7 +201,7 @@ def plant_set(plants: Sequence[str], *, T: float = 0.01, fmi_version: int = 2, m
     from cosim.vessel.names import FIDELITIES, NOMINAL_OPTIONS
     out_plants: dict[str, Any] = {}
     starts = [VesselParameters().nominal_model(o) for o in NOMINAL_OPTIONS]
-    from cosim.studies.identified_designs import plant_mappings
+    from cosim.studies.designs.identified import plant_mappings
     mappings = plant_mappings(plants, mapping)
     for i, (pl, m) in enumerate(zip(plants, mappings)):
         label = labels[i] if labels is not None else plant_label(pl)
@@ -212,7 +212,7 @@ def plant_set(plants: Sequence[str], *, T: float = 0.01, fmi_version: int = 2, m
             P = LoopPlant(P.system, P.actuator, P.delivered)
         out_plants[label] = P
         if ext:
-            from cosim.studies.identified_designs import identified_design
+            from cosim.studies.designs.identified import identified_design
             d = identified_design(pl, out or ".", mapping=m, fmi_version=fmi_version, T=T)
             starts.append((d.M, d.D))
         if perturbation is not None and samples and pl in FIDELITIES:

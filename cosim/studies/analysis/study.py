@@ -95,7 +95,7 @@ class _Controller:
 
 def _resolve_controllers(specs: Sequence[str]) -> list[_Controller]:
     from controllers import make_controller
-    from cosim.studies.run_outputs import unique_labels
+    from cosim.studies.runs.outputs import unique_labels
     labels = unique_labels(specs, lambda spec: spec if spec in CONTROLLER_NAMES else Path(spec).stem)
     out = []
     for spec, label in zip(specs, labels):
@@ -187,7 +187,7 @@ def _run_analysis(settings: AnalysisSettings, out: str | Path, ticker: _Bar) -> 
     out = Path(out)
     T = float(args.step)
     params = VesselParameters()
-    from cosim.studies.run_outputs import unique_labels
+    from cosim.studies.runs.outputs import unique_labels
     labels = unique_labels(plants, plant_label)
     # the design models per plant: the design files, and each plant's own identified model
     plant_designs: dict[str, dict[str, Any]] = {lab: dict(designs) for lab in labels}
@@ -203,7 +203,7 @@ def _run_analysis(settings: AnalysisSettings, out: str | Path, ticker: _Bar) -> 
                 if opt in NOMINAL_OPTIONS:
                     plant_designs[lab][opt] = builtin_nominal(opt, src)
     if "identified" in args.nominal:
-        from cosim.studies.identified_designs import identified_design
+        from cosim.studies.designs.identified import identified_design
         for plant, lab in zip(plants, labels):
             plant_designs[lab]["identified"] = identified_design(plant, out, mapping=args.mapping,
                                                                  fmi_version=args.fmi_version, T=T, progress=progress)

@@ -149,7 +149,7 @@ def convergence_figure(history: Sequence[GenerationRecord], title: str):
     import matplotlib.pyplot as plt
     from matplotlib.ticker import ScalarFormatter
 
-    from cosim.studies import plots  # noqa: F401 - sets the Agg backend and the project's rcParams
+    from cosim.studies.figures import plots  # noqa: F401 - sets the Agg backend and the project's rcParams
     df = history_frame(history)
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(6.5, 5.5), sharex=True)
     g = df["generation"]

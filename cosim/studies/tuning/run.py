@@ -134,7 +134,7 @@ def write_outputs(result: OptimizationResult, out: str | Path, spec: LoopSpec, o
     """
     from controllers.gains import save_gains
     from cosim.core.io import atomic_path, atomic_write_csv, atomic_write_text
-    from cosim.studies import plots
+    from cosim.studies.figures import plots
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     best = objective.best_run(result.best_unit)

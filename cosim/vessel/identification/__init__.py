@@ -8,7 +8,7 @@ The plant is opened as every command opens it (:func:`cosim.vessel.plants.open_p
 or an external FMU through its mapping), stepped through :class:`~.rig.PlantRig` with a
 generalised force, excited by the experiment of :mod:`~.experiment` at each operating point, and
 fitted by :mod:`~.fit`. Nothing needs the FMU's state to be saved or restored. The study that
-writes ``design.toml``, the report and the figure is :mod:`cosim.studies.identify`.
+writes ``design.toml``, the report and the figure is :mod:`cosim.studies.designs.identify`.
 """
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """Design models derived from the plants: ``--nominal identified`` and ``--nominal robust``.
 
 ``identified`` identifies the plant (:mod:`cosim.vessel.identification`) on first use and keeps the
-result in the output folder, under ``identified/<plant>-<key>/`` (:mod:`cosim.studies.identified_designs`,
+result in the output folder, under ``identified/<plant>-<key>/`` (:mod:`cosim.studies.designs.identified`,
 one module down, where the analyses read it too; its names are also imported from here).
 
 ``robust`` chooses one design model and TDE order for a set of plants
@@ -21,7 +21,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from cosim.core.errors import ConfigError
-from cosim.studies.identified_designs import (
+from cosim.studies.designs.identified import (
     CACHE_FOLDER,
     IDENTIFY_AT,
     cache_key,

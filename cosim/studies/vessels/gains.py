@@ -5,7 +5,7 @@
   the TDE's filter matched to it (T_f = 1 / omega_c); no simulation chooses them. The name says
   which of the paper's controllers each was carried from.
 * ``supply:tuned-dsta`` (and ``supply:tuned-dsmr`` when its GA beats the seed): the project's GA
-  (Table 1's operators, FMU in the loop) on the DP cost of :mod:`cosim.studies.dp_tuning` in the
+  (Table 1's operators, FMU in the loop) on the DP cost of :mod:`cosim.studies.vessels.dp_tuning` in the
   full sea (``supply_dp_sea`` behind the wave observer), its initial population holding the
   time-scaled DSTA or DSMR; the TDE filter matched to each candidate's reaching rate. A GA that
   finds nothing better than its seed writes no file (it would repeat the time-scaled one).
@@ -50,7 +50,7 @@ def _comment_scaled(name: str, bandwidth: float) -> str:
     k = [lam / bandwidth for lam in reaching_rate(PRESETS[name], T)]
     return (f"Table 3's {name.upper()} time-scaled to the DP bandwidth {bandwidth} rad/s (controllers/scaling.py; "
             f"kappa = {', '.join(f'{x:.4g}' for x in k)}), TDE filter T_f = 1 / omega_c: not the paper's gains\n"
-            "made by cosim/studies/vessel_gains.py (python benchmarks/vessel_gains.py); docs/controllers.md")
+            "made by cosim/studies/vessels/gains.py (python benchmarks/vessel_gains.py); docs/controllers.md")
 
 
 def make_supply_gains(folder: str | Path, *, executor=None, ga: bool = True, out: str | Path | None = None,
@@ -58,8 +58,8 @@ def make_supply_gains(folder: str | Path, *, executor=None, ga: bool = True, out
     """Write the supply vessel's gains files into ``folder``; with ``ga`` run the GA for DSTA and DSMR
     (``executor``; its history, convergence figure and summary go to ``out/<law>``). A time-scaled
     file is written whatever ``ga`` says; a tuned one only by its GA."""
-    from cosim.studies.dp_tuning import tune_dp
     from cosim.studies.tuning.ga import GASettings
+    from cosim.studies.vessels.dp_tuning import tune_dp
     from cosim.vessel.observer.settings import ObserverSettings, WaveSettings
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -81,11 +81,11 @@ def make_supply_gains(folder: str | Path, *, executor=None, ga: bool = True, out
         seconds = time.perf_counter() - t0
         tf = job.filter_for(res.gains)
         seed_J = objective.cache.get(objective.key(objective.space.to_unit(seed.to_vector())), float("nan"))
-        comment = (f"the project's GA (Table 1's operators, {GA_BUDGET}) on the DP cost of cosim/studies/dp_tuning.py "
+        comment = (f"the project's GA (Table 1's operators, {GA_BUDGET}) on the DP cost of cosim/studies/vessels/dp_tuning.py "
                    f"for {law.upper()} on supply:actuated in supply_dp_sea (wave observer): not the paper's gains\n"
                    f"J = {res.best_J:.6g} (the time-scaled seed's: {seed_J:.6g}); {res.evaluations} candidates, "
                    f"{res.runs} runs, {len(res.history) - 1} generations, stop: {res.stop_reason}, {seconds:.0f} s\n"
-                   "made by cosim/studies/vessel_gains.py (python benchmarks/vessel_gains.py); docs/tuning.md")
+                   "made by cosim/studies/vessels/gains.py (python benchmarks/vessel_gains.py); docs/tuning.md")
         path = folder / f"tuned-{law}.toml"
         progress(f"GA {law}: J {res.best_J:.4g} (the seed {seed_J:.4g}), {res.runs} runs, {seconds:.0f} s")
         if not res.best_J < seed_J:

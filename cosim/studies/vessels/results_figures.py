@@ -9,8 +9,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from cosim.studies.low_frequency import low_pass
-from cosim.studies.plots import DOFS, label, style
+from cosim.studies.figures.plots import DOFS, label, style
+from cosim.studies.vessels.low_frequency import low_pass
 
 __all__ = ["tracking_figure", "thrust_figure", "pose_figure"]
 

@@ -5,7 +5,7 @@ loop of the **DP system**: the thruster-driven FMU (``supply:actuated``, ``otter
 thrust allocation, the wave-filtering observer on the measured pose (``--observer waves`` with the
 ladder's peak period on every rung, so that calm water runs the same controller as the sea) and
 the TDE fed the delivered force. Per run: the RMSE of the true velocity against the reference
-(the metrics' RMSE, wave motion included), the low-frequency RMSE (:mod:`cosim.studies.low_frequency`),
+(the metrics' RMSE, wave motion included), the low-frequency RMSE (:mod:`cosim.studies.vessels.low_frequency`),
 the peak command over the thrust limit, the time at a limit and ||U||_F. The Otter also runs its
 ``otter_speed`` manoeuvre on its true velocities (no observer), the result the controllers' page
 states for it (sway free).
@@ -33,8 +33,8 @@ import numpy as np
 import pandas as pd
 
 from cosim.loop.jobs import LoopSpec, LoopTask
-from cosim.studies.dp_tuning import DPJob
-from cosim.studies.low_frequency import lf_cutoff, low_pass
+from cosim.studies.vessels.dp_tuning import DPJob
+from cosim.studies.vessels.low_frequency import lf_cutoff, low_pass
 
 __all__ = ["Ladder", "LADDERS", "RUNGS", "TARGETS", "LibraryRuns", "run_library", "write_page"]
 
@@ -222,7 +222,7 @@ def write_page(runs: LibraryRuns, md: Path, figures: Path, command: str, root: P
     """The markdown page and its figures (``figures`` folder, PNG); returns the page's path."""
     import matplotlib.pyplot as plt
 
-    from cosim.studies import plots  # noqa: F401  (its rcParams first, then the page's dpi over them)
+    from cosim.studies.figures import plots  # noqa: F401  (its rcParams first, then the page's dpi over them)
     figures.mkdir(parents=True, exist_ok=True)
     with plt.rc_context({"savefig.dpi": FIGURE_DPI}):
         return _write_page(runs, md, figures, command, root)
@@ -230,8 +230,8 @@ def write_page(runs: LibraryRuns, md: Path, figures: Path, command: str, root: P
 
 def _write_page(runs: LibraryRuns, md: Path, figures: Path, command: str, root: Path) -> Path:
     from cosim.core.io import atomic_write_text
-    from cosim.studies import plots
-    from cosim.studies.vessel_library_figures import pose_figure, thrust_figure, tracking_figure
+    from cosim.studies.figures import plots
+    from cosim.studies.vessels.results_figures import pose_figure, thrust_figure, tracking_figure
     df = runs.rows.copy()
     rel = figures.relative_to(md.parent) if figures.is_relative_to(md.parent) else figures
     pngs: dict[str, Path] = {}
@@ -288,7 +288,7 @@ def _page(df: pd.DataFrame, runs: LibraryRuns, command: str, commit: str, rel: P
         "wave-frequency motion, which no DP controller removes and the observer hides from it. **LF RMSE** is the "
         "RMSE of the error's low-frequency part (zero-phase 4th-order Butterworth at 0.3 x 2 pi / Tp: "
         f"{g(lf_cutoff(9.0))} rad/s for the supply vessel, {g(lf_cutoff(2.5))} rad/s for the Otter; "
-        "cosim/studies/low_frequency.py), what a DP engineer judges. **peak** is the largest commanded thrust over "
+        "cosim/studies/vessels/low_frequency.py), what a DP engineer judges. **peak** is the largest commanded thrust over "
         "its limit (1 = at the limit), **at limit** the share of the run with a thruster at its limit.\n")
     add("## The controllers\n")
     presets = vessel_presets()

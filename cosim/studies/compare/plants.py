@@ -9,7 +9,7 @@ An entry of ``--plants`` (docs/compare.md) is one of
 * ``linear:DESIGN.toml``: a design model as a plant (:mod:`cosim.vessel.linear_plant`);
 * ``identified:PLANT`` (PLANT any of the above but ``identified:``): the identified linear model
   of PLANT run as a plant, identified on first use into ``OUT/identified/`` as ``--nominal
-  identified`` does (:func:`cosim.studies.designs.identified_design_file`).
+  identified`` does (:func:`cosim.studies.designs.nominal.identified_design_file`).
 
 ``--mapping`` gives one mapping for every FMU entry without its own, ``--mappings`` a comma list of
 one per such entry, in their order; ``identified:PATH.fmu`` without its own mapping takes the mapping of
@@ -195,9 +195,9 @@ def _assign_mappings(parsed: list[_Parsed], mapping: str | os.PathLike | Sequenc
 
 def _labels(parsed: list[_Parsed]) -> list[str]:
     """Readable names, made unique as every label of the project is (the FMUs' or design files'
-    folders, then #2, #3: :func:`cosim.studies.run_outputs.unique_labels`)."""
+    folders, then #2, #3: :func:`cosim.studies.runs.outputs.unique_labels`)."""
     from cosim.loop.closed_loop import plant_label
-    from cosim.studies.run_outputs import unique_labels
+    from cosim.studies.runs.outputs import unique_labels
     from cosim.vessel.linear_plant import linear_plant_path
 
     def base(p: _Parsed) -> str:
@@ -241,7 +241,7 @@ def matrix_plants(entries: Sequence[str | MatrixPlant], *, mapping=None, out: st
         if out is None:
             raise ConfigError(f"--plants {p.entry}: an identified: plant needs an output folder (--out) to keep "
                               "its identification")
-        from cosim.studies.designs import identified_design_file
+        from cosim.studies.designs.nominal import identified_design_file
         from cosim.vessel.linear_plant import linear_plant_spec
         design = identified_design_file(p.plant, out, mapping=p.mapping, fmi_version=fmi_version, T=T,
                                         progress=progress)

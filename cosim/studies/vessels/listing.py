@@ -129,7 +129,7 @@ def layout_figure(vessel: LibraryVessel):
     along its positive-rpm thrust, labelled with its name and forward thrust limit."""
     from matplotlib.patches import FancyBboxPatch
 
-    from cosim.studies.plots import plt
+    from cosim.studies.figures.plots import plt
     L, B = vessel.length, vessel.beam
     fig, ax = plt.subplots(figsize=(4.2, 5.2))
     if vessel.name == "otter":
@@ -166,7 +166,7 @@ def layout_figure(vessel: LibraryVessel):
 
 def response_figure(vessel: LibraryVessel, runs: dict):
     """The Otter's turning circle (North-East path, u and r) or the supply vessel's step responses."""
-    from cosim.studies.plots import label, plt
+    from cosim.studies.figures.plots import label, plt
     if vessel.name == "otter":
         (t, d), = runs.values()
         fig, axes = plt.subplots(1, 2, figsize=(8.0, 3.6))
@@ -197,7 +197,7 @@ def response_figure(vessel: LibraryVessel, runs: dict):
 
 def write_figures(out: str | Path, vessels: Sequence[LibraryVessel] | None = None, T: float = 0.01) -> list[Path]:
     """``<vessel>_layout.png`` and ``<vessel>_response.png`` of every vessel into ``out``."""
-    from cosim.studies.plots import plt, save
+    from cosim.studies.figures.plots import plt, save
     out = Path(out)
     paths = []
     for v in vessels or VESSELS.values():

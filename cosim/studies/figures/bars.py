@@ -16,7 +16,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from cosim.studies.plots import DOFS, METRICS, annotate_bars, metric_label, order, plt, style
+from cosim.studies.figures.plots import DOFS, METRICS, annotate_bars, metric_label, order, plt, style
 from cosim.vessel.names import FIDELITIES
 
 __all__ = ["bars_figure", "energy_bar_figure", "grouped_bar_figure", "heatmap_figure", "rmse_bar_figure"]
@@ -107,7 +107,7 @@ def _lost(df: pd.DataFrame) -> pd.Series:
 
 def _stat_rows(df: pd.DataFrame) -> pd.DataFrame:
     """The rows a cell's statistics are over: the perturbed samples when there are any (the
-    semantics of ``compare --samples``, see :mod:`cosim.studies.compare_summary`)."""
+    semantics of ``compare --samples``, see :mod:`cosim.studies.compare.summary`)."""
     return df[df["sample"] > 0] if "sample" in df and (df["sample"] > 0).any() else df
 
 

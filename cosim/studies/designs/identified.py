@@ -4,7 +4,7 @@ The result lives under ``identified/<plant>-<key>/`` (``design.toml``, ``report.
 keyed by the content of the FMU and of the mapping and by the identification's settings: a second
 run into the same folder, or another command with the same ``--out``, reuses it; a changed FMU or
 mapping is identified again. The analyses (the stability hint, the robust design's plant set) read
-it here; :mod:`cosim.studies.designs` turns a command's ``--nominal`` into a design model with it.
+it here; :mod:`cosim.studies.designs.nominal` turns a command's ``--nominal`` into a design model with it.
 """
 from __future__ import annotations
 
@@ -89,7 +89,7 @@ def identified_design_file(plant: str | os.PathLike, out: str | os.PathLike, *,
                            progress=None, cached_only: bool = False) -> Path | None:
     """``out/identified/<plant>-<key>/design.toml`` of the plant, identified now unless it is there
     (``cached_only``: None then). The ``identified:PLANT`` plants of ``compare`` run this file."""
-    from cosim.studies.identify import run_identification
+    from cosim.studies.designs.identify import run_identification
     from cosim.vessel.identification import IdentificationSettings
     folder = _identified_folder(plant, out, mapping, fmi_version, T)
     design = folder / "design.toml"

@@ -1,6 +1,6 @@
 """Running OSP's libcosim (libcosimpy) and reading what it recorded, in our recording convention.
 
-Shared by the independent-master check (:mod:`cosim.studies.independent_master`), the system
+Shared by the independent-master check (:mod:`cosim.studies.systems.independent_master`), the system
 tests and ``benchmarks/bench_system.py``. libcosim's time-series observer stores, for each
 simulator and each step that simulator *completes*, the values after that step: a component
 with a step multiple m has a sample every m steps; a feedthrough output in the sample of step n

@@ -12,7 +12,7 @@ divided by the square of its largest acceptable value):
                     + sum_i ((tau_i(k) - tau_i(k-1)) / (tau_max,i T / T_n))^2 ]
         + P (max(0, peak - 1) + max(0, saturated share - 0.05) / 0.05)
 
-with e_lf the low-frequency tracking error (:mod:`cosim.studies.low_frequency`: what a DP
+with e_lf the low-frequency tracking error (:mod:`cosim.studies.vessels.low_frequency`: what a DP
 engineer judges, not the wave motion no controller removes), e_max,i a tenth of the largest
 reference in DOF i over the scenario, tau_max,i the largest force the thrusters can make along
 axis i alone (a linear programme over the allocation's thrust limits, :func:`axis_capacity`),
@@ -50,9 +50,9 @@ import numpy as np
 from cosim.core.errors import ConfigError
 from cosim.loop.jobs import ClosedLoopJob, LoopSpec, LoopTask
 from cosim.parallel import Executor
-from cosim.studies.low_frequency import low_frequency_rmse
 from cosim.studies.tuning.cost import Objective
 from cosim.studies.tuning.space import GeneSpace
+from cosim.studies.vessels.low_frequency import low_frequency_rmse
 
 __all__ = ["DPCost", "DPJob", "DPObjective", "axis_capacity", "dp_cost", "dp_space", "tune_dp",
            "PENALTY", "PEAK_LIMIT", "SATURATION_LIMIT", "RATE_BOUNDS"]
@@ -128,7 +128,7 @@ class DPCost:
 
 def dp_cost(scenario, plant: str, Tp: float) -> DPCost:
     """The cost of the module doc for a scenario (its references) and a library plant (its thrusters)."""
-    from cosim.studies.low_frequency import lf_cutoff
+    from cosim.studies.vessels.low_frequency import lf_cutoff
     from cosim.vessel.library import library_plant
     from cosim.vessel.scenario import load_scenario
     sc = scenario if hasattr(scenario, "reference_samples") else load_scenario(scenario)
@@ -153,7 +153,7 @@ class DPJob(ClosedLoopJob):
       or None (the gains file's own option, else none);
     * ``cost``: the metrics' ``cost_J`` replaced by this :class:`DPCost` (None keeps eq. 42);
     * ``lf_cutoff`` (rad/s): the low-frequency RMSE added to the result's labels as ``lf_u_rmse
-      lf_v_rmse lf_r_rmse`` (:mod:`cosim.studies.low_frequency`);
+      lf_v_rmse lf_r_rmse`` (:mod:`cosim.studies.vessels.low_frequency`);
     * ``decimate``: keep every n-th sample of the series (for figures; the metrics use all).
 
     Its runs never go in lockstep (``lockstep`` False): the cost, the low-frequency RMSE and the
@@ -168,7 +168,7 @@ class DPJob(ClosedLoopJob):
     lf_cutoff: float | None = None
     decimate: int = 1
 
-    preload = ("cosim.loop.jobs", "cosim.loop.closed_loop", "controllers", "cosim.studies.dp_tuning")
+    preload = ("cosim.loop.jobs", "cosim.loop.closed_loop", "controllers", "cosim.studies.vessels.dp_tuning")
 
     def cache_key(self):
         return ("dp-loop", self.spec, self.observer)
@@ -316,7 +316,7 @@ def tune_dp(scenario: str, plant: str, law: str, *, executor: Executor, observer
     result = ga.run()
     if out is not None:
         from cosim.core.io import atomic_write_text
-        from cosim.studies import plots
+        from cosim.studies.figures import plots
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         write_history(result.history, out / "history.csv")

@@ -38,7 +38,7 @@ records the values after n steps at t_n, where a feedthrough output (the control
 the one computed at t_(n-1); :func:`run_libcosim` shifts those columns up by one row.
 
 libcosimpy 0.0.6's quirks (``step`` calls the wrong C function, the observer's Python wrapper
-drops a sample) are worked around in :mod:`cosim.studies.libcosim_run`, which runs libcosim here.
+drops a sample) are worked around in :mod:`cosim.studies.systems.libcosim`, which runs libcosim here.
 """
 from __future__ import annotations
 
@@ -294,7 +294,7 @@ def run_libcosim(fmus: LoopFMUs, stop_time: float | None = None, *, label: str =
 
     libcosim loads the FMUs itself (its own FMI layer, in this process: PythonFMU's FMUs run in
     this interpreter). The time-series observer records every signal of :data:`RECORDED`; the
-    result is mapped onto our recording convention (:mod:`cosim.studies.libcosim_run`). A run the
+    result is mapped onto our recording convention (:mod:`cosim.studies.systems.libcosim`). A run the
     FMUs refuse stops there: ``stopped_at`` is the last complete sample and ``message``
     libcosim's last error.
 
@@ -303,7 +303,7 @@ def run_libcosim(fmus: LoopFMUs, stop_time: float | None = None, *, label: str =
     CosimError
         libcosimpy missing, an FMU libcosim cannot load, or a connection it refuses.
     """
-    from cosim.studies.libcosim_run import api, observed, record, step_ns
+    from cosim.studies.systems.libcosim import api, observed, record, step_ns
     lc = api()
     lc.log_level(getattr(lc.LogLevel, log_level))
     stop = fmus.duration if stop_time is None else stop_time

@@ -306,7 +306,7 @@ def summary_markdown(df: pd.DataFrame, settings: Any = None, seconds: float | No
     robust = getattr(settings, "robust", None) if settings is not None else None
     if robust is not None:
         L += robust_section(robust)
-    L += ["Every figure below is computed from `compare.csv` by `cosim.studies.compare_summary` "
+    L += ["Every figure below is computed from `compare.csv` by `cosim.studies.compare.summary` "
           f"(`cell_stats`, `best_per_fidelity`, `paper_ranking`); cell statistics are over {stat_of}, "
           "and a run that diverged or failed is *lost*.", ""]
 

@@ -1,7 +1,7 @@
 """``vessel-cosim simulate``: run a system file and write its results.
 
 :func:`simulate_system` loads the system (:func:`cosim.system.load_system`), applies ``--set``
-start values and ``--replace`` swaps (:mod:`cosim.studies.system_replace`), runs it with a
+start values and ``--replace`` swaps (:mod:`cosim.studies.systems.replace`), runs it with a
 progress bar on long runs, and writes into the output folder
 
 * ``results.csv``: a ``time`` column (s) and one column per recorded ``Component.variable``
@@ -99,10 +99,10 @@ def simulate_system(system: str | Path, out: str | Path, *, stop: float | None =
     overrides : {"Component.variable": "value"}, optional
         Start values that win over the file's.
     replace : sequence of (component, controller, ports file)
-        Components swapped for our controllers (:func:`cosim.studies.system_replace.replace_with_controller`),
+        Components swapped for our controllers (:func:`cosim.studies.systems.replace.replace_with_controller`),
         with ``controller_options`` (nominal, tde_order, reference).
     """
-    from cosim.studies.system_replace import replace_with_controller
+    from cosim.studies.systems.replace import replace_with_controller
     from cosim.system import load_system
     out = check_output_folder(out)          # before anything runs (the CLI has locked it too)
     t_load = time.perf_counter()

@@ -9,7 +9,7 @@ same whatever the executor and the number of workers.
 
 Outputs: ``compare.csv`` (one row per run: the metrics of ``run`` plus ``diverged``,
 ``diverged_at``, ``failed``, ``saturated``, ``sample``), heat maps and grouped bar charts per
-metric, and ``summary.md`` (:mod:`cosim.studies.compare_summary`), whose every claim is computed
+metric, and ``summary.md`` (:mod:`cosim.studies.compare.summary`), whose every claim is computed
 from the CSV and states its scope.
 """
 from __future__ import annotations
@@ -27,7 +27,7 @@ from cosim.core.errors import ConfigError
 from cosim.loop.closed_loop import controller_label
 from cosim.loop.jobs import ClosedLoopJob, LoopSpec, LoopTask
 from cosim.parallel import TaskFailure, make_executor
-from cosim.studies.compare_summary import (  # noqa: F401 - the summary's functions, part of this API
+from cosim.studies.compare.summary import (  # noqa: F401 - the summary's functions, part of this API
     PAPER_RANKING,
     RANK_METRICS,
     SUMMARY_METRIC,
@@ -219,9 +219,9 @@ class MonteCarloJob(ClosedLoopJob):
 class CompareSettings:
     """What ``compare`` runs. ``plants`` are ``--plants`` entries (a fidelity, ``PATH.fmu``,
     ``PATH.fmu=MAPPING.toml``, ``linear:DESIGN.toml``, ``identified:PLANT``) or the
-    :class:`~cosim.studies.compare_plants.MatrixPlant` s they resolve to; ``mapping`` is one mapping
+    :class:`~cosim.studies.compare.plants.MatrixPlant` s they resolve to; ``mapping`` is one mapping
     for every FMU entry without its own, or a list of one per such entry
-    (:func:`~cosim.studies.compare_plants.matrix_plants`)."""
+    (:func:`~cosim.studies.compare.plants.matrix_plants`)."""
 
     plants: Sequence[Any] = ("nominal", "linear", "nonlinear", "actuated")
     controllers: Sequence[str] = ("ga-dsta", "dsta", "dsmr")
@@ -244,7 +244,7 @@ def run_matrix(settings: CompareSettings, executor=None, progress: bool = True) 
     """Run every cell; return the compare.csv frame (one row per run)."""
     from tqdm import tqdm
 
-    from cosim.studies.run_outputs import unique_labels
+    from cosim.studies.runs.outputs import unique_labels
     from cosim.vessel.scenario import load_scenario
     if settings.samples and settings.perturbation is None:
         raise ConfigError("--samples needs --perturb FILE (what a Monte Carlo sample changes)")
@@ -279,7 +279,7 @@ def run_matrix(settings: CompareSettings, executor=None, progress: bool = True) 
             pl, pl_label, mapping = mp.plant, mp.label, mp.mapping
             nominal, design = settings.nominal, settings.design
             if nominal == "identified":
-                from cosim.studies.designs import identified_design
+                from cosim.studies.designs.nominal import identified_design
                 from cosim.vessel.scenario import load_scenario
                 design = identified_design(pl, settings.out or ".", mapping=mapping, fmi_version=settings.fmi_version,
                                            T=load_scenario(sc).step)
@@ -315,9 +315,9 @@ def run_matrix(settings: CompareSettings, executor=None, progress: bool = True) 
 
 
 def _resolved_plants(settings: CompareSettings, progress=None) -> list:
-    """The matrix's plants (:func:`cosim.studies.compare_plants.matrix_plants`), identified ones
+    """The matrix's plants (:func:`cosim.studies.compare.plants.matrix_plants`), identified ones
     kept in ``settings.out``."""
-    from cosim.studies.compare_plants import matrix_plants
+    from cosim.studies.compare.plants import matrix_plants
     from cosim.vessel.scenario import load_scenario
     if not list(settings.plants):
         raise ConfigError("--plants: give at least one")
@@ -349,7 +349,7 @@ def _row(job, label: tuple[str, str], task, r) -> dict[str, Any]:
 
 
 def _frame(rows: list[dict]) -> pd.DataFrame:
-    from cosim.studies.run_outputs import METRICS_CSV_COLUMNS
+    from cosim.studies.runs.outputs import METRICS_CSV_COLUMNS
     df = pd.DataFrame(rows)
     first = [c for c in METRICS_CSV_COLUMNS if c in df] + [c for c in ("sample", "diverged", "diverged_at",
                                                                           "failed", "saturated") if c in df]
@@ -364,7 +364,8 @@ def compare_figures(df: pd.DataFrame, out: Path) -> list[Path]:
     """heatmap_<metric>.png and bars_<metric>.png for :data:`COMPARE_METRICS` (and the thrust
     demand when a plant has thrusters)."""
     from cosim.core.io import confined
-    from cosim.studies import bar_figures, plots
+    from cosim.studies.figures import bars as bar_figures
+    from cosim.studies.figures import plots
     metrics = list(COMPARE_METRICS)
     if "peak_thrust_demand" in df and df.peak_thrust_demand.notna().any():
         metrics.append("peak_thrust_demand")
@@ -389,7 +390,7 @@ def compare(out: str | Path, settings: CompareSettings, executor=None, progress:
     settings = dataclasses.replace(settings, plants=plants, mapping=None)
     if settings.nominal == "robust":
         # one design model for the whole matrix: its plants (and perturbed samples) at rest
-        from cosim.studies.designs import robust_design_for
+        from cosim.studies.designs.nominal import robust_design_for
         from cosim.vessel.scenario import load_scenario
         design, result = robust_design_for([p.plant for p in plants], settings.controllers, out,
                                            mapping=[p.mapping for p in plants], labels=[p.label for p in plants],

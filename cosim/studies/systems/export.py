@@ -4,7 +4,7 @@ The loop of :class:`cosim.loop.closed_loop.ClosedLoop` (plant, controller, refer
 when the scenario has one, a disturbance source) becomes FMUs -- the plant FMU as it is, the
 controller exported by :func:`cosim.export.export_controller`, the sources by
 :func:`cosim.export.export_scenario_sources` -- wired as the closed loop wires them
-(:func:`cosim.studies.independent_master.loop_connections`), with
+(:func:`cosim.studies.systems.independent_master.loop_connections`), with
 
 * a **parameter set** per component: the plant's initial state from the scenario, the
   controller's gains and design options (the same values the FMU carries as start values, so
@@ -67,7 +67,7 @@ def _loop_fmus(tmp: Path, scenario, plant, controller, fmi_version: int, options
 
 
 def _description(scenario, paths: dict[str, Path]) -> SystemDescription:
-    from cosim.studies.independent_master import loop_connections
+    from cosim.studies.systems.independent_master import loop_connections
     mds = {name: read_description(p) for name, p in paths.items()}
     ports = {name: {v.name: v for v in md.modelVariables} for name, md in mds.items()}
     outs = {name: [p.name for p in real_ports(md, "output")[1]] for name, md in mds.items() if name in ("ref", "dist")}

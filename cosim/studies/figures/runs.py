@@ -21,7 +21,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from cosim.studies.plots import DOFS, TAUS, label, plt, style
+from cosim.studies.figures.plots import DOFS, TAUS, label, plt, style
 from cosim.vessel.names import TAU_DELIVERED, THRUST_DEMAND
 
 __all__ = ["control_figure", "has_thrusters", "jumps_figure", "path_figure", "reference_jumps", "thrust_figure",

@@ -300,7 +300,7 @@ def _report_long(p, bad: bool, pose_only: bool) -> list[str]:
 
 
 def fit_figure_file(ident: Identification, out: Path) -> str:
-    from cosim.studies import plots
+    from cosim.studies.figures import plots
     fig = fit_figure(ident)
     plots.save(fig, out / "fit.png")
     return "fit.png"

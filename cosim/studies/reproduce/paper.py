@@ -2,7 +2,7 @@
 
 Derbew, Ko, You, "Trajectory Following Control of an Unmanned Vehicle for Marine Environment
 Sensing", Sensors 2024, 24, 1262 (CC BY 4.0), Tables 4-7. These numbers are never reported as
-ours: :mod:`cosim.studies.reproduce` computes every figure and sets it beside these.
+ours: :mod:`cosim.studies.reproduce.study` computes every figure and sets it beside these.
 
 The paper labels ||U||_F as "RPM" although its controllers output generalised forces (N, N m);
 we compare our ||U||_F of tau in N / N m with it as printed and report the ratio.

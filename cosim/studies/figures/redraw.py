@@ -6,13 +6,13 @@ A folder is recognised by what the commands write into it:
 kind            files read                                  figures
 ==============  ==========================================  =======================================
 ``reproduce``   ``report.md``, ``metrics.csv``, ``series/``  the paper's figures (with its values)
-``run``         ``metrics.csv``, ``series/*.csv``           :func:`cosim.studies.run_outputs.figure_specs`
+``run``         ``metrics.csv``, ``series/*.csv``           :func:`cosim.studies.runs.outputs.figure_specs`
 ``compare``     ``compare.csv``                             heat maps and grouped bars per metric
 ``tune``        ``history.csv`` (``summary.json``: title)   ``convergence.png``
 ==============  ==========================================  =======================================
 
 The files are read as untrusted input: every column used is checked for its kind, value by value
-(:mod:`cosim.studies.result_tables`: one line naming the file, the column and the line), a series
+(:mod:`cosim.studies.runs.tables`: one line naming the file, the column and the line), a series
 file is looked for only under the name its metrics row gives (made safe, inside the folder), and
 figures are written only inside the output folder.
 """
@@ -26,7 +26,7 @@ import pandas as pd
 
 from cosim.core.errors import ConfigError
 from cosim.core.io import confined
-from cosim.studies.result_tables import BOOL, FLOAT, INT, TEXT, Col, read_table
+from cosim.studies.runs.tables import BOOL, FLOAT, INT, TEXT, Col, read_table
 
 __all__ = ["KINDS", "folder_kind", "redraw"]
 
@@ -68,7 +68,7 @@ def folder_kind(folder: Path) -> str:
 
 def _runs(folder: Path) -> tuple[list[tuple[dict[str, Any], pd.DataFrame]], list[str]]:
     """(metrics row, series) of every run whose series file is there; the rows without one."""
-    from cosim.studies.run_outputs import series_name
+    from cosim.studies.runs.outputs import series_name
     df = read_table(folder / "metrics.csv", _RUN_COLUMNS)
     runs, missing = [], []
     for row in df.to_dict("records"):
@@ -82,7 +82,7 @@ def _runs(folder: Path) -> tuple[list[tuple[dict[str, Any], pd.DataFrame]], list
 
 
 def _convergence(folder: Path, out: Path) -> Path:
-    from cosim.studies import plots
+    from cosim.studies.figures import plots
     from cosim.studies.tuning.result import GenerationRecord, convergence_figure
     df = read_table(folder / "history.csv", _HISTORY_COLUMNS)
     names = [c.name for c in _HISTORY_COLUMNS]
@@ -102,7 +102,7 @@ def redraw(folder: str | Path, out: str | Path | None = None) -> tuple[str, list
 
     Returns (kind, figure paths, notes): the notes say what could not be drawn and why.
     """
-    from cosim.studies import plots
+    from cosim.studies.figures import plots
     folder = Path(folder)
     if not folder.is_dir():
         raise ConfigError(f"{folder}: no such result folder")
@@ -112,7 +112,7 @@ def redraw(folder: str | Path, out: str | Path | None = None) -> tuple[str, list
     if kind == "tune":
         return kind, [_convergence(folder, out)], notes
     if kind == "compare":
-        from cosim.studies.compare import compare_figures
+        from cosim.studies.compare.study import compare_figures
         return kind, compare_figures(read_table(folder / "compare.csv", _COMPARE_COLUMNS), out), notes
     runs, missing = _runs(folder)
     if missing:
@@ -121,9 +121,9 @@ def redraw(folder: str | Path, out: str | Path | None = None) -> tuple[str, list
     if not runs:
         raise ConfigError(f"{folder}: no run has its series file in series/; nothing to draw")
     if kind == "reproduce":
-        from cosim.studies.reproduce import paper_figure_specs
+        from cosim.studies.reproduce.study import paper_figure_specs
         specs = paper_figure_specs(runs, out)
     else:
-        from cosim.studies.run_outputs import figure_specs
+        from cosim.studies.runs.outputs import figure_specs
         specs = figure_specs(runs, out)
     return kind, plots.render_all(specs), notes

@@ -8,7 +8,7 @@ nominal model is not). It writes ``report.md`` (our tables beside the paper's wi
 differences, a computed verdict per setting and computed explanations), ``metrics.csv``, every
 run's time series and the figures.
 
-Every number in the report is computed here; the paper's values (:mod:`cosim.studies.paper`) appear only
+Every number in the report is computed here; the paper's values (:mod:`cosim.studies.reproduce.paper`) appear only
 as the reference they are compared with.
 """
 from __future__ import annotations
@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from cosim.loop.closed_loop import RunResult, run_controllers
-from cosim.studies import paper
+from cosim.studies.reproduce import paper
 from cosim.vessel.model import VesselParameters
 from cosim.vessel.names import NU
 from cosim.vessel.scenario import REFERENCE_NAMES, Scenario, load_scenario
@@ -416,7 +416,7 @@ def write_report(rep: Reproduction, out: Path, figures: Sequence[Path] = ()) -> 
 def reproduce(out: str | Path = "results/reproduce", settings: Sequence[Setting] = DEFAULT_SETTINGS,
               figures: bool = True, progress: bool = True) -> tuple[Reproduction, Path]:
     """Run the reproduction and write report.md, metrics.csv, series/ and figures into ``out``."""
-    from cosim.studies.run_outputs import write_run_outputs
+    from cosim.studies.runs.outputs import write_run_outputs
     out = Path(out)
     rep = run_reproduction(settings, progress=progress)
     # the paper's settings: the commanded TDE (eq. 14 as printed) on force-driven plants, every DOF
@@ -427,7 +427,7 @@ def reproduce(out: str | Path = "results/reproduce", settings: Sequence[Setting]
 
 
 def _paper_figures(rep: Reproduction, out: Path) -> list[Path]:
-    from cosim.studies import plots
+    from cosim.studies.figures import plots
     return plots.render_all(paper_figure_specs([(r.row(), r.series) for r in rep.results], out))
 
 
@@ -439,9 +439,9 @@ def paper_figure_specs(runs, out: Path) -> list:
     import math
 
     from cosim.core.io import confined, safe_name
-    from cosim.studies import bar_figures
-    from cosim.studies import run_figures as rf
-    from cosim.studies.run_outputs import run_notes
+    from cosim.studies.figures import bars as bar_figures
+    from cosim.studies.figures import runs as rf
+    from cosim.studies.runs.outputs import run_notes
     groups: dict[tuple, dict] = {}
     for row, s in runs:
         fid = row.get("fidelity", row["plant"])

@@ -1,8 +1,8 @@
 """The figure toolkit shared by every study: one style, axis labels with units, atomic PNG writes.
 
-Figures themselves live beside what they show: :mod:`cosim.studies.run_figures` (time series of
+Figures themselves live beside what they show: :mod:`cosim.studies.figures.runs` (time series of
 runs: tracking with error panels, jump zooms, control, North-East path, thrust),
-:mod:`cosim.studies.bar_figures` (RMSE and energy bars, compare's heat maps and grouped bars),
+:mod:`cosim.studies.figures.bars` (RMSE and energy bars, compare's heat maps and grouped bars),
 :mod:`cosim.studies.analysis.figures` and the tuning convergence figure. Each figure function
 returns a matplotlib Figure; :func:`save` writes it atomically, :func:`render_all` renders many.
 """

@@ -9,7 +9,7 @@ Written by ``vessel-cosim run`` and ``reproduce``, and read back by ``vessel-cos
   interval (the metrics are always of the full-rate run);
 * on request the same as MATLAB files (``series/*.mat`` and ``metrics.mat``, scipy.io.savemat)
   and as one HDF5 file ``results.h5`` (h5py, extra ``hdf5``);
-* the figures of :mod:`cosim.studies.run_figures` and :mod:`cosim.studies.bar_figures` per
+* the figures of :mod:`cosim.studies.figures.runs` and :mod:`cosim.studies.figures.bars` per
   (scenario, plant, reference, nominal model).
 
 File names are made from the runs' labels (scenario name, plant, controller) with
@@ -315,11 +315,11 @@ def _write_hdf5(df: pd.DataFrame, written: Mapping[str, pd.DataFrame], out: Path
 
 # -- figures ----------------------------------------------------------------------------------------
 def figure_specs(runs: Sequence[tuple[Mapping[str, Any], pd.DataFrame]], out: Path, prefix: str = "") -> list:
-    """Figure specs (:func:`cosim.studies.plots.render_all`) for runs given as (metrics row, series)
+    """Figure specs (:func:`cosim.studies.figures.plots.render_all`) for runs given as (metrics row, series)
     pairs, one set per (scenario, plant, reference, nominal model): tracking with error panels,
     jump zooms, control, North-East path, RMSE and energy bars, and thrust for thruster plants."""
-    from cosim.studies import bar_figures as bf
-    from cosim.studies import run_figures as rf
+    from cosim.studies.figures import bars as bf
+    from cosim.studies.figures import runs as rf
     out = Path(out)
     groups: dict[tuple, dict[str, tuple[Mapping[str, Any], pd.DataFrame]]] = {}
     for row, s in runs:
@@ -349,5 +349,5 @@ def figure_specs(runs: Sequence[tuple[Mapping[str, Any], pd.DataFrame]], out: Pa
 
 def write_figures(results: Sequence, out: Path, prefix: str = "") -> list[Path]:
     """The figures of a set of runs (RunResult objects)."""
-    from cosim.studies import plots
+    from cosim.studies.figures import plots
     return plots.render_all(figure_specs([(r.row(), r.series) for r in results], out, prefix))
