@@ -298,12 +298,14 @@ def test_identification_through_the_whole_vessel_finds_the_hull(identified_whole
     assert max(exp.quality["one_step_rel"]) < 1e-3
 
 
-def test_left_to_choose_identify_hands_the_whole_vessel_to_the_long_experiment(tmp_path):
+def test_left_to_choose_identify_hands_the_whole_vessel_to_the_long_experiment():
     # auto: the short excitation would need more sway than the stern pair along their lines can push
     # (2 x 2000 N x sin 8.746 deg = 608 N), so the long experiment runs (docs/revolt.md: its fit is not
-    # usable here, which is why the fixture above asks for the short one)
-    from cosim.studies.designs.identify import run_identification
-    ident = run_identification(str(REVOLT / "SystemStructure.ssd"), tmp_path, mapping=str(FREE_YAW), figures=False)
+    # usable here, which is why the fixture above asks for the short one: the vendor's unseeded thruster
+    # noise makes its fit explain 94-97 % of surge and sway in some runs and nothing in others, and
+    # then `identify` writes no design file, in one line)
+    from cosim.vessel.identification import identify_plant
+    ident = identify_plant(str(REVOLT / "SystemStructure.ssd"), mapping=str(FREE_YAW))
     exp = ident.points[0].experiment
     assert exp.design == "long"
     assert any("times the thrusters' capacity" in n for n in exp.notes), exp.notes
