@@ -300,17 +300,21 @@ def explained(fit: LowFrequencyFit, sig: LowFrequencySignals, rec: slice, refit_
     if refit_environment:
         fit = globals()["refit_environment"](fit, sig, rec)
     w = sig.w[rec]
-    sim = free_run(fit, sig, rec)
-    err = w - sim
+    # an unstable fitted model's free run overflows: its error is then inf, its share explained -inf,
+    # which the report and identify's refusal state (no numpy warning for the user to decode)
+    with np.errstate(over="ignore", invalid="ignore"):
+        sim = free_run(fit, sig, rec)
+        err = w - sim
+        e2 = np.mean(err * err, axis=0)
     sig_rms = np.sqrt(np.mean((w - w.mean(axis=0)) ** 2, axis=0))
     safe = np.where(sig_rms > 0, sig_rms, math.inf)
-    free = np.sqrt(np.mean(err * err, axis=0))
+    free = np.sqrt(e2)
     u = np.hstack([sig.force(fit.actuator_tc)[rec], sig.z[rec]])
     Phi, G0, G1 = _foh(fit.A, np.hstack([fit.B, fit.E]), sig.T_d)
     pred = w[:-1] @ Phi.T + u[:-1] @ G0.T + u[1:] @ G1.T
     one = np.sqrt(np.mean((w[1:] - pred) ** 2, axis=0))
     var = np.where(sig_rms > 0, sig_rms ** 2, math.inf)
-    ve = 1.0 - np.mean(err * err, axis=0) / var
+    ve = 1.0 - e2 / var
     return {"explained": ve, "free_run": free, "one_step": one, "signal": sig_rms, "free_run_rel": free / safe,
             "one_step_rel": one / safe, "simulated": sim, "measured": w,
             "one_step_pred": np.vstack([w[:1], pred]), "stable": bool(np.max(np.real(np.linalg.eigvals(fit.A))) < 0),
