@@ -1,6 +1,8 @@
 """The compare matrix: its summary is computed from its CSV, Monte Carlo is reproducible."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -162,3 +164,46 @@ def test_bad_perturbation_files_name_the_field(tmp_path, capsys, text, needle):
     code = main(["compare", "--samples", "2", "--perturb", str(f), "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and needle in err[0] and str(f) in err[0]
+
+
+_SEA_SHORT = """
+name = "otter_sea_short"
+duration = 10.0
+step = 0.01
+[initial]
+u = 0.0
+v = 0.0
+r = 0.0
+x = 0.0
+y = 0.0
+psi = 0.0
+[reference.u_d]
+pieces = [{ from = 0, to = 10, expr = "0.5*(1 - cos(pi*t/10))" }]
+[reference.v_d]
+pieces = [{ from = 0, to = 10, expr = "0" }]
+[reference.r_d]
+pieces = [{ from = 0, to = 10, expr = "0.05*sin(0.5*t)" }]
+[environment]
+seed = 7
+waves = { Hs = 0.3, Tp = 2.5, direction = 45 }
+"""
+
+
+def test_monte_carlo_samples_of_a_library_vessel_differ_by_their_sea(tmp_path):
+    """Sample i of a library vessel runs in the sea of seed (scenario's + i): sample 0 is the
+    scenario's own sea, the others other realisations; lockstep and one at a time agree."""
+    from cosim.loop.closed_loop import run_closed_loop
+    sc = tmp_path / "otter_sea_short.toml"
+    sc.write_text(_SEA_SHORT)
+    (tmp_path / "p.toml").write_text("seed = 3\n")
+    settings = CompareSettings(plants=["otter"], controllers=["dsta"], scenarios=[str(sc)], samples=6,
+                               perturbation=Perturbation.load(tmp_path / "p.toml"), reference="causal",
+                               nominal="full")
+    with LocalExecutor(1) as one:
+        a = run_matrix(settings, one, progress=False)
+        b = run_matrix(dataclasses.replace(settings, lockstep=False), one, progress=False)
+    pd.testing.assert_frame_equal(a, b)
+    assert list(a.param_seed) == [7.0 + i for i in range(7)] and list(a["sample"]) == list(range(7))
+    assert not a.diverged.any() and a.u_rmse.nunique() == 7          # seven seas, seven results
+    alone = run_closed_loop(str(sc), "otter", "dsta", reference="causal", nominal="full")
+    assert alone.metrics.u_rmse == a.u_rmse.iloc[0]                   # sample 0: the scenario's own sea

@@ -14,6 +14,7 @@ from the CSV and states its scope.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -147,6 +148,22 @@ def gauss_markov(seed: int, n: int, T: float, sigma: Sequence[float], tau: float
     from scipy.signal import lfilter
     x[1:] = lfilter([b], [1.0, -a], w[1:], axis=0, zi=(a * w[0])[None, :])[0]
     return x
+
+
+def sea_samples(tasks: Sequence[LoopTask], environment) -> list[LoopTask]:
+    """Each Monte Carlo sample of a library vessel in its own realisation of the scenario's sea: the
+    FMU parameter ``seed`` of sample i is the scenario's seed + i (mod 2^31), so that sample 0 is the
+    scenario's own sea and the samples differ by their waves, gusts and sensor noise as well as by
+    anything the perturbation file draws (docs/compare.md). A calm sea has no realisation: the tasks
+    are returned as they are. The seed shows in compare.csv as ``param_seed``."""
+    if environment.is_calm:
+        return list(tasks)
+    out = []
+    for t in tasks:
+        seed = (int(environment.seed) + int(dict(t.labels)["sample"])) % 2**31
+        params = tuple(sorted({**dict(t.plant_parameters), "seed": float(seed)}.items()))
+        out.append(dataclasses.replace(t, plant_parameters=params))
+    return out
 
 
 # -- the job ---------------------------------------------------------------------------------------------
@@ -291,10 +308,13 @@ def run_matrix(settings: CompareSettings, executor=None, progress: bool = True) 
             # the label the user gave (a fidelity name or the FMU's stem), not the resolved path
             # Table 2 parameters exist in our fidelities' FMUs only: the other plants' samples
             # differ by their disturbance realisations (docs/compare.md)
+            job_tasks = tasks if mp.perturbable else unperturbed
+            if n_samples > 1 and mp.kind == "library":
+                job_tasks = sea_samples(job_tasks, loaded[sc_labels.index(sc_label)].environment)
             jobs.append(((sc_label, pl_label), MonteCarloJob(spec, keep_series=False, lockstep=settings.lockstep,
                                                              disturbance_sigma=pert.disturbance_sigma,
                                                              disturbance_tau=pert.disturbance_tau),
-                         tasks if mp.perturbable else unperturbed))
+                         job_tasks))
     total = len(jobs) * len(tasks)
     bar = tqdm(total=total, desc="compare", unit="run", disable=not progress)
     rows = []
