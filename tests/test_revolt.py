@@ -442,10 +442,12 @@ def test_the_three_controllers_track_through_the_vessels_own_sensors(identified_
         assert r.free_dofs == "r" and (s["tau_N"] == 0.0).all(), r.controller
         # measured 0.0072-0.026 m/s (u) and 0.0059-0.029 m/s (v): ten times the hull's own velocity's
         assert m.u_rmse < 0.08 and m.v_rmse < 0.08, (r.controller, m)
-        # what is left is the estimate's error: the controllers follow the estimate itself closely
+        # what is left is the estimate's error: the controllers follow the estimate itself closely, within
+        # half its error or, when the INS happens to be good (the vendor noise is unseeded: est 0.007-0.03),
+        # within the 5e-3 m/s the controllers track this hull to on its true velocity (1.2-3.3e-3, above)
         est = np.sqrt(np.mean((s["u_hat"] - s["u"]) ** 2))
         follow = np.sqrt(np.mean((s["u_hat"] - s["u_d"]) ** 2))
-        assert follow < 0.5 * est, (r.controller, follow, est)
+        assert follow < max(0.5 * est, 5e-3), (r.controller, follow, est)
 
 
 def test_the_pose_observer_cannot_use_a_gnss_that_fixes_every_2_s(identified_whole):
