@@ -1,4 +1,4 @@
-"""FMUs from other exporters and other FMI versions, plugged in as plants (issue 6).
+"""FMUs from other exporters and other FMI versions, plugged in as plants (docs/plant_mapping.md, docs/fmi_import.md).
 
 * The F2 vessel exported with PythonFMU (tests/fmu_sources/SeaVessel.py: FLU/NWU frames,
   knots and degrees, azimuth thrusters), mapped with docs/examples/mappings/sea_vessel.toml,
