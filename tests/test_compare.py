@@ -166,35 +166,19 @@ def test_bad_perturbation_files_name_the_field(tmp_path, capsys, text, needle):
     assert code == 2 and len(err) == 1 and needle in err[0] and str(f) in err[0]
 
 
-_SEA_SHORT = """
-name = "otter_sea_short"
-duration = 10.0
-step = 0.01
-[initial]
-u = 0.0
-v = 0.0
-r = 0.0
-x = 0.0
-y = 0.0
-psi = 0.0
-[reference.u_d]
-pieces = [{ from = 0, to = 10, expr = "0.5*(1 - cos(pi*t/10))" }]
-[reference.v_d]
-pieces = [{ from = 0, to = 10, expr = "0" }]
-[reference.r_d]
-pieces = [{ from = 0, to = 10, expr = "0.05*sin(0.5*t)" }]
+_SEA = """
 [environment]
 seed = 7
 waves = { Hs = 0.3, Tp = 2.5, direction = 45 }
 """
 
 
-def test_monte_carlo_samples_of_a_library_vessel_differ_by_their_sea(tmp_path):
+def test_monte_carlo_samples_of_a_library_vessel_differ_by_their_sea(short_scenario, tmp_path):
     """Sample i of a library vessel runs in the sea of seed (scenario's + i): sample 0 is the
     scenario's own sea, the others other realisations; lockstep and one at a time agree."""
     from cosim.loop.closed_loop import run_closed_loop
-    sc = tmp_path / "otter_sea_short.toml"
-    sc.write_text(_SEA_SHORT)
+    sc = tmp_path / "short_sea.toml"
+    sc.write_text(short_scenario.read_text() + _SEA)
     (tmp_path / "p.toml").write_text("seed = 3\n")
     settings = CompareSettings(plants=["otter"], controllers=["dsta"], scenarios=[str(sc)], samples=6,
                                perturbation=Perturbation.load(tmp_path / "p.toml"), reference="causal",

@@ -37,7 +37,7 @@ from cosim.fmi.description import (
     undeclared_dependencies,
 )
 from cosim.fmi.instance import FMILogging, FMUInstance, fmi2_callbacks
-from cosim.fmi.output_timing import outputs_read_before, split_group
+from cosim.fmi.output_timing import OutputTiming, split_group
 from cosim.fmi.variables import PortTable, port_table
 
 __all__ = ["FMUSlave", "read_description", "check_platform", "read_xml_root", "feedthrough_of",
@@ -74,7 +74,7 @@ def port_assumed_feedthrough(md, outs: PortTable, path: Path | None) -> frozense
     return frozenset(p.name for p, pv in zip(outs.ports, outs.vars) if pv.var.name in undeclared)
 
 
-class FMUSlave(FMUInstance, VariableSlave):
+class FMUSlave(FMUInstance, OutputTiming, VariableSlave):
     """A co-simulation FMU (FMI 1.0, 2.0 or 3.0) as a slave.
 
     Parameters
@@ -137,7 +137,7 @@ class FMUSlave(FMUInstance, VariableSlave):
         self._access: Access | None = None
         self._writers: list[Callable] = []
         self._readers: list[Callable] = []          # every output group, in port order
-        self._early: frozenset[str] = frozenset()   # output variables read before doStep
+        self._early = frozenset()   # output variables read before doStep
         self._pre_readers: list[Callable] = []
         self._post_readers: list[Callable] = []
         self._native: tuple[NativeStep, Callable] | None = None
@@ -415,37 +415,13 @@ class FMUSlave(FMUInstance, VariableSlave):
             f(start_time)
         self._time_outputs(start_time)
 
-    def _time_outputs(self, t: float) -> None:
-        """Ask the FMU which feedthrough outputs it computes on get (:mod:`cosim.fmi.output_timing`)
-        and rebuild the step when the answer changed."""
-        if not any(self.feedthrough.values()) or getattr(self, "_late", False):
-            if self._early:                 # read late now: every output after the step
-                self._early = frozenset()
-                self._rebuild_readers()
-            return
-        writers, readers = self._writers, self._readers
+    def _probe_write(self, t: float) -> None:
+        for f in self._writers:
+            f(t)
 
-        def write() -> None:
-            for f in writers:
-                f(t)
-
-        def read() -> None:
-            for f in readers:
-                f(t)
-        early = outputs_read_before(self.u, self.y, self._in, self._out, self.feedthrough, write, read)
-        if early != self._early:
-            self._early = early
-            if self._access is not None:
-                self._build_step()
-
-    def read_outputs_late(self, late: bool) -> None:
-        """Jacobi: read every output after the step (see :meth:`Slave.read_outputs_late`)."""
-        self._late = bool(late)
-
-    @property
-    def outputs_before_step(self) -> frozenset[str]:
-        """The output variables each step reads before advancing (:mod:`cosim.fmi.output_timing`)."""
-        return self._early
+    def _probe_read(self, t: float) -> None:
+        for f in self._readers:
+            f(t)
 
     def _rebuild_readers(self) -> None:
         if self._access is not None:

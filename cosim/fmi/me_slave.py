@@ -39,7 +39,7 @@ from cosim.fmi.cs_slave import port_assumed_feedthrough, port_feedthrough
 from cosim.fmi.instance import FMILogging
 from cosim.fmi.me_integrators import INTEGRATORS, RK4, CVode
 from cosim.fmi.me_model import EventInfo, FMUModel
-from cosim.fmi.output_timing import outputs_read_before, split_group
+from cosim.fmi.output_timing import OutputTiming, split_group
 
 __all__ = ["MEFMUSlave", "INTEGRATORS"]
 
@@ -47,7 +47,7 @@ __all__ = ["MEFMUSlave", "INTEGRATORS"]
 MAX_EVENTS_PER_STEP = 10000
 
 
-class MEFMUSlave(VariableSlave):
+class MEFMUSlave(OutputTiming, VariableSlave):
     """A model-exchange FMU (FMI 1.0, 2.0 or 3.0) stepped with events by RK4 or CVode.
 
     Parameters
@@ -109,7 +109,7 @@ class MEFMUSlave(VariableSlave):
         self._cont_writers: list[Callable] = []
         self._disc_writers: list[Callable] = []
         self._readers: list[Callable] = []          # every output group, in port order
-        self._early: frozenset[str] = frozenset()   # output variables read before integrating
+        self._early = frozenset()   # output variables read before integrating
         self._pre_readers: list[Callable] = []
         self._post_readers: list[Callable] = []
         self._t = 0.0
@@ -179,32 +179,12 @@ class MEFMUSlave(VariableSlave):
         for f in self._post_readers:
             f(t)
 
-    def _time_outputs(self, t: float) -> None:
-        """Which feedthrough outputs respond to the inputs (:mod:`cosim.fmi.output_timing`)."""
-        if not any(self.feedthrough.values()) or getattr(self, "_late", False):
-            if self._early:                 # read late now: every output after the step
-                self._early = frozenset()
-                self._rebuild_readers()
-            return
-        writers = self._cont_writers
+    def _probe_write(self, t: float) -> None:
+        for f in self._cont_writers:
+            f(t)
 
-        def write() -> None:
-            for f in writers:
-                f(t)
-        early = outputs_read_before(self.u, self.y, self._in, self._out, self.feedthrough, write,
-                                    lambda: self._write_outputs(t))
-        if early != self._early:
-            self._early = early
-            self._attach()
-
-    def read_outputs_late(self, late: bool) -> None:
-        """Jacobi: read every output after the step (see :meth:`Slave.read_outputs_late`)."""
-        self._late = bool(late)
-
-    @property
-    def outputs_before_step(self) -> frozenset[str]:
-        """The output variables each step reads before advancing (:mod:`cosim.fmi.output_timing`)."""
-        return self._early
+    def _probe_read(self, t: float) -> None:
+        self._write_outputs(t)
 
     def _rebuild_readers(self) -> None:
         self._attach()

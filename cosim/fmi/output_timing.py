@@ -37,7 +37,7 @@ from typing import Any
 from cosim.core.errors import CosimError
 from cosim.fmi.variables import PortTable
 
-__all__ = ["outputs_read_before", "split_group", "PROBE_STEP"]
+__all__ = ["OutputTiming", "outputs_read_before", "split_group", "PROBE_STEP"]
 
 #: the relative move of each probed input (an absolute move of at least this much)
 PROBE_STEP = 1e-3
@@ -122,3 +122,47 @@ def split_group(table: PortTable, first: int, n: int, variables: Sequence[Any],
         port += count
     assert port == first + n, (port, first, n)
     return runs
+
+
+class OutputTiming:
+    """What the co-simulation and model-exchange slaves share about when their outputs are read:
+    the probe at start, Jacobi's request to read every output late, and the answer
+    (``outputs_before_step``). A slave supplies ``_probe_write(t)`` (its inputs into the FMU),
+    ``_probe_read(t)`` (its outputs onto the bus) and ``_rebuild_readers()`` (its step's readers
+    split anew by ``_early``)."""
+
+    _early: frozenset[str] = frozenset()    # output variables read before the step
+    _late = False                           # Jacobi: every output after the step
+
+    def _probe_write(self, t: float) -> None:
+        raise NotImplementedError
+
+    def _probe_read(self, t: float) -> None:
+        raise NotImplementedError
+
+    def _rebuild_readers(self) -> None:
+        raise NotImplementedError
+
+    def _time_outputs(self, t: float) -> None:
+        """Ask the FMU which feedthrough outputs it computes on get (:func:`outputs_read_before`)
+        and rebuild the step's readers when the answer changed."""
+        s: Any = self                       # the slave's ports and port tables
+        if not any(s.feedthrough.values()) or self._late:
+            if self._early:                 # read late now: every output after the step
+                self._early = frozenset()
+                self._rebuild_readers()
+            return
+        early = outputs_read_before(s.u, s.y, s._in, s._out, s.feedthrough,
+                                    lambda: self._probe_write(t), lambda: self._probe_read(t))
+        if early != self._early:
+            self._early = early
+            self._rebuild_readers()
+
+    def read_outputs_late(self, late: bool) -> None:
+        """Jacobi: read every output after the step (see :meth:`cosim.core.slave.Slave.read_outputs_late`)."""
+        self._late = bool(late)
+
+    @property
+    def outputs_before_step(self) -> frozenset[str]:
+        """The output variables each step reads before advancing."""
+        return self._early
