@@ -8,6 +8,21 @@
 
 #define STATE_MAGIC 0x56534c31u   /* "VSL1": rejects foreign bytes in deserialisation */
 
+/* Start values of every parameter and input, from the generated tables of either model
+ * (vessel_vars.h), then the states from the initial-state parameters. */
+void vessel_set_start_values(VesselModel *M)
+{
+    memset(M, 0, sizeof(*M));
+#define SET_START(vr_, name_, field_, start_) M->field_ = (start_);
+    VESSEL_PARAM_FLOAT64(SET_START)
+    VESSEL_INPUT_FLOAT64(SET_START)
+#undef SET_START
+#define SET_START(vr_, name_, field_, start_, min_) M->field_ = (start_);
+    VESSEL_PARAM_INT32(SET_START)
+#undef SET_START
+    vessel_init_states(M);
+}
+
 void inst_log(Instance *c, int status, const char *category, const char *fmt, ...)
 {
     char msg[1024];

@@ -26,4 +26,35 @@
 #include "vessel_model.h"
 #endif
 
+/* What both models' integrators share (vessel_model.c, library_vessel.c). */
+
+/* x_dot = f(t, x) of a model, its inputs held over the step */
+typedef void (*VesselRhs)(const VesselModel *M, double t, const double *x, double *dx);
+
+/* One classical RK4 step of f from (t, x) over hs, x updated in place. */
+static inline void vessel_rk4(VesselRhs f, const VesselModel *M, double t, double *x, double hs)
+{
+    double k1[VESSEL_NX], k2[VESSEL_NX], k3[VESSEL_NX], k4[VESSEL_NX], xt[VESSEL_NX];
+    int i;
+    f(M, t, x, k1);
+    for (i = 0; i < VESSEL_NX; i++) xt[i] = x[i] + 0.5 * hs * k1[i];
+    f(M, t + 0.5 * hs, xt, k2);
+    for (i = 0; i < VESSEL_NX; i++) xt[i] = x[i] + 0.5 * hs * k2[i];
+    f(M, t + 0.5 * hs, xt, k3);
+    for (i = 0; i < VESSEL_NX; i++) xt[i] = x[i] + hs * k3[i];
+    f(M, t + hs, xt, k4);
+    for (i = 0; i < VESSEL_NX; i++)
+        x[i] += hs / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+}
+
+/* The kink instants of a sub-step sorted ascending (insertion sort: a handful of values). */
+static inline void vessel_sort_times(double *tk, int n)
+{
+    int i, j;
+    for (i = 1; i < n; i++)
+        for (j = i; j > 0 && tk[j - 1] > tk[j]; j--) {
+            double tmp = tk[j]; tk[j] = tk[j - 1]; tk[j - 1] = tmp;
+        }
+}
+
 #endif

@@ -4,20 +4,7 @@
  * independent implementation of each vessel's published equations (cosim/vessel/library/reference.py). */
 #include <math.h>
 #include <string.h>
-#include "library_vessel.h"
-
-void vessel_set_start_values(VesselModel *M)
-{
-    memset(M, 0, sizeof(*M));
-#define SET_START(vr_, name_, field_, start_) M->field_ = (start_);
-    VESSEL_PARAM_FLOAT64(SET_START)
-    VESSEL_INPUT_FLOAT64(SET_START)
-#undef SET_START
-#define SET_START(vr_, name_, field_, start_, min_) M->field_ = (start_);
-    VESSEL_PARAM_INT32(SET_START)
-#undef SET_START
-    vessel_init_states(M);
-}
+#include "fmu_model.h"   /* library_vessel.h, and the integrator both models share */
 
 /* inverse of a 3x3 matrix (adjugate / det); det is nonzero (vessel_check_params) */
 static void inverse3(const double *a, double *inv)
@@ -203,21 +190,6 @@ void vessel_aux(const VesselModel *M, VesselAux *A)
 }
 
 /* One classical RK4 step of length hs from (t, x), in place. */
-static void rk4(const VesselModel *M, double t, double *x, double hs)
-{
-    double k1[VESSEL_NX], k2[VESSEL_NX], k3[VESSEL_NX], k4[VESSEL_NX], xt[VESSEL_NX];
-    int i;
-    rhs(M, t, x, k1);
-    for (i = 0; i < VESSEL_NX; i++) xt[i] = x[i] + 0.5 * hs * k1[i];
-    rhs(M, t + 0.5 * hs, xt, k2);
-    for (i = 0; i < VESSEL_NX; i++) xt[i] = x[i] + 0.5 * hs * k2[i];
-    rhs(M, t + 0.5 * hs, xt, k3);
-    for (i = 0; i < VESSEL_NX; i++) xt[i] = x[i] + hs * k3[i];
-    rhs(M, t + hs, xt, k4);
-    for (i = 0; i < VESSEL_NX; i++)
-        x[i] += hs / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-}
-
 #if LIB_THRUSTER_DRIVEN
 /* Instants in (0, hs) where a shaft speed crosses zero, the kink of k n|n| (and of the switch from
  * k_fwd to k_rev). With the command c held, n(t) = c + (n0 - c) exp(-t / T_n) exactly, so the
@@ -226,7 +198,7 @@ static void rk4(const VesselModel *M, double t, double *x, double hs)
  * kink. Returns the count, times sorted ascending. */
 static int thrust_kinks(const VesselModel *M, const double *x, double hs, double *tk)
 {
-    int i, j, n = 0;
+    int i, n = 0;
     for (i = 0; i < LIB_NTHR; i++) {
         const LibThruster *th = &M->p.thr[i];
         double c, a, ratio;
@@ -240,10 +212,7 @@ static int thrust_kinks(const VesselModel *M, const double *x, double hs, double
             if (t > 1e-9 * hs && t < hs * (1.0 - 1e-9)) tk[n++] = t;
         }
     }
-    for (i = 1; i < n; i++)   /* insertion sort of at most LIB_NTHR values */
-        for (j = i; j > 0 && tk[j - 1] > tk[j]; j--) {
-            double tmp = tk[j]; tk[j] = tk[j - 1]; tk[j - 1] = tmp;
-        }
+    vessel_sort_times(tk, n);
     return n;
 }
 #endif
@@ -267,12 +236,12 @@ int vessel_step(VesselModel *M, double h)
         double tk[LIB_NTHR_ALLOC], t = 0.0;
         int nk = thrust_kinks(M, x, hs, tk), j;
         for (j = 0; j < nk; j++) {
-            rk4(M, ts + t, x, tk[j] - t);
+            vessel_rk4(rhs, M, ts + t, x, tk[j] - t);
             t = tk[j];
         }
-        rk4(M, ts + t, x, hs - t);
+        vessel_rk4(rhs, M, ts + t, x, hs - t);
 #else
-        rk4(M, ts, x, hs);
+        vessel_rk4(rhs, M, ts, x, hs);
 #endif
     }
     for (i = 0; i < VESSEL_NX; i++)

@@ -2,20 +2,7 @@
  * Every line mirrors cosim/vessel/model.py so that the FMUs and the reference model cannot drift. */
 #include <math.h>
 #include <string.h>
-#include "vessel_model.h"
-
-void vessel_set_start_values(VesselModel *M)
-{
-    memset(M, 0, sizeof(*M));
-#define SET_START(vr_, name_, field_, start_) M->field_ = (start_);
-    VESSEL_PARAM_FLOAT64(SET_START)
-    VESSEL_INPUT_FLOAT64(SET_START)
-#undef SET_START
-#define SET_START(vr_, name_, field_, start_, min_) M->field_ = (start_);
-    VESSEL_PARAM_INT32(SET_START)
-#undef SET_START
-    vessel_init_states(M);
-}
+#include "fmu_model.h"   /* vessel_model.h, and the integrator both models share */
 
 void vessel_init_states(VesselModel *M)
 {
@@ -294,19 +281,11 @@ void vessel_aux(const VesselModel *M, VesselAux *A)
 }
 
 /* One classical RK4 step of length hs from x (in place). */
-static void rk4(const VesselModel *M, double *x, double hs)
+/* eq. 1 as the shared RK4 wants it: the paper's vessel is time-invariant, its inputs held */
+static void rhs(const VesselModel *M, double t, const double *x, double *dx)
 {
-    double k1[VESSEL_NX], k2[VESSEL_NX], k3[VESSEL_NX], k4[VESSEL_NX], xt[VESSEL_NX];
-    int i;
-    vessel_derivatives(&M->p, &M->in, x, k1, 0);
-    for (i = 0; i < VESSEL_NX; i++) xt[i] = x[i] + 0.5 * hs * k1[i];
-    vessel_derivatives(&M->p, &M->in, xt, k2, 0);
-    for (i = 0; i < VESSEL_NX; i++) xt[i] = x[i] + 0.5 * hs * k2[i];
-    vessel_derivatives(&M->p, &M->in, xt, k3, 0);
-    for (i = 0; i < VESSEL_NX; i++) xt[i] = x[i] + hs * k3[i];
-    vessel_derivatives(&M->p, &M->in, xt, k4, 0);
-    for (i = 0; i < VESSEL_NX; i++)
-        x[i] += hs / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+    (void)t;
+    vessel_derivatives(&M->p, &M->in, x, dx, 0);
 }
 
 #if VESSEL_FIDELITY == VESSEL_ACTUATED
@@ -335,10 +314,7 @@ static int thrust_kinks(const VesselModel *M, const double *x, double hs, double
             }
         }
     }
-    for (i = 1; i < n; i++)   /* insertion sort of at most 9 values */
-        for (j = i; j > 0 && tk[j - 1] > tk[j]; j--) {
-            double tmp = tk[j]; tk[j] = tk[j - 1]; tk[j - 1] = tmp;
-        }
+    vessel_sort_times(tk, n);
     return n;
 }
 #endif
@@ -355,12 +331,12 @@ int vessel_step(VesselModel *M, double h)
         double tk[9], t = 0.0;
         int nk = thrust_kinks(M, x, hs, tk), j;
         for (j = 0; j < nk; j++) {
-            rk4(M, x, tk[j] - t);
+            vessel_rk4(rhs, M, 0.0, x, tk[j] - t);
             t = tk[j];
         }
-        rk4(M, x, hs - t);
+        vessel_rk4(rhs, M, 0.0, x, hs - t);
 #else
-        rk4(M, x, hs);
+        vessel_rk4(rhs, M, 0.0, x, hs);
 #endif
     }
     for (i = 0; i < VESSEL_NX; i++)
