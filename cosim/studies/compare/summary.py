@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 __all__ = ["PAPER_RANKING", "RANK_METRICS", "SUMMARY_METRIC", "best_per_fidelity", "cell_stats",
@@ -55,21 +56,30 @@ def cell_stats(df: pd.DataFrame, metric: str = SUMMARY_METRIC) -> pd.DataFrame:
     was lost), and over the cell's statistic samples (the perturbed ones if any, else the nominal
     one): median and quartiles of ``metric`` over the converged runs, ``n`` converged, ``runs``,
     and ``lost`` (share of those runs that diverged or failed)."""
-    lost = _lost(df)
+    # One pass over positional index arrays per cell, not pandas selections per cell: the summary
+    # calls this a dozen times on matrices of thousands of rows (compare --samples).
+    d = _sorted(df)
+    lost_all = _lost(d).to_numpy()
+    sample = d["sample"].to_numpy()
+    values = d[metric].to_numpy(dtype=float)
+    cells = d.groupby(["scenario", "plant", "controller"], sort=False).indices
     rows = []
-    for (sc, pl, c), g in _sorted(df).groupby(["scenario", "plant", "controller"], sort=False):
-        nominal = g[g["sample"] == 0]
-        stat = g[g["sample"] > 0] if (g["sample"] > 0).any() else nominal
-        ok = stat.loc[~lost.loc[stat.index], metric]
-        nom_ok = nominal.loc[~lost.loc[nominal.index], metric]
+    for (sc, pl, c), idx in sorted(cells.items(), key=lambda kv: kv[1][0]):
+        s, lost, v = sample[idx], lost_all[idx], values[idx]
+        nominal = s == 0
+        stat = (s > 0) if (s > 0).any() else nominal
+        ok = v[stat & ~lost]
+        nom_ok = v[nominal & ~lost]
+        finite = ok[~np.isnan(ok)]           # pandas' median and quantiles skip nan
+        has = len(finite) > 0
         rows.append(dict(scenario=sc, plant=pl, controller=c,
-                         nominal=float(nom_ok.iloc[0]) if len(nom_ok) else math.nan,
-                         nominal_lost=bool(len(nominal) and lost.loc[nominal.index].all()),
-                         median=float(ok.median()) if len(ok) else math.nan,
-                         q25=float(ok.quantile(0.25)) if len(ok) else math.nan,
-                         q75=float(ok.quantile(0.75)) if len(ok) else math.nan,
-                         n=int(len(ok)), runs=int(len(stat)),
-                         lost=float(lost.loc[stat.index].mean()) if len(stat) else math.nan))
+                         nominal=float(nom_ok[0]) if len(nom_ok) else math.nan,
+                         nominal_lost=bool(nominal.any() and lost[nominal].all()),
+                         median=float(np.median(finite)) if has else math.nan,
+                         q25=float(np.quantile(finite, 0.25)) if has else math.nan,
+                         q75=float(np.quantile(finite, 0.75)) if has else math.nan,
+                         n=int(len(ok)), runs=int(stat.sum()),
+                         lost=float(lost[stat].mean()) if stat.any() else math.nan))
     return pd.DataFrame(rows, columns=["scenario", "plant", "controller", "nominal", "nominal_lost", "median",
                                        "q25", "q75", "n", "runs", "lost"])
 
