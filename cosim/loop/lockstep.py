@@ -599,22 +599,22 @@ class _BatchRun:
 
     def _source_bad(self) -> dict[int, list[int]]:
         """Raw rows whose reference or disturbance samples are not finite: row -> members."""
+        # finiteness per table row once, then gathered per raw row (a Python loop over the rows
+        # with a numpy call each costs ~0.1 s per batch of 4000 steps)
         bad: dict[int, list[int]] = {}
-        for k in range(self.n + 1):
-            if not np.isfinite(self.ref_table[self.ref_rows[k]]).all():
-                bad.setdefault(k, []).extend(range(self.N))
+        ref_bad = ~np.isfinite(self.ref_table).all(axis=1)
+        for k in np.flatnonzero(ref_bad[self.ref_rows]):
+            bad.setdefault(int(k), []).extend(range(self.N))
         if self.dist_rows is not None:
-            table = self.dist_shared if self.dist_shared is not None else self.dist_member
-            fin = np.isfinite(table)
-            for k in range(self.n + 1):
-                r = self.dist_rows[k]
-                if self.dist_shared is not None:
-                    if not fin[r].all():
-                        bad.setdefault(k, []).extend(range(self.N))
-                else:
-                    js = np.nonzero(~fin[:, r, :].all(axis=1))[0]
-                    if js.size:
-                        bad.setdefault(k, []).extend(int(j) for j in js)
+            rows = np.asarray(self.dist_rows)
+            if self.dist_shared is not None:
+                for k in np.flatnonzero(~np.isfinite(self.dist_shared).all(axis=1)[rows]):
+                    bad.setdefault(int(k), []).extend(range(self.N))
+            else:
+                member_bad = ~np.isfinite(self.dist_member).all(axis=2)      # (N, table rows)
+                for k in np.flatnonzero(member_bad[:, rows].any(axis=0)):
+                    js = np.flatnonzero(member_bad[:, rows[k]])
+                    bad.setdefault(int(k), []).extend(int(j) for j in js)
         return bad
 
     # -- the members' ends ---------------------------------------------------------------------------
