@@ -172,6 +172,8 @@ class _LoopContext:
     lockstep: Any = None              # the LockstepLoop of the loop, or why there is none (str)
     #: the scenario's disturbance samples, for a job that perturbs them per task (compare's Monte Carlo)
     base_disturbance: dict[str, np.ndarray] | None = None
+    #: noise realisations drawn for a whole batch at once, by seed (compare's Monte Carlo)
+    noise: dict[int, np.ndarray] | None = None
 
 
 @dataclass(frozen=True)

@@ -150,6 +150,28 @@ def gauss_markov(seed: int, n: int, T: float, sigma: Sequence[float], tau: float
     return x
 
 
+def gauss_markov_batch(seeds: Sequence[int], n: int, T: float, sigma: Sequence[float], tau: float) -> np.ndarray:
+    """(len(seeds), n, 3): :func:`gauss_markov` of every seed, the recursion stepped over all of
+    them at once. Each row is gauss_markov(seed) to the bit (the same operations as lfilter's
+    first-order recursion, x(k) = b w(k) + a x(k-1); tests/test_compare.py checks it): a lockstep
+    batch draws its members' noise this way, so that its worker never imports scipy.signal (1.3 s
+    of start-up per worker) and a member costs one numpy pass, not a filter call."""
+    a = math.exp(-T / tau)
+    b = math.sqrt(1.0 - a * a)
+    s = np.asarray(sigma)
+    bw = np.empty((n, len(seeds), 3))
+    for j, seed in enumerate(seeds):
+        bw[:, j, :] = np.random.default_rng(seed).standard_normal((n, 3)) * s
+    x = np.empty_like(bw)
+    x[0] = bw[0]
+    bw[1:] *= b
+    ax = np.empty((len(seeds), 3))
+    for k in range(1, n):
+        np.multiply(x[k - 1], a, out=ax)
+        np.add(bw[k], ax, out=x[k])
+    return x.transpose(1, 0, 2)
+
+
 def sea_samples(tasks: Sequence[LoopTask], environment) -> list[LoopTask]:
     """Each Monte Carlo sample of a library vessel in its own realisation of the scenario's sea: the
     FMU parameter ``seed`` of sample i is the scenario's seed + i (mod 2^31), so that sample 0 is the
@@ -202,8 +224,9 @@ class MonteCarloJob(ClosedLoopJob):
         if seed is None or seed < 0:
             return base
         names = list(base)
-        noise = gauss_markov(int(seed), len(base[names[0]]), loop.scenario.step,
-                             self.disturbance_sigma, self.disturbance_tau)
+        cached = getattr(context, "noise", None)
+        noise = cached[int(seed)] if cached and int(seed) in cached else \
+            gauss_markov(int(seed), len(base[names[0]]), loop.scenario.step, self.disturbance_sigma, self.disturbance_tau)
         if loop.scenario.disturbance_channel == "force":
             # the same acceleration as a force, with Table 2's M (the plant's own M is
             # not visible from here; documented in docs/compare.md)
@@ -220,7 +243,18 @@ class MonteCarloJob(ClosedLoopJob):
         if context.loop.disturbance is not None:
             # members without noise share the source's table: the scenario's, not the last noise
             context.loop.disturbance.set_signals(context.base_disturbance)
-        return super().run_batch(context, tasks)
+            seeds = list(dict.fromkeys(int(s) for t in tasks if isinstance(t, LoopTask)
+                                       and (s := dict(t.labels).get("disturbance_seed")) is not None and s >= 0))
+            if seeds:
+                # the members' noise in one pass (gauss_markov_batch), taken by _signals per task
+                n = len(next(iter(context.base_disturbance.values())))
+                drawn = gauss_markov_batch(seeds, n, context.loop.scenario.step, self.disturbance_sigma,
+                                           self.disturbance_tau)
+                context.noise = dict(zip(seeds, drawn))
+        try:
+            return super().run_batch(context, tasks)
+        finally:
+            context.noise = None
 
     def _disturbance(self, context, task):
         """A lockstep member's disturbance table (the source's outputs as columns), as :meth:`run`
