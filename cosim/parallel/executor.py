@@ -75,6 +75,11 @@ class Executor(ABC):
     def map(self, job: Job, tasks: Sequence[Any], progress: Progress | None = None) -> list[Any]:
         """Run every task; results (or :class:`TaskFailure`) in task order."""
 
+    def start(self, job: type[Job] | Job | None = None) -> None:
+        """Start the workers now, importing ``job``'s modules (:attr:`Job.preload`), instead of at
+        the first :meth:`map`: what the caller does meanwhile (compare's stability hints, a few
+        seconds of python-control) overlaps their start-up. Optional; by default nothing happens."""
+
     def close(self) -> None:
         """Stop the workers (idempotent)."""
 

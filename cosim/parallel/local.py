@@ -246,6 +246,11 @@ class LocalExecutor(Executor):
         while len(self._pool) < self.workers:
             self._pool.append(self._spawn())
 
+    def start(self, job: type[Job] | Job | None = None) -> None:
+        if self.workers > 1 and not self._pool:
+            self._preload = tuple(job.preload) if job is not None else ()
+            self._ensure_pool()
+
     def close(self) -> None:
         pool, self._pool = self._pool, []
         for w in pool:

@@ -69,13 +69,16 @@ def run(args) -> int:
         tde_order=args.tde, tde_input=args.tde_input, fmi_version=args.fmi_version,
         lockstep=not args.no_lockstep)
     from cosim.studies.analysis.hint import hint_before_running
-    # (the robust design is chosen for stability on these very plants: its summary says how it fares)
-    for mp in plants if nominal != "robust" else ():
-        hint_before_running(mp.plant, settings.controllers, nominal=nominal if nominal != "robust" else None,
-                            design=design, tde_order=args.tde, tde_input=args.tde_input, T=T,
-                            fmi_version=args.fmi_version,
-                            mapping=mp.mapping, out=args.out, label=mp.label)
+    from cosim.studies.compare.study import MonteCarloJob
     with make_executor(args.workers, args.dask) as ex:
+        # the workers start (importing the loop's modules) while the hints are computed here
+        ex.start(MonteCarloJob)
+        # (the robust design is chosen for stability on these very plants: its summary says how it fares)
+        for mp in plants if nominal != "robust" else ():
+            hint_before_running(mp.plant, settings.controllers, nominal=nominal if nominal != "robust" else None,
+                                design=design, tde_order=args.tde, tde_input=args.tde_input, T=T,
+                                fmi_version=args.fmi_version,
+                                mapping=mp.mapping, out=args.out, label=mp.label)
         df, summary = compare(args.out, settings, ex, progress=not args.quiet, figures=not args.no_figures)
     best = best_per_fidelity(df)[["scenario", "plant", "best", "median", "margin", "lost"]]
     pct = lambda x: "—" if x != x else f"{x:.2%}"           # noqa: E731 - a column format

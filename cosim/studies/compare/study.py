@@ -76,6 +76,7 @@ class Perturbation:
     parameters: tuple[ParameterSpread, ...] = ()
     disturbance_sigma: tuple[float, float, float] = (0.0, 0.0, 0.0)
     disturbance_tau: float = 2.0
+    preload = (*ClosedLoopJob.preload, "cosim.studies.compare.study")
     seed: int = 0
     source: str = ""
 
