@@ -43,7 +43,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from cosim.vessel.observer.waves import WaveModel
 
@@ -106,6 +105,8 @@ class ObserverTuning:
 
 def _blocks(Ac: np.ndarray, Bc: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(A_d, B_d, E, F) of the module doc from one matrix exponential."""
+    # scipy.linalg where it is used: a worker that never builds an observer skips its import (~0.5 s)
+    import scipy.linalg
     Z = np.zeros((9, 9))
     Z[:3, :3] = Ac
     Z[:3, 3:6] = np.eye(3)
@@ -128,6 +129,7 @@ class PoseObserver:
 
     def __init__(self, M: np.ndarray, D: np.ndarray, T: float, tuning: ObserverTuning | None = None,
                  waves: WaveModel | None = None):
+        import scipy.linalg
         self.tuning = tuning = tuning or ObserverTuning()
         M = np.asarray(M, float)
         self.waves = waves = None if waves is None else waves.for_model(M)

@@ -32,7 +32,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 __all__ = ["DEFAULT_DAMPING", "WaveModel", "default_motion"]
 
@@ -120,6 +119,7 @@ class WaveModel:
 
         Van Loan (1978): expm([[-A, E E^T], [0, A^T]] T) = [[., G], [0, Phi^T]], Q = Phi G.
         """
+        import scipy.linalg  # where it is used (see kalman._blocks)
         A, E, _ = self.continuous(dof)
         Z = np.zeros((4, 4))
         Z[:2, :2] = -A
