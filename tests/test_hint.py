@@ -121,3 +121,20 @@ def test_a_design_models_actuator_lag_is_in_the_loop():
     lagged = stability_hint("nonlinear", ["dsta"], design=full.with_actuator(0.05), tde_input="commanded")
     f3 = stability_hint("actuated", ["dsta"], nominal="full", tde_input="commanded")
     assert lagged is not None and lagged.radii["dsta"] == pytest.approx(f3.radii["dsta"], rel=1e-3)
+
+
+def test_a_plant_with_nothing_to_analyse_yet_does_not_load_python_control(tmp_path):
+    """A mapped FMU not identified yet gets no hint, and the hint then costs no python-control import
+    (~1.5 s of every such run's start-up): checked in a fresh interpreter."""
+    import subprocess
+    import sys
+
+    from cosim.vessel.plants import plant_fmu
+    code = ("import sys\n"
+            "from cosim.studies.analysis.hint import hint_before_running\n"
+            f"h = hint_before_running({str(plant_fmu('nominal'))!r}, ['dsta'], nominal='full',\n"
+            f"                        mapping={str(MAPPINGS / 'positions_only.toml')!r}, out={str(tmp_path)!r})\n"
+            "print(h is None, 'control' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["True", "False"]

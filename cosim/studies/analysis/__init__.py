@@ -13,19 +13,48 @@ The CLI ``vessel-cosim analyze`` (:mod:`cosim.cli.commands.analyze`) runs all th
 """
 from __future__ import annotations
 
-from cosim.studies.analysis.closed_loop import LoopAnalysis, analyze_loop, closed_loop_system, controller_lti, reference_block
-from cosim.studies.analysis.linearize import (
-                        NU,
-                        TAU,
-                        TAU_EXT,
-                        PlantLinearization,
-                        cs_linearize,
-                        equilibrium_force_me,
-                        linearize_plant,
-                        me_linearize,
-)
-from cosim.studies.analysis.lmi import GainSetLMI, LMIResult, lipschitz_from_series, solve_lmi, theorem1, theorem1_gains
-from cosim.studies.analysis.mismatch import design_mismatch
+import importlib
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from cosim.studies.analysis.closed_loop import (
+        LoopAnalysis,
+        analyze_loop,
+        closed_loop_system,
+        controller_lti,
+        reference_block,
+    )
+    from cosim.studies.analysis.linearize import (
+        NU,
+        TAU,
+        TAU_EXT,
+        PlantLinearization,
+        cs_linearize,
+        equilibrium_force_me,
+        linearize_plant,
+        me_linearize,
+    )
+    from cosim.studies.analysis.lmi import (
+        GainSetLMI,
+        LMIResult,
+        lipschitz_from_series,
+        solve_lmi,
+        theorem1,
+        theorem1_gains,
+    )
+    from cosim.studies.analysis.mismatch import design_mismatch
+
+# Names load their module on first use (PEP 562): python-control and cvxpy take seconds to import,
+# and most users of this package (the stability hint of every run) need one module of it or none.
+_WHERE = {
+    **dict.fromkeys(("LoopAnalysis", "analyze_loop", "closed_loop_system", "controller_lti", "reference_block"),
+                    "closed_loop"),
+    **dict.fromkeys(("NU", "TAU", "TAU_EXT", "PlantLinearization", "cs_linearize", "equilibrium_force_me",
+                     "linearize_plant", "me_linearize"), "linearize"),
+    **dict.fromkeys(("GainSetLMI", "LMIResult", "lipschitz_from_series", "solve_lmi", "theorem1", "theorem1_gains"),
+                    "lmi"),
+    "design_mismatch": "mismatch",
+}
 
 __all__ = [
     "NU", "TAU", "TAU_EXT", "PlantLinearization", "linearize_plant", "me_linearize", "cs_linearize",
@@ -33,3 +62,9 @@ __all__ = [
     "controller_lti", "reference_block", "closed_loop_system", "analyze_loop", "LoopAnalysis",
     "theorem1", "theorem1_gains", "solve_lmi", "lipschitz_from_series", "LMIResult", "GainSetLMI",
 ]
+
+
+def __getattr__(name: str):
+    if name in _WHERE:
+        return getattr(importlib.import_module(f"cosim.studies.analysis.{_WHERE[name]}"), name)
+    raise AttributeError(f"module 'cosim.studies.analysis' has no attribute {name!r}")

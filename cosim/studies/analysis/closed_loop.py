@@ -97,7 +97,6 @@ the input sensitivity S_i = u_p/d (whose inverse is the modulus margin) and of e
 """
 from __future__ import annotations
 
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
@@ -106,6 +105,7 @@ import numpy as np
 
 from cosim.core.errors import ConfigError
 from cosim.studies.analysis.linearize import complex_list, signal_names
+from cosim.studies.analysis.overflow import GainsTooLarge, check_finite, gains_of, largest_gain  # noqa: F401 - re-exported
 from cosim.vessel.model import VesselParameters
 
 __all__ = ["Matrices", "controller_matrices", "controller_lti", "reference_block", "closed_loop_system", "loop_matrix",
@@ -128,51 +128,6 @@ def _law_terms(gains, T: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.
     if gains.law == "dsmr":
         return _I3 - T * np.diag(gains.q), _Z3, T * np.diag(gains.epsilon), None, None
     raise ValueError(f"no linear form for control law {gains.law!r}")
-
-
-class GainsTooLarge(ConfigError):
-    """Gains whose products overflow the float range in the controller's linear form (the loop
-    matrices, Theorem 1's bounds): no analysis means anything there, and the control law's own
-    arithmetic overflows as well."""
-
-
-#: a gain entry beyond this is named as a cause of an overflow (two of them multiplied overflow)
-_HUGE = 1e150
-
-
-def largest_gain(gains, fields: tuple[str, ...] | None = None, dof: int | None = None) -> str:
-    """``"q = (1e+300, 1, 1)"``: the gains with an entry beyond 1e150 (all of ``fields``, or one
-    DOF's), else the one with the largest entry."""
-    names = fields or tuple(gains.FIELDS)
-
-    def size(f: str) -> float:
-        vals = getattr(gains, f)
-        return abs(vals[dof]) if dof is not None else max(abs(x) for x in vals)
-
-    def shown(f: str) -> str:
-        vals = getattr(gains, f)
-        if dof is not None:
-            return f"{f}[{'uvr'[dof]}] = {vals[dof]:g}"
-        return f"{f} = ({', '.join(f'{x:g}' for x in vals)})"
-    huge = [f for f in names if size(f) > _HUGE] or [max(names, key=size)]
-    return " and ".join(shown(f) for f in huge)
-
-
-def check_finite(gains, what: str, *arrays: np.ndarray) -> None:
-    """GainsTooLarge naming the largest gain unless every entry of ``arrays`` is finite."""
-    if all(np.all(np.isfinite(a)) for a in arrays):
-        return
-    raise GainsTooLarge(f"{gains.law.upper()} gains too large: with {largest_gain(gains)} {what} overflows the "
-                        "float range (entries beyond 1.8e308); no analysis or run means anything there")
-
-
-@contextmanager
-def gains_of(label: str):
-    """Prefix a :class:`GainsTooLarge` raised in the block with the controller it is about."""
-    try:
-        yield
-    except GainsTooLarge as e:
-        raise GainsTooLarge(f"controller {label}: {e}") from None
 
 
 class Matrices(NamedTuple):

@@ -20,14 +20,20 @@ import logging
 import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal, overload
+from typing import TYPE_CHECKING, Any, Literal, overload
 
-import control as ct
 import numpy as np
 
-from cosim.studies.analysis.closed_loop import LoopPlant, gains_of
-from cosim.studies.analysis.linearize import signal_names
+from cosim.studies.analysis.overflow import gains_of
 from cosim.vessel.names import NOMINAL_OPTIONS, NU
+
+if TYPE_CHECKING:
+    import control as ct
+
+    from cosim.studies.analysis.closed_loop import LoopPlant
+
+# python-control (and the analyses built on it) is imported where a loop is analysed: a run of an
+# external FMU that has not been identified yet gets no hint, and should not wait ~1.5 s for it
 
 __all__ = ["Hint", "hint_before_running", "pair_system", "plant_model", "stability_hint", "warn"]
 
@@ -106,6 +112,7 @@ def plant_model(plant: str | os.PathLike, *, mapping=None, T: float = 0.01, fmi_
     None when not), with the identification's actuator lag; it offers the TDE the force its
     thrusters deliver (mapped ``delivered_*`` outputs: a plant output) or its allocation's (held)."""
     if mapping is None:
+        from cosim.studies.analysis.closed_loop import LoopPlant
         from cosim.studies.analysis.linearize import linearize_plant
         lin = linearize_plant(plant, (0.0, 0.0, 0.0), T=T, fmi_version=fmi_version)
         thrusters = lin.T_motor is not None
@@ -116,6 +123,7 @@ def plant_model(plant: str | os.PathLike, *, mapping=None, T: float = 0.01, fmi_
                           cached_only=not identify)
     if d is None:
         return None
+    from cosim.studies.analysis.closed_loop import LoopPlant
     from cosim.vessel.mapping import PlantMapping, load_mapping
     m = mapping if isinstance(mapping, PlantMapping) else load_mapping(mapping)
     delivered = None
@@ -129,6 +137,9 @@ def plant_model(plant: str | os.PathLike, *, mapping=None, T: float = 0.01, fmi_
 def pair_system(M, D, T: float) -> ct.StateSpace:
     """M nu_dot + D nu = tau (SI, FRD) sampled with a held tau (ZOH, ``T`` s) as the analyses'
     plant: inputs ``u_p[i]``, outputs ``v[i]``."""
+    import control as ct
+
+    from cosim.studies.analysis.linearize import signal_names
     M, D = np.asarray(M, float), np.asarray(D, float)
     dz = ct.c2d(ct.ss(-np.linalg.solve(M, D), np.linalg.inv(M), np.eye(3), 0), T, "zoh")
     return ct.ss(dz.A, dz.B, dz.C, dz.D, dt=T, inputs=signal_names("u_p"), outputs=signal_names("v"),
@@ -231,7 +242,7 @@ def hint_before_running(plant, controllers, **kw) -> Hint | None:
     """:func:`stability_hint` logged with :func:`warn`; a plant that cannot be linearised or
     identified gives no hint (the run itself will say what is wrong), only a debug message."""
     from cosim.core.errors import CosimError
-    from cosim.studies.analysis.closed_loop import GainsTooLarge
+    from cosim.studies.analysis.overflow import GainsTooLarge
     try:
         return warn(stability_hint(plant, controllers, **kw))
     except GainsTooLarge:

@@ -333,7 +333,7 @@ def theorem1_gains(gains, *, T: float = 0.01, L_gamma: Sequence[float] | float =
     """Theorem 1 per DOF for :class:`~controllers.DSTAGains` (see :func:`theorem1`)."""
     if getattr(gains, "law", None) != "dsta":
         raise ValueError("Theorem 1 is stated for the DSTA; got law " + repr(getattr(gains, "law", None)))
-    from cosim.studies.analysis.closed_loop import GainsTooLarge, largest_gain
+    from cosim.studies.analysis.overflow import GainsTooLarge, largest_gain
     Lg = np.broadcast_to(np.asarray(L_gamma, float), (3,))
     out = []
     for i in range(3):
