@@ -72,12 +72,10 @@ def _expected(settings) -> int:
 
 
 def run(args) -> int:
-    from tqdm import tqdm
 
-    from cosim.core.errors import ConfigError, CosimError
+    from cosim.core.errors import ConfigError
     from cosim.loop.jobs import LoopSpec
     from cosim.parallel import make_executor
-    from cosim.studies.tuning import tune
     from cosim.studies.tuning.run import CHECKPOINT_NAME, require_optimizer
 
     if args.seed < 0:
@@ -102,11 +100,28 @@ def run(args) -> int:
     spec = spec.resolved()
     # the law's Table 3 gains stand for the candidates: a design model that makes them unstable
     # here will make most of the search diverge
+    from cosim.loop.jobs import ClosedLoopJob
     from cosim.studies.analysis.hint import hint_before_running
-    hint_before_running(spec.plant, [args.controller], nominal=nominal, design=design, tde_order=args.tde,
-                        tde_input=args.tde_input,
-                        mapping=args.mapping, T=T, fmi_version=args.fmi_version, out=args.out,
-                        label=str(args.plant))
+    ex = make_executor(args.workers, args.dask, chunksize=args.chunksize)
+    try:
+        # the workers start (importing the loop's modules) while the hint is computed here
+        ex.start(ClosedLoopJob)
+        hint_before_running(spec.plant, [args.controller], nominal=nominal, design=design, tde_order=args.tde,
+                            tde_input=args.tde_input,
+                            mapping=args.mapping, T=T, fmi_version=args.fmi_version, out=args.out,
+                            label=str(args.plant))
+        return _tune(args, spec, settings, ex)
+    finally:
+        ex.close()
+
+
+def _tune(args, spec, settings, ex) -> int:
+    """tune's search on the executor ``ex`` (started), its progress bar and its report."""
+    from tqdm import tqdm
+
+    from cosim.core.errors import CosimError
+    from cosim.studies.tuning import tune
+    from cosim.studies.tuning.run import CHECKPOINT_NAME
 
     total = _expected(settings)
     bar = tqdm(total=total, unit="eval", desc=f"{args.optimizer} {args.controller}", dynamic_ncols=True,
@@ -131,7 +146,7 @@ def run(args) -> int:
     exlog.addHandler(handler)
     exlog.propagate = False
     try:
-        with make_executor(args.workers, args.dask, chunksize=args.chunksize) as ex:
+        with ex:
             result = tune(spec, args.controller, settings, executor=ex, optimizer=args.optimizer, out=args.out,
                           resume=args.resume, callback=callback, progress=progress, lockstep=not args.no_lockstep)
     except KeyboardInterrupt:
