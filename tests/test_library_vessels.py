@@ -146,6 +146,61 @@ def test_fmu_follows_the_published_equations_over_600_s(fmus, plant, sway):
         assert np.max(np.abs(ref[:, 1])) > 0.05
 
 
+def agree(want: np.ndarray, got: np.ndarray, rtol: float = 1e-13) -> None:
+    """Each component within rtol of its largest magnitude over the samples (rows)."""
+    scale = np.max(np.abs(want), axis=0)
+    assert np.all(scale > 0.0), scale
+    err = np.max(np.abs(got - want), axis=0) / scale
+    assert np.all(err <= rtol), err
+
+
+@pytest.mark.parametrize("name", ["otter", "supply"])
+def test_the_plain_hull_equations_are_the_published_matrix_form(name):
+    """nu_dot_plain (what the reference integrates) against nu_dot (the published matrices; for the
+    Otter its 6-DOF C_RB, C_A, D and cross-flow at w = p = q = 0) at random states, currents, forces."""
+    hull = VESSELS[name].published()
+    vessel = VESSELS[name]
+    rng = np.random.default_rng(11)
+    speed = np.array([vessel.max_speed, 0.4 * vessel.max_speed, 4.0 * vessel.max_speed / vessel.length])
+    reach = np.abs(vessel.B) @ np.array([th.T_max for th in vessel.thrusters])
+    reach[1] = max(reach[1], 0.5 * reach[0])
+    want, got = [], []
+    for _ in range(2000):
+        nu = rng.uniform(-1.0, 1.0, 3) * speed
+        force = rng.uniform(-1.0, 1.0, 3) * reach
+        nu_c = np.array([*rng.uniform(-1.0, 1.0, 2) * 0.3 * vessel.max_speed, 0.0])
+        want.append(hull.nu_dot(nu, force, nu_c))
+        got.append(hull.nu_dot_plain(*nu.tolist(), *force.tolist(), float(nu_c[0]), float(nu_c[1])))
+    agree(np.array(want), np.array(got))
+
+
+@pytest.mark.parametrize("plant,current", [("otter", (0.3, 1.0)), ("otter:limited", (0.0, 0.0)),
+                                           ("otter:actuated", (0.5, -2.0)), ("supply", (0.4, 2.5)),
+                                           ("supply:limited", (0.0, 0.0)), ("supply:actuated", (0.6, 0.3))])
+def test_the_held_reference_is_the_reference_rhs(plant, current):
+    """ReferenceODE.held_rhs (plain floats, what integrate_held integrates) against ReferenceODE.rhs
+    (arrays, the hull's nu_dot) at random states, shaft speeds of both signs, commands beyond the
+    limits, tau_ext, a_ext and currents."""
+    lib = library_plant(plant)
+    vessel = lib.vessel
+    ode = ReferenceODE(vessel, thrusters=lib.thruster_driven, instantaneous=lib.rung == "limited", current=current)
+    rng = np.random.default_rng(12)
+    n_max = np.array([th.n_max for th in vessel.thrusters])
+    speed = np.array([vessel.max_speed, 0.4 * vessel.max_speed, 4.0 * vessel.max_speed / vessel.length])
+    reach = np.abs(vessel.B) @ np.array([th.T_max for th in vessel.thrusters]) + 1.0
+    want, got = [], []
+    for _ in range(500):
+        x = np.concatenate([rng.uniform(-1.0, 1.0, 3) * speed, rng.uniform(-100.0, 100.0, 2), rng.uniform(-4.0, 4.0, 1),
+                            rng.uniform(-1.0, 1.0, ode.n_states - 6) * n_max[:ode.n_states - 6]])
+        command = rng.uniform(-1.3, 1.3, len(n_max)) * n_max if lib.thruster_driven else rng.uniform(-1.0, 1.0, 3) * reach
+        tau_ext = rng.uniform(-0.1, 0.1, 3) * reach
+        a_ext = rng.uniform(-0.02, 0.02, 3)
+        for te, ae in ((None, None), (tau_ext, a_ext)):
+            want.append(ode.rhs(0.0, x, command, te, ae))
+            got.append(ode.held_rhs(command, te, ae)(0.0, x))
+    agree(np.array(want), np.array(got))
+
+
 def test_disturbances_and_current_reach_the_hull_as_published(fmus):
     """tau_ext, a_ext (applied as M a_ext) and a current (sea parameters) on the bare Otter over 120 s."""
     vessel = VESSELS["otter"]

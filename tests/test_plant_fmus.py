@@ -183,9 +183,8 @@ def reference(fidelity: str) -> np.ndarray:
     for k in range(len(cmd)):
         t0, t1 = k * T, (k + 1) * T
         # first_step: one interval is one DOP853 step at this tolerance; skips the step guess
-        sol = solve_ivp(ode.rhs, (t0, t1), x, method="DOP853", rtol=rtol, atol=rtol * 1e-2,
-                        first_step=t1 - t0, args=(lambda t, v=cmd[k]: v, lambda t, v=tau_ext[k]: v,
-                                            lambda t, v=a_ext[k]: v))
+        sol = solve_ivp(ode.held_rhs(cmd[k], tau_ext[k], a_ext[k]), (t0, t1), x, method="DOP853", rtol=rtol,
+                        atol=rtol * 1e-2, first_step=t1 - t0)
         assert sol.success, sol.message
         x = sol.y[:, -1]
         out[k + 1] = x[:6]
@@ -193,6 +192,30 @@ def reference(fidelity: str) -> np.ndarray:
 
 
 # -- tests ---------------------------------------------------------------------------------------
+@pytest.mark.parametrize("fidelity", FIDELITIES)
+def test_the_held_reference_is_the_reference_rhs(fidelity):
+    """VesselODE.held_rhs (plain floats, what the reference integrates) against VesselODE.rhs (the
+    matrices of VesselParameters) at random states, rpm of both signs and beyond the thrust limit,
+    tau_ext, a_ext and (F3) a current: each component within 1e-13 of its largest magnitude."""
+    ode = VesselODE(fidelity, current_speed=CURRENT[0], current_dir=CURRENT[1])
+    rng = np.random.default_rng(5)
+    want, got = [], []
+    for _ in range(1000):
+        x = np.concatenate([rng.uniform(-1.0, 1.0, 3) * [8.0, 2.0, 1.5], rng.uniform(-50.0, 50.0, 2),
+                            rng.uniform(-4.0, 4.0, 1), rng.uniform(-3500.0, 3500.0, ode.n_states - 6)])
+        cmd = rng.uniform(-3500.0, 3500.0, 3) if fidelity == "actuated" else rng.uniform(-1.0, 1.0, 3) * [500, 100, 50]
+        tau_ext, a_ext = rng.uniform(-1.0, 1.0, 3) * [20, 10, 2], rng.uniform(-1.0, 1.0, 3) * [0.05, 0.03, 0.01]
+        for te, ae in ((None, None), (tau_ext, a_ext)):
+            want.append(ode.rhs(0.0, x, lambda t: cmd, None if te is None else (lambda t: te),
+                                None if ae is None else (lambda t: ae)))
+            got.append(ode.held_rhs(cmd, te, ae)(0.0, x))
+    want_a, got_a = np.array(want), np.array(got)
+    scale = np.max(np.abs(want_a), axis=0)
+    assert np.all(scale > 0.0)
+    err = np.max(np.abs(got_a - want_a), axis=0) / scale
+    assert np.all(err <= 1e-13), err
+
+
 @cases
 def test_validate_fmu(plant_fmu_paths, fidelity, fmi_version):
     assert validate_fmu(plant_fmu_paths[fidelity, fmi_version]) == []

@@ -19,6 +19,7 @@ force f0 given as numbers (a design file or an identified model):
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -198,28 +199,57 @@ class ThrusterLayout:
         return np.array([self.T_max_stern, self.T_max_stern, self.T_max_bow])
 
 
-def plain_nu_dot(p: VesselParameters) -> Callable[[float, float, float, float, float, float],
-                                                  tuple[float, float, float]]:
-    """F2's body acceleration ``nu_dot(u, v, r, X, Y, N)`` in plain floats, for Python plant FMUs.
+PlainNuDot = Callable[[float, float, float, float, float, float], tuple[float, float, float]]
+"""``nu_dot(u, v, r, X, Y, N) -> (u_dot, v_dot, r_dot)`` in plain floats (SI, FRD)."""
 
-    The same equations as :meth:`VesselODE.nu_dot` with fidelity ``nonlinear``
-    (M nu_dot + C_RB nu + C_A nu + (D_L + D_NL) nu = tau, FRD, SI), without numpy: the PythonFMU
-    test vessels call it sixteen times per step, where a numpy call's overhead dominates.
+PlainNuDotInCurrent = Callable[[float, float, float, float, float, float, float, float], tuple[float, float, float]]
+"""``nu_dot(u, v, r, X, Y, N, u_c, v_c) -> (u_dot, v_dot, r_dot)``, the current [u_c, v_c, 0] in BODY."""
+
+
+def plain_nu_dot_in_current(p: VesselParameters) -> PlainNuDotInCurrent:
+    """F2's and F3's body acceleration ``nu_dot(u, v, r, X, Y, N, u_c, v_c)`` in plain floats.
+
+    The same equations as :meth:`VesselODE.nu_dot` with fidelity ``actuated`` (Fossen 2021,
+    eq. 10.138, a current nu_c = [u_c, v_c, 0] in BODY constant in NED):
+    M nu_dot + C_RB(nu) nu + C_A(nu_r) nu_r + (D_L + D_NL(nu_r)) nu_r - M_A nu_c_dot = tau with
+    nu_r = nu - nu_c and nu_c_dot = [r v_c, -r u_c, 0]; with u_c = v_c = 0 they are F2's
+    (``nonlinear``), to the bit. Without numpy: the PythonFMU test vessels call it sixteen times per
+    step and the tests' DOP853 reference ~10^5 times per run, where a numpy call's overhead dominates.
     """
     m, xg = p.m, p.x_g
+    X_udot, Y_vdot, Y_rdot, N_vdot = p.X_udot, p.Y_vdot, p.Y_rdot, p.N_vdot
+    X_u, Y_v, Y_r, N_v, N_r = p.X_u, p.Y_v, p.Y_r, p.N_v, p.N_r
+    X_uu, Y_vv, Y_rr, N_vv, N_rr = p.X_uu, p.Y_vv, p.Y_rr, p.N_vv, p.N_rr
     mi = [[float(v) for v in row] for row in np.linalg.inv(p.M)]
     (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = mi
 
-    def nu_dot(u: float, v: float, r: float, X: float, Y: float, N: float) -> tuple[float, float, float]:
+    def nu_dot(u: float, v: float, r: float, X: float, Y: float, N: float,
+               u_c: float, v_c: float) -> tuple[float, float, float]:
+        ur, vr = u - u_c, v - v_c
         c = m * (xg * r + v)
-        a = p.Y_vdot * v + p.Y_rdot * r
-        b = p.X_udot * u
-        # C_RB nu + C_A nu + (D_L + D_NL) nu, row by row
-        n0 = -c * r + a * r - (p.X_u + p.X_uu * abs(u)) * u
-        n1 = m * u * r - b * r - (p.Y_v + p.Y_vv * abs(v)) * v - (p.Y_r + p.Y_rr * abs(r)) * r
-        n2 = c * u - m * u * v - a * u + b * v - (p.N_v + p.N_vv * abs(v)) * v - (p.N_r + p.N_rr * abs(r)) * r
+        a = Y_vdot * vr + Y_rdot * r
+        b = X_udot * ur
+        # C_RB(nu) nu + C_A(nu_r) nu_r + (D_L + D_NL(nu_r)) nu_r, row by row
+        n0 = -c * r + a * r - (X_u + X_uu * abs(ur)) * ur
+        n1 = m * u * r - b * r - (Y_v + Y_vv * abs(vr)) * vr - (Y_r + Y_rr * abs(r)) * r
+        n2 = c * u - m * u * v - a * ur + b * vr - (N_v + N_vv * abs(vr)) * vr - (N_r + N_rr * abs(r)) * r
+        # - M_A nu_c_dot, M_A = -[[X_udot, 0, 0], [0, Y_vdot, Y_rdot], [0, N_vdot, N_rdot]]
+        n0 += X_udot * r * v_c
+        n1 -= Y_vdot * r * u_c
+        n2 -= N_vdot * r * u_c
         f0, f1, f2 = X - n0, Y - n1, N - n2
         return (a00 * f0 + a01 * f1 + a02 * f2, a10 * f0 + a11 * f1 + a12 * f2, a20 * f0 + a21 * f1 + a22 * f2)
+
+    return nu_dot
+
+
+def plain_nu_dot(p: VesselParameters) -> PlainNuDot:
+    """F2's body acceleration ``nu_dot(u, v, r, X, Y, N)`` in plain floats, for Python plant FMUs:
+    :func:`plain_nu_dot_in_current` in calm water (M nu_dot + C_RB nu + C_A nu + (D_L + D_NL) nu = tau)."""
+    f = plain_nu_dot_in_current(p)
+
+    def nu_dot(u: float, v: float, r: float, X: float, Y: float, N: float) -> tuple[float, float, float]:
+        return f(u, v, r, X, Y, N, 0.0, 0.0)
 
     return nu_dot
 
@@ -246,6 +276,32 @@ def plain_rk4(nu_dot: Callable[[float, float, float, float, float, float], tuple
         k4 = rhs(tuple(a + h * b for a, b in zip(x, k3)))
         x = tuple(a + (h / 6.0) * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4))
     return x
+
+
+@functools.cache
+def _plain_terms(fidelity: str, p: VesselParameters, th: ThrusterLayout) -> tuple[
+        PlainNuDotInCurrent, np.ndarray, tuple[tuple[float, ...], tuple[float, ...], tuple[tuple[float, ...], ...], float]]:
+    """What :meth:`VesselODE.held_rhs` needs of a fidelity's model, built once per (frozen) parameter
+    set: its plain ``nu_dot``, the M of a_ext and F3's thruster constants (k, T_max, B_thr, T_motor)."""
+    if fidelity in ("nominal", "linear"):
+        M, D = (np.diag([p.m, p.m, p.I_z]), np.diag([-p.X_u, -p.Y_v, -p.N_r])) if fidelity == "nominal" \
+            else (p.M, p.D_L)
+        (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = (tuple(float(x) for x in row) for row in np.linalg.inv(M))
+        (d00, d01, d02), (d10, d11, d12), (d20, d21, d22) = (tuple(float(x) for x in row) for row in D)
+
+        def linear(u: float, v: float, r: float, X: float, Y: float, N: float,
+                   u_c: float, v_c: float) -> tuple[float, float, float]:
+            """M^-1 (tau - D nu): F0 and F1 (no current)."""
+            f0 = X - (d00 * u + d01 * v + d02 * r)
+            f1 = Y - (d10 * u + d11 * v + d12 * r)
+            f2 = N - (d20 * u + d21 * v + d22 * r)
+            return (a00 * f0 + a01 * f1 + a02 * f2, a10 * f0 + a11 * f1 + a12 * f2,
+                    a20 * f0 + a21 * f1 + a22 * f2)
+        nu_dot: PlainNuDotInCurrent = linear
+    else:
+        M, nu_dot = p.M, plain_nu_dot_in_current(p)
+    rows = lambda A: tuple(tuple(float(x) for x in row) for row in A)  # noqa: E731
+    return nu_dot, M, (tuple(float(x) for x in th.k), tuple(float(x) for x in th.T_max), rows(th.B_thr), th.T_motor)
 
 
 def J(psi: float) -> np.ndarray:
@@ -330,6 +386,63 @@ class VesselODE:
         nud = self.nu_dot(nu, force, psi)
         etad = J(psi) @ nu
         return np.concatenate([nud, etad, *xdot_extra])
+
+    def held_rhs(self, tau: np.ndarray, tau_ext: np.ndarray | None = None,
+                 a_ext: np.ndarray | None = None) -> Callable[[float, np.ndarray], list[float]]:
+        """``x_dot(t, x)`` of :meth:`rhs` for inputs held over an interval (``tau``: [X, Y, N] or
+        F3's rpm commands; arrays, not callables), in plain floats.
+
+        The same terms as :meth:`rhs`: what is constant while the inputs are held (tau_ext + M a_ext,
+        F3's limited rpm command) is summed once, and each call evaluates the hull's equations
+        (:func:`plain_nu_dot_in_current` for F2 and F3, M^-1 (tau - D nu) for F0 and F1), F3's thrust,
+        the current in BODY and the kinematics. DOP853 calls it 13 times per 0.01 s interval, where
+        :meth:`rhs`'s small arrays and ``np.linalg.solve`` cost ~150 us a call. Another model (the
+        matrix plant) gets :meth:`rhs` with the inputs held. Checked against :meth:`rhs` at random
+        states in ``tests/test_plant_fmus.py``.
+        """
+        p = self.params
+        fid = self.fidelity
+        if fid not in FIDELITIES or type(self).nu_dot is not VesselODE.nu_dot:
+            held = (np.asarray(tau, float), tau_ext, a_ext)
+            f_tau = lambda t: held[0]  # noqa: E731
+            f_ext = None if tau_ext is None else (lambda t: np.asarray(held[1], float))
+            f_acc = None if a_ext is None else (lambda t: np.asarray(held[2], float))
+            return lambda t, x: self.rhs(t, x, f_tau, f_ext, f_acc).tolist()
+        nu_dot, M, (k, T_max, B, T_motor) = _plain_terms(fid, p, self.thrusters)
+        (b00, b01, b02), (b10, b11, b12), (b20, b21, b22) = B
+        ext = np.zeros(3)
+        if tau_ext is not None:
+            ext = ext + np.asarray(tau_ext, float)
+        if a_ext is not None:
+            ext = ext + M @ np.asarray(a_ext, float)
+        actuated = fid == "actuated"
+        if not actuated:
+            ext = ext + np.asarray(tau, float)
+        X0, Y0, N0 = (float(f) for f in ext)
+        speed = self.current_speed if actuated else 0.0
+        beta = self.current_dir
+        n_max = self.thrusters.n_max
+        n_cmd = tuple(min(max(float(x), -n_max), n_max) for x in tau) if actuated else ()
+
+        def x_dot(t: float, x: np.ndarray) -> list[float]:
+            u, v, r, _, _, psi, *n = x.tolist()
+            X, Y, N = X0, Y0, N0
+            n_dot: list[float] = []
+            if actuated:
+                T0, T1, T2 = (min(max(ki * ni * abs(ni), -Ti), Ti) for ki, ni, Ti in zip(k, n, T_max))
+                X += b00 * T0 + b01 * T1 + b02 * T2
+                Y += b10 * T0 + b11 * T1 + b12 * T2
+                N += b20 * T0 + b21 * T1 + b22 * T2
+                n_dot = [(nc - ni) / T_motor for nc, ni in zip(n_cmd, n)]
+            if speed:
+                u_c, v_c = speed * math.cos(beta - psi), speed * math.sin(beta - psi)
+            else:
+                u_c = v_c = 0.0
+            ud, vd, rd = nu_dot(u, v, r, X, Y, N, u_c, v_c)
+            c, s = math.cos(psi), math.sin(psi)
+            return [ud, vd, rd, c * u - s * v, s * u + c * v, r, *n_dot]
+
+        return x_dot
 
     @property
     def mass_matrix(self) -> np.ndarray:

@@ -31,11 +31,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from cosim.vessel.library.thrusters import RPM_PER_RAD_S, ThrusterSpec
 from cosim.vessel.library.vessel import HullModel, LibraryVessel, SeaHullValues, matrix3
+
+if TYPE_CHECKING:
+    from cosim.vessel.library.reference import PlainNuDot
 
 __all__ = ["OTTER", "OtterPublished", "hoerner", "otter_hull"]
 
@@ -220,6 +224,75 @@ class OtterPublished:
         crb = self.H_g.T @ (C_cg @ (self.H_g @ nu6))
         n6 = crb + self.C_A(nur6) @ nur6 + self.damping(nur6) - self.M_A @ nucdot6
         return self.M3_inv @ (np.asarray(force, float) - n6[list(DOF3)])
+
+    @cached_property
+    def nu_dot_plain(self) -> PlainNuDot:
+        """The same surge, sway and yaw equations as :meth:`nu_dot`, written out in plain floats for
+        w = p = q = 0: ``nu_dot_plain(u, v, r, X, Y, N, u_c, v_c) -> (u_dot, v_dot, r_dot)``.
+
+        :meth:`nu_dot` multiplies 6x6 matrices (numpy's per-call overhead, ~90 us) where the test
+        reference evaluates it some 10^5 times per run; here every constant is taken once from the
+        6-DOF matrices and the velocity-dependent terms are the products those matrices make with
+        nu6 = [u, v, 0, 0, 0, r] (Fossen 2021, §6.5 and eq. 10.138), term by term:
+
+        * C_RB(nu) nu = H^T C_CG (H nu): the CG moves at v_g = [u - y_g r, v + x_g r, 0], so the
+          force is (m + mp) omega x v_g and the yaw moment (r_g x F)_z; omega x (I_g omega) has no
+          z component;
+        * C_A(nu_r) nu_r of eq. 3.63 with a = M_A[0:3, :] nu_r6: [-r a_y, r a_x, 0] (its yaw row is
+          the Munk moment, neglected, and omega x (M_A omega) = 0);
+        * D nu_r + yaw_quadratic D_66 |r| r - the strips' cross-flow drag;
+        * - M_A nu_c_dot with nu_c_dot = [r v_c, -r u_c, 0] (a current constant in NED);
+
+        then M3^-1 (tau - n). ``tests/test_library_vessels.py`` checks it against :meth:`nu_dot`
+        at random states, currents and forces (relative 1e-13).
+        """
+        mt = self.m + self.mp
+        xg, yg = float(self.r_g[0]), float(self.r_g[1])
+        MA = 0.5 * (self.M_A + self.M_A.T)
+        ax_u, ax_v, ax_r = (float(MA[0, j]) for j in DOF3)
+        ay_u, ay_v, ay_r = (float(MA[1, j]) for j in DOF3)
+        # M_A nu_c_dot, rows u, v, r: columns u and v of M_A (nu_c_dot has no yaw component)
+        (cu_u, cu_v), (cv_u, cv_v), (cr_u, cr_v) = ((float(self.M_A[i, 0]), float(self.M_A[i, 1])) for i in DOF3)
+        (d00, d01, d02), (d10, d11, d12), (d20, d21, d22) = (
+            tuple(float(self.D[i, j]) for j in DOF3) for i in DOF3)
+        nrr = self.yaw_quadratic * float(self.D[5, 5])
+        k = 0.5 * self.rho_cf * self.draft * self.Cd_2D * (self.L / self.strips)
+        stations = tuple(float(x) for x in self.stations)
+        (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = (tuple(float(x) for x in row) for row in self.M3_inv)
+
+        def nu_dot_plain(u: float, v: float, r: float, X: float, Y: float, N: float,
+                         u_c: float, v_c: float) -> tuple[float, float, float]:
+            ur, vr = u - u_c, v - v_c
+            # C_RB(nu) nu
+            fx = -mt * r * (v + xg * r)
+            fy = mt * r * (u - yg * r)
+            n0, n1, n2 = fx, fy, xg * fy - yg * fx
+            # C_A(nu_r) nu_r, Munk moment neglected
+            n0 -= r * (ay_u * ur + ay_v * vr + ay_r * r)
+            n1 += r * (ax_u * ur + ax_v * vr + ax_r * r)
+            # D nu_r and the nonlinear yaw damping
+            n0 += d00 * ur + d01 * vr + d02 * r
+            n1 += d10 * ur + d11 * vr + d12 * r
+            n2 += d20 * ur + d21 * vr + d22 * r + nrr * abs(r) * r
+            # minus the cross-flow drag (-k sum |w| w, -k sum x |w| w over the stations)
+            sy = sn = 0.0
+            for x in stations:
+                w = vr + x * r
+                q = abs(w) * w
+                sy += q
+                sn += x * q
+            n1 += k * sy
+            n2 += k * sn
+            # minus M_A nu_c_dot
+            ucd, vcd = r * v_c, -r * u_c
+            n0 -= cu_u * ucd + cu_v * vcd
+            n1 -= cv_u * ucd + cv_v * vcd
+            n2 -= cr_u * ucd + cr_v * vcd
+            f0, f1, f2 = X - n0, Y - n1, N - n2
+            return (a00 * f0 + a01 * f1 + a02 * f2, a10 * f0 + a11 * f1 + a12 * f2,
+                    a20 * f0 + a21 * f1 + a22 * f2)
+
+        return nu_dot_plain
 
     @cached_property
     def M3(self) -> np.ndarray:

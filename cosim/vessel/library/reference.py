@@ -20,7 +20,11 @@ import numpy as np
 from cosim.vessel.library.thrusters import configuration_matrix, thrust
 from cosim.vessel.library.vessel import LibraryVessel
 
-__all__ = ["PublishedHull", "ReferenceODE", "integrate_held"]
+__all__ = ["PlainNuDot", "PublishedHull", "ReferenceODE", "integrate_held"]
+
+
+PlainNuDot = Callable[[float, float, float, float, float, float, float, float], tuple[float, float, float]]
+"""``(u, v, r, X, Y, N, u_c, v_c) -> (u_dot, v_dot, r_dot)``: a hull's equations in plain floats."""
 
 
 class PublishedHull(Protocol):
@@ -31,6 +35,11 @@ class PublishedHull(Protocol):
 
     def nu_dot(self, nu: np.ndarray, force: np.ndarray, nu_c: np.ndarray) -> np.ndarray:
         """[u_dot v_dot r_dot] for the total force (X, Y, N) and the current nu_c = [u_c, v_c, 0] in BODY."""
+        ...
+
+    @property
+    def nu_dot_plain(self) -> PlainNuDot:
+        """The same equations as :meth:`nu_dot` in plain floats (no arrays): the integrator's path."""
         ...
 
 
@@ -86,7 +95,11 @@ class ReferenceODE:
 
     def rhs(self, t: float, x: np.ndarray, command: np.ndarray, tau_ext: np.ndarray | None = None,
             a_ext: np.ndarray | None = None) -> np.ndarray:
-        """x_dot for a held ``command``: tau (N, N, N m) or the rpm commands."""
+        """x_dot for a held ``command``: tau (N, N, N m) or the rpm commands.
+
+        The definition, in arrays, on the hull's ``nu_dot`` (for the Otter its 6-DOF matrices);
+        :meth:`held_rhs` is the same sum in plain floats, which :func:`integrate_held` integrates.
+        """
         nu, psi = x[0:3], x[5]
         extra: list[np.ndarray] = []
         if self.thrusters:
@@ -104,6 +117,58 @@ class ReferenceODE:
         c, s = math.cos(psi), math.sin(psi)
         etad = np.array([c * nu[0] - s * nu[1], s * nu[0] + c * nu[1], nu[2]])
         return np.concatenate([nud, etad, *extra])
+
+    def held_rhs(self, command: np.ndarray, tau_ext: np.ndarray | None = None,
+                 a_ext: np.ndarray | None = None) -> Callable[[float, np.ndarray], list[float]]:
+        """``x_dot(t, x)`` of :meth:`rhs` for inputs held over an interval, in plain floats.
+
+        The same terms as :meth:`rhs`: what is constant while the inputs are held (the limited rpm
+        command, tau_ext + M a_ext, without thruster dynamics the thrust itself) is summed once,
+        and each call evaluates the hull's ``nu_dot_plain``, the thrust k n|n| of the shaft-speed
+        states, the current in BODY and the kinematics. DOP853 at rtol 1e-11 calls it ~10^5 times
+        per 600 s run, where :meth:`rhs`'s small arrays cost ~100 us a call. Checked against
+        :meth:`rhs` at random states in ``tests/test_library_vessels.py``.
+        """
+        nu_dot = self.hull.nu_dot_plain
+        th = self.vessel.thrusters
+        ext = np.zeros(3)
+        if tau_ext is not None:
+            ext = ext + np.asarray(tau_ext, float)
+        if a_ext is not None:
+            ext = ext + self.mass_matrix @ np.asarray(a_ext, float)
+        speed, frm = self.current
+        beta = frm + math.pi                      # the direction it flows towards (current_body)
+        dynamic = self.thrusters and not self.instantaneous
+        if self.thrusters:
+            n_cmd = np.clip(np.asarray(command, float), self._lo, self._hi)
+            if not dynamic:
+                ext = ext + self._B @ thrust(th, n_cmd)
+        else:
+            ext = ext + np.asarray(command, float)
+        X0, Y0, N0 = (float(f) for f in ext)
+        # per thruster: limited command, time constant, thrust coefficients and its column of B
+        shafts = tuple((float(nc), float(tn), t.k_fwd, t.k_rev, *t.column)
+                       for nc, tn, t in zip(n_cmd, self._Tn, th)) if dynamic else ()
+
+        def x_dot(t: float, x: np.ndarray) -> list[float]:
+            u, v, r, _, _, psi, *n = x.tolist()
+            X, Y, N = X0, Y0, N0
+            n_dot = []
+            for ni, (nc, tn, kf, kr, bx, by, bn) in zip(n, shafts):
+                T = (kf if ni >= 0.0 else kr) * ni * abs(ni)
+                X += bx * T
+                Y += by * T
+                N += bn * T
+                n_dot.append((nc - ni) / tn)
+            if speed:
+                u_c, v_c = speed * math.cos(beta - psi), speed * math.sin(beta - psi)
+            else:
+                u_c = v_c = 0.0
+            ud, vd, rd = nu_dot(u, v, r, X, Y, N, u_c, v_c)
+            c, s = math.cos(psi), math.sin(psi)
+            return [ud, vd, rd, c * u - s * v, s * u + c * v, r, *n_dot]
+
+        return x_dot
 
 
 def integrate_held(ode: ReferenceODE, x0: Sequence[float], times: Sequence[float] | np.ndarray, commands: np.ndarray,
@@ -134,10 +199,11 @@ def integrate_held(ode: ReferenceODE, x0: Sequence[float], times: Sequence[float
         te = None if tau_ext is None else np.asarray(tau_ext[k], float)
         ae = None if a_ext is None else np.asarray(a_ext[k], float)
         t, t1 = grid[k], grid[k + 1]
+        fun = ode.held_rhs(cmd, te, ae)
         while True:
             # an event at the start of the piece (a speed that is exactly zero) would stop it at once
             live = [ev for i, ev in enumerate(events) if abs(x[6 + i]) > 0.0]
-            sol = solve_ivp(lambda s, y: ode.rhs(s, y, cmd, te, ae), (t, t1), x, method="DOP853",
+            sol = solve_ivp(fun, (t, t1), x, method="DOP853",
                             rtol=rtol, atol=atol, events=live or None)
             if not sol.success:
                 raise RuntimeError(f"reference integration failed at t = {t}: {sol.message}")

@@ -26,11 +26,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from cosim.vessel.library.thrusters import ThrusterSpec
 from cosim.vessel.library.vessel import HullModel, LibraryVessel, SeaHullValues, matrix3
+
+if TYPE_CHECKING:
+    from cosim.vessel.library.reference import PlainNuDot
 
 __all__ = ["SUPPLY", "SupplyPublished"]
 
@@ -72,6 +76,26 @@ class SupplyPublished:
     def nu_dot(self, nu: np.ndarray, force: np.ndarray, nu_c: np.ndarray) -> np.ndarray:
         """[u_dot, v_dot, r_dot] of M nu_dot + D (nu - nu_c) = force (supply.py's 3-DOF dynamics)."""
         return np.linalg.solve(self.M, np.asarray(force, float) - self.D @ (np.asarray(nu, float) - np.asarray(nu_c, float)))
+
+    @cached_property
+    def nu_dot_plain(self) -> PlainNuDot:
+        """The same equations as :meth:`nu_dot` in plain floats, ``(u, v, r, X, Y, N, u_c, v_c) -> nu_dot``:
+        M^-1 and D taken once as numbers (the test reference calls it some 10^4 times per run, where
+        ``np.linalg.solve``'s overhead dominates). Checked against :meth:`nu_dot` in
+        ``tests/test_library_vessels.py``."""
+        (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = (tuple(float(x) for x in row) for row in np.linalg.inv(self.M))
+        (d00, d01, d02), (d10, d11, d12), (d20, d21, d22) = (tuple(float(x) for x in row) for row in self.D)
+
+        def nu_dot_plain(u: float, v: float, r: float, X: float, Y: float, N: float,
+                         u_c: float, v_c: float) -> tuple[float, float, float]:
+            ur, vr = u - u_c, v - v_c
+            f0 = X - (d00 * ur + d01 * vr + d02 * r)
+            f1 = Y - (d10 * ur + d11 * vr + d12 * r)
+            f2 = N - (d20 * ur + d21 * vr + d22 * r)
+            return (a00 * f0 + a01 * f1 + a02 * f2, a10 * f0 + a11 * f1 + a12 * f2,
+                    a20 * f0 + a21 * f1 + a22 * f2)
+
+        return nu_dot_plain
 
 
 #: our placement of what supply.py does not give (module docstring)
