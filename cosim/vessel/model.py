@@ -396,7 +396,7 @@ class VesselODE:
         F3's limited rpm command) is summed once, and each call evaluates the hull's equations
         (:func:`plain_nu_dot_in_current` for F2 and F3, M^-1 (tau - D nu) for F0 and F1), F3's thrust,
         the current in BODY and the kinematics. DOP853 calls it 13 times per 0.01 s interval, where
-        :meth:`rhs`'s small arrays and ``np.linalg.solve`` cost ~150 us a call. Another model (the
+        :meth:`rhs`'s small arrays and ``np.linalg.solve`` cost 45-145 us a call (this, 2-6 us). Another model (the
         matrix plant) gets :meth:`rhs` with the inputs held. Checked against :meth:`rhs` at random
         states in ``tests/test_plant_fmus.py``.
         """
@@ -422,18 +422,22 @@ class VesselODE:
         speed = self.current_speed if actuated else 0.0
         beta = self.current_dir
         n_max = self.thrusters.n_max
-        n_cmd = tuple(min(max(float(x), -n_max), n_max) for x in tau) if actuated else ()
+        c0, c1, c2 = (min(max(float(x), -n_max), n_max) for x in tau) if actuated else (0.0, 0.0, 0.0)
+        (k0, k1, k2), (T_max0, T_max1, T_max2) = k, T_max
 
         def x_dot(t: float, x: np.ndarray) -> list[float]:
             u, v, r, _, _, psi, *n = x.tolist()
             X, Y, N = X0, Y0, N0
             n_dot: list[float] = []
             if actuated:
-                T0, T1, T2 = (min(max(ki * ni * abs(ni), -Ti), Ti) for ki, ni, Ti in zip(k, n, T_max))
+                n0, n1, n2 = n
+                T0 = min(max(k0 * n0 * abs(n0), -T_max0), T_max0)
+                T1 = min(max(k1 * n1 * abs(n1), -T_max1), T_max1)
+                T2 = min(max(k2 * n2 * abs(n2), -T_max2), T_max2)
                 X += b00 * T0 + b01 * T1 + b02 * T2
                 Y += b10 * T0 + b11 * T1 + b12 * T2
                 N += b20 * T0 + b21 * T1 + b22 * T2
-                n_dot = [(nc - ni) / T_motor for nc, ni in zip(n_cmd, n)]
+                n_dot = [(c0 - n0) / T_motor, (c1 - n1) / T_motor, (c2 - n2) / T_motor]
             if speed:
                 u_c, v_c = speed * math.cos(beta - psi), speed * math.sin(beta - psi)
             else:

@@ -10,7 +10,9 @@ Fossen (2021), *Handbook of Marine Craft Hydrodynamics and Motion Control*, 2nd 
 added mass, linear damping from the maximum speed and the yaw time constant, the Munk moment in yaw
 neglected), and evaluates the horizontal-plane equations from them: nu6 = [u, v, 0, 0, 0, r] and
 the surge, sway and yaw rows. This is the independent truth the FMU is tested against; the FMU
-takes the 3x3 numbers of :func:`otter_hull`.
+takes the 3x3 numbers of :func:`otter_hull`. :attr:`OtterPublished.nu_dot_plain` is the same
+surge, sway and yaw rows in plain floats, which the test reference integrates (checked against
+:meth:`OtterPublished.nu_dot`).
 
 Why the horizontal plane: the controllers are 3-DOF (surge, sway, yaw), and heave, roll and pitch
 are stiff (undamped natural periods of otter.py's restoring and mass matrices: heave 0.84 s, roll

@@ -7,6 +7,10 @@ current and, for the thruster-driven plants, the thrusters (limited rpm command,
 speed, T = k n|n|). :func:`integrate_held` integrates it with inputs held over intervals, as a
 co-simulation master holds them over communication steps, restarting the integrator where a shaft
 speed crosses zero (the kink of k n|n|, found by solve_ivp's event location).
+
+:meth:`ReferenceODE.rhs` (arrays, the hull's matrix form) is the definition; what
+:func:`integrate_held` integrates is :meth:`ReferenceODE.held_rhs`, the same sum in plain floats on
+the hull's ``nu_dot_plain`` (docs/vessels.md, "How the FMUs are checked"), tested against it.
 """
 from __future__ import annotations
 
@@ -126,7 +130,7 @@ class ReferenceODE:
         command, tau_ext + M a_ext, without thruster dynamics the thrust itself) is summed once,
         and each call evaluates the hull's ``nu_dot_plain``, the thrust k n|n| of the shaft-speed
         states, the current in BODY and the kinematics. DOP853 at rtol 1e-11 calls it ~10^5 times
-        per 600 s run, where :meth:`rhs`'s small arrays cost ~100 us a call. Checked against
+        per 600 s run, where :meth:`rhs`'s small arrays cost 50-160 us a call (this, 6-10 us). Checked against
         :meth:`rhs` at random states in ``tests/test_library_vessels.py``.
         """
         nu_dot = self.hull.nu_dot_plain
