@@ -31,7 +31,7 @@ from scipy.integrate import solve_ivp
 
 from cosim.core.errors import FMUError
 from cosim.vessel import fmu_build
-from cosim.vessel.model import VesselODE
+from cosim.vessel.model import MatrixODE, VesselODE
 from cosim.vessel.names import FIDELITIES
 from cosim.vessel.plants import plant_fmu
 
@@ -214,6 +214,16 @@ def test_the_held_reference_is_the_reference_rhs(fidelity):
     assert np.all(scale > 0.0)
     err = np.max(np.abs(got_a - want_a), axis=0) / scale
     assert np.all(err <= 1e-13), err
+
+
+def test_the_matrix_plants_held_rhs_is_its_own():
+    """A model with its own nu_dot (the matrix plant) holds its inputs in its own rhs, not F0-F3's floats."""
+    ode = MatrixODE(M=np.array([[200.0, 1.0, 2.0], [3.0, 300.0, 40.0], [5.0, 30.0, 90.0]]),
+                    D=np.array([[10.0, 0.0, 1.0], [0.0, 40.0, 5.0], [2.0, 4.0, 30.0]]), f0=np.array([5.0, -2.0, 1.0]))
+    x, cmd, te, ae = np.array([1.0, 0.3, 0.2, 4.0, -3.0, 0.7]), np.array([50.0, 20.0, 5.0]), np.ones(3), np.full(3, 0.01)
+    want = ode.rhs(0.0, x, lambda t: cmd, lambda t: te, lambda t: ae)
+    assert np.array_equal(ode.held_rhs(cmd, te, ae)(0.0, x), want)
+    assert not np.allclose(VesselODE("linear").held_rhs(cmd, te, ae)(0.0, x), want)
 
 
 @cases
