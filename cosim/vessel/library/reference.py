@@ -130,8 +130,8 @@ class ReferenceODE:
         command, tau_ext + M a_ext, without thruster dynamics the thrust itself) is summed once,
         and each call evaluates the hull's ``nu_dot_plain``, the thrust k n|n| of the shaft-speed
         states, the current in BODY and the kinematics. DOP853 at rtol 1e-11 calls it ~10^5 times
-        per 600 s run, where :meth:`rhs`'s small arrays cost 50-160 us a call (this, 6-10 us). Checked against
-        :meth:`rhs` at random states in ``tests/test_library_vessels.py``.
+        per 600 s run, where :meth:`rhs`'s small arrays cost 50-160 us a call (this, 6-10 us).
+        Checked against :meth:`rhs` at random states in ``tests/test_library_vessels.py``.
         """
         nu_dot = self.hull.nu_dot_plain
         th = self.vessel.thrusters
