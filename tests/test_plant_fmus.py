@@ -31,7 +31,7 @@ from scipy.integrate import solve_ivp
 
 from cosim.core.errors import FMUError
 from cosim.vessel import fmu_build
-from cosim.vessel.model import VesselODE
+from cosim.vessel.model import MatrixODE, VesselODE
 from cosim.vessel.names import FIDELITIES
 from cosim.vessel.plants import plant_fmu
 
@@ -183,9 +183,8 @@ def reference(fidelity: str) -> np.ndarray:
     for k in range(len(cmd)):
         t0, t1 = k * T, (k + 1) * T
         # first_step: one interval is one DOP853 step at this tolerance; skips the step guess
-        sol = solve_ivp(ode.rhs, (t0, t1), x, method="DOP853", rtol=rtol, atol=rtol * 1e-2,
-                        first_step=t1 - t0, args=(lambda t, v=cmd[k]: v, lambda t, v=tau_ext[k]: v,
-                                            lambda t, v=a_ext[k]: v))
+        sol = solve_ivp(ode.held_rhs(cmd[k], tau_ext[k], a_ext[k]), (t0, t1), x, method="DOP853", rtol=rtol,
+                        atol=rtol * 1e-2, first_step=t1 - t0)
         assert sol.success, sol.message
         x = sol.y[:, -1]
         out[k + 1] = x[:6]
@@ -193,6 +192,40 @@ def reference(fidelity: str) -> np.ndarray:
 
 
 # -- tests ---------------------------------------------------------------------------------------
+@pytest.mark.parametrize("fidelity", FIDELITIES)
+def test_the_held_reference_is_the_reference_rhs(fidelity):
+    """VesselODE.held_rhs (plain floats, what the reference integrates) against VesselODE.rhs (the
+    matrices of VesselParameters) at random states, rpm of both signs and beyond the thrust limit,
+    tau_ext, a_ext and (F3) a current: each component within 1e-13 of its largest magnitude."""
+    ode = VesselODE(fidelity, current_speed=CURRENT[0], current_dir=CURRENT[1])
+    rng = np.random.default_rng(5)
+    want, got = [], []
+    for _ in range(1000):
+        x = np.concatenate([rng.uniform(-1.0, 1.0, 3) * [8.0, 2.0, 1.5], rng.uniform(-50.0, 50.0, 2),
+                            rng.uniform(-4.0, 4.0, 1), rng.uniform(-3500.0, 3500.0, ode.n_states - 6)])
+        cmd = rng.uniform(-3500.0, 3500.0, 3) if fidelity == "actuated" else rng.uniform(-1.0, 1.0, 3) * [500, 100, 50]
+        tau_ext, a_ext = rng.uniform(-1.0, 1.0, 3) * [20, 10, 2], rng.uniform(-1.0, 1.0, 3) * [0.05, 0.03, 0.01]
+        for te, ae in ((None, None), (tau_ext, a_ext)):
+            want.append(ode.rhs(0.0, x, lambda t: cmd, None if te is None else (lambda t: te),
+                                None if ae is None else (lambda t: ae)))
+            got.append(ode.held_rhs(cmd, te, ae)(0.0, x))
+    want_a, got_a = np.array(want), np.array(got)
+    scale = np.max(np.abs(want_a), axis=0)
+    assert np.all(scale > 0.0)
+    err = np.max(np.abs(got_a - want_a), axis=0) / scale
+    assert np.all(err <= 1e-13), err
+
+
+def test_the_matrix_plants_held_rhs_is_its_own():
+    """A model with its own nu_dot (the matrix plant) holds its inputs in its own rhs, not F0-F3's floats."""
+    ode = MatrixODE(M=np.array([[200.0, 1.0, 2.0], [3.0, 300.0, 40.0], [5.0, 30.0, 90.0]]),
+                    D=np.array([[10.0, 0.0, 1.0], [0.0, 40.0, 5.0], [2.0, 4.0, 30.0]]), f0=np.array([5.0, -2.0, 1.0]))
+    x, cmd, te, ae = np.array([1.0, 0.3, 0.2, 4.0, -3.0, 0.7]), np.array([50.0, 20.0, 5.0]), np.ones(3), np.full(3, 0.01)
+    want = ode.rhs(0.0, x, lambda t: cmd, lambda t: te, lambda t: ae)
+    assert np.array_equal(ode.held_rhs(cmd, te, ae)(0.0, x), want)
+    assert not np.allclose(VesselODE("linear").held_rhs(cmd, te, ae)(0.0, x), want)
+
+
 @cases
 def test_validate_fmu(plant_fmu_paths, fidelity, fmi_version):
     assert validate_fmu(plant_fmu_paths[fidelity, fmi_version]) == []
