@@ -162,6 +162,89 @@ def test_the_wave_band_of_a_quiet_record():
     assert band["cutoff"] < 0.55 and wave_band(np.zeros((t.size, 3)), T)["peak"] is None
 
 
+# -- the experiment's open-loop blocks ---------------------------------------------------------------------
+def _sea_plant(name: str, tmp_path):
+    from cosim.vessel.plants import open_plant
+    from cosim.vessel.sea.environment import load_environment
+    from cosim.vessel.sea.plants import environment_start_values
+    env_file = tmp_path / "sea.toml"
+    env_file.write_text(SEA.format(seed=3))
+    slave = open_plant(name)
+    if library_plant(name) is not None:                 # our F3 takes a current only: calm here
+        slave.set_parameters(environment_start_values(slave.variable_names(), load_environment(env_file), name))
+    return slave
+
+
+@pytest.mark.parametrize("plant,compiled", [("supply:actuated", True), ("supply:actuated", False),
+                                            ("actuated", True), ("supply", True)])
+def test_an_open_loop_block_is_the_step_by_step_loop_to_the_bit(plant, compiled, tmp_path, monkeypatch):
+    """PlantRig.run_open_loop (the allocation of the whole block at once, the FMU stepped in the
+    compiled loop or, with it off, in a plain loop) against step, sampler and saturated called per
+    sample on a second instance: every sample, the saturated count and the state left behind equal,
+    with forces inside and beyond the thrusters' capacity (the allocation's quadratic program)."""
+    from cosim.vessel.identification.rig import PlantRig
+    if not compiled:
+        monkeypatch.setenv("VESSEL_COSIM_STEPLOOP", "0")
+    lib = library_plant(plant)
+    rigs = []
+    for _ in range(2):
+        alloc = lib.vessel.allocation() if lib is not None and lib.thruster_driven else None
+        rigs.append(PlantRig(_sea_plant(plant, tmp_path), 0.01, plant, allocation=alloc, pose_only=True))
+    ref, fast = rigs
+    try:
+        cap = ref.capacity()
+        scale = np.where(np.isfinite(cap.upper), cap.upper, [1e5, 1e5, 1e6])   # the supply's own scale
+        rng = np.random.default_rng(4)
+        blocks = [np.zeros((700, 3)), rng.uniform(-0.5, 0.5, (900, 3)) * scale,
+                  rng.uniform(-1.5, 1.5, (600, 3)) * scale]          # the last beyond the capacity
+        want, got = [], []
+        for rig in rigs:
+            rig.differencing = False
+            rig.start()
+        sample, n_ref = ref.sampler(), 0
+        for forces in blocks:
+            rows = []
+            for X, Y, N in forces.tolist():
+                ref.step(X, Y, N)
+                rows.append(sample())
+                n_ref += ref.saturated()
+            want.append(np.array(rows))
+        n_fast = 0
+        for forces in blocks:
+            rows, n = fast.run_open_loop(forces)
+            got.append(rows)
+            n_fast += n
+        for a, b in zip(want, got):
+            assert a.shape == b.shape and np.array_equal(a, b)
+        assert n_fast == n_ref and (plant == "supply" or n_ref > 0)
+        assert fast.k == ref.k == sum(len(b) for b in blocks)
+        assert fast.saturated() == ref.saturated() and fast.sampler()() == sample()
+        assert list(fast._u) == list(ref._u)
+    finally:
+        for rig in rigs:
+            rig.close()
+
+
+def test_the_allocation_of_a_block_is_its_steps_to_the_bit():
+    import ctypes
+    alloc = library_plant("supply:actuated").vessel.allocation()
+    rng = np.random.default_rng(7)
+    cap = thrust_capacity(alloc.core)
+    tau = rng.uniform(-1.3, 1.3, (400, 3)) * cap.upper
+    tau[::7] = 0.0
+    u, y = (ctypes.c_double * 3)(), (ctypes.c_double * len(alloc.outputs))()
+    alloc.bind(u, y)
+    alloc.start(0.0)
+    want = []
+    for X, Y, N in tau.tolist():
+        u[0], u[1], u[2] = X, Y, N
+        alloc.step(0.0, 0.01)
+        want.append(list(y))
+    got = alloc.step_rows(tau)
+    assert np.array_equal(np.array(want), got)
+    assert 0 < got[:, alloc.output_index("saturated")].sum() < len(tau)     # both paths taken
+
+
 # -- through the plant: the library vessels ---------------------------------------------------------------
 @pytest.mark.slow
 def test_supply_actuated_in_calm_water_gets_the_long_experiment_and_its_own_matrices():

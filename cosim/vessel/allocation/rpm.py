@@ -161,7 +161,6 @@ class ThrustAllocation(Slave):
         (n, r) arrays (their branches as selections, Python's ``min`` as a sequence of selections),
         so each row is what :meth:`step` gives for it, to the bit."""
         core = self.core
-        r = self._r
         c = self._consts()
         f = self._pinv_thrusts(tau)                                   # path 1: the pseudo-inverse
         if demand is not None:
@@ -177,14 +176,45 @@ class ThrustAllocation(Slave):
             for i in range(core.n):
                 lam = np.where(cand[:, i] < lam, cand[:, i], lam)
             f *= lam[:, None]
+        self._outputs(f, sat, out)
+
+    def step_rows(self, tau: np.ndarray) -> np.ndarray:
+        """:meth:`step` applied to the rows of ``tau`` (n, 3) one after another, from the
+        allocation's state now: (n, r + 4) outputs, row i what :meth:`step` leaves in the outputs
+        after the i-th call (the commands, ``saturated``, the allocated force), to the bit.
+
+        For an open loop whose forces are known beforehand (the long identification experiment):
+        the thrusters are fixed (no azimuth angle carried from call to call), so each call depends
+        on its own tau only; the pseudo-inverse (path 1) is computed for all rows at once as
+        :meth:`step_arrays` computes it, and only the rows it leaves beyond a limit go through
+        :meth:`ConstrainedAllocation.solve` one by one."""
+        tau = np.ascontiguousarray(tau, dtype=np.float64).reshape(-1, 3)
+        core, fl, c = self.core, self._f, self._consts()
+        f = self._pinv_thrusts(tau)
+        fb = f if c["all_box"] else f[:, c["box"]]
+        sat = ((fb < c["lo_box"]) | (fb > c["hi_box"])).any(axis=1)
+        for i in np.flatnonzero(sat).tolist():
+            X, Y, N = tau[i].tolist()
+            core.solve(X, Y, N, fl)                 # beyond a limit: path 2 or 3 (True)
+            f[i] = fl
+        out = np.empty((tau.shape[0], self._r + 4))
+        self._outputs(f, sat, out)
+        return out
+
+    def _outputs(self, f: np.ndarray, sat: np.ndarray | np.bool_, out: np.ndarray) -> None:
+        """The outputs of rows of thrusts ``f`` (n, r) and their ``sat`` flags into ``out`` (n, r + 4):
+        :meth:`step`'s operations on them, elementwise."""
+        c = self._consts()
+        r = self._r
         if self._k is not None:
-            n = np.where(f >= 0.0, np.sqrt(f / c["k"]), -np.sqrt(-f / c["kr"]))
+            with np.errstate(invalid="ignore"):         # the branch not taken takes a negative root
+                n = np.where(f >= 0.0, np.sqrt(f / c["k"]), -np.sqrt(-f / c["kr"]))
             out[:, :r] = np.where(n > c["n_max"], c["n_max"], np.where(n < c["n_min"], c["n_min"], n))
         else:
             out[:, :r] = f
         out[:, r] = np.where(sat, 1.0, 0.0)
         # B f as step sums it: ((0 + B_0 f_0) + B_1 f_1) + ...
-        acc = np.zeros((tau.shape[0], 3))
+        acc = np.zeros((f.shape[0], 3))
         for i in range(r):
             acc += f[:, i:i + 1] * c["B"][:, i]
         out[:, r + 1:r + 4] = acc

@@ -168,18 +168,8 @@ class _Recorder:
 
     def run(self, forces: np.ndarray, what: str) -> tuple[int, int]:
         """Apply ``forces`` (n, 3) sample by sample; returns the range of samples [start, stop)."""
-        rig, sample = self.rig, self.sample
-        step, sat = rig.step, rig.saturated
-        rows: list[list[float]] = []
-        append = rows.append
-        n_sat = 0
-        for X, Y, N in forces.tolist():
-            step(X, Y, N)
-            append(sample())
-            if sat():
-                n_sat += 1
+        block, n_sat = self.rig.run_open_loop(forces)
         start = self.k
-        block = np.asarray(rows, dtype=np.float64).reshape(len(rows), -1)
         self._blocks.append(block)
         self._applied.append(np.asarray(forces, float).reshape(-1, 3))
         self._cache = None

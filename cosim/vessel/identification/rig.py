@@ -216,6 +216,96 @@ class PlantRig:
         if self._difference and self.differencing:
             self._differentiate()
 
+    def run_open_loop(self, forces: np.ndarray) -> tuple[np.ndarray, int]:
+        """Apply the rows of ``forces`` (n, 3; N, N, N m) one per sample, open loop: the rows of
+        :meth:`sampler` after each step (n, width) and the number of steps after which
+        :meth:`saturated` is true, to the bit what n calls of :meth:`step`, ``sampler()`` and
+        :meth:`saturated` give.
+
+        Why not step by step: an open loop's allocation does not depend on the plant, so it is
+        made for the whole block at once (:meth:`ThrustAllocation.step_rows`), and the plant,
+        given the table of its inputs, steps in the master's compiled loop when it can
+        (:mod:`cosim.core.steploop`: the same calls through the same pointers, times k T as
+        :meth:`step` computes them), else in a plain loop. While the pose's backward difference
+        is kept up (:attr:`differencing`) the rig steps sample by sample."""
+        forces = np.ascontiguousarray(forces, dtype=np.float64).reshape(-1, 3)
+        n = forces.shape[0]
+        width = len(self.record_layout()) * 3
+        if self._difference and self.differencing:
+            sample, sat = self.sampler(), self.saturated
+            rows, n_sat = [], 0
+            for X, Y, N in forces.tolist():
+                self.step(X, Y, N)
+                rows.append(sample())
+                n_sat += sat()
+            return np.asarray(rows, dtype=np.float64).reshape(n, width), n_sat
+        if n == 0:
+            return np.zeros((0, width)), 0
+        # the plant's inputs over the block: as they are now, the commanded ones per row
+        table = np.empty((n, len(self._u)))
+        table[:] = np.ctypeslib.as_array(self._u)
+        alloc_out = None
+        if self.alloc is not None:
+            alloc_out = self.alloc.step_rows(forces)
+            cols = self._rpm
+            table[:, list(cols)] = alloc_out[:, :len(cols)]
+        else:
+            cols = self._tau
+            table[:, list(cols)] = forces
+        ys = self._plant_rows(table, cols)
+        if alloc_out is not None:
+            self._ay[:] = alloc_out[-1].tolist()      # as the last step left them
+            saturated = alloc_out[:, self._i_sat] > 0.5
+        elif self._sat >= 0:
+            saturated = ys[:, self._sat] > 0.5
+        else:
+            saturated = np.zeros(n, dtype=bool)
+        # the sampler's columns, in its order
+        pose_nu = () if self.pose_only else self._nu
+        parts = [ys[:, list(pose_nu + self._eta)]]
+        if self._allocated:
+            src = alloc_out if self.alloc is not None else ys
+            parts.append(src[:, list(self._allocated)])     # type: ignore[index]
+        parts.append(ys[:, list(self._delivered)])
+        return np.ascontiguousarray(np.concatenate(parts, axis=1)), int(np.count_nonzero(saturated))
+
+    def _plant_rows(self, table: np.ndarray, cols: tuple[int, ...]) -> np.ndarray:
+        """Step the plant with inputs ``table`` (n, inputs; only columns ``cols`` change), one row
+        per step from t_k = k T; its outputs after each step (n, outputs)."""
+        from cosim.core import steploop
+        n, T, k0 = table.shape[0], self.T, self.k
+        y = self._y
+        ys = np.empty((n + 1, len(y)))
+        native = self.slave.native_step() if steploop.enabled() else None
+        loaded = steploop.load() if native is not None else None
+        if native is not None and loaded is not None and len(y):
+            # a table source that writes row k - k0 into the plant's inputs before its step k (the
+            # sample at t + T - t_start, t_start = (k0 + 1) T), then the FMU; the rig's outputs
+            # are the loop's bus, recorded before each step
+            src = steploop.NativeStep(kind=steploop.TABLE, n_out=table.shape[1], y=ctypes.addressof(self._u),
+                                      table=table.ctypes.data, n_rows=n, t_start=(k0 + 1) * T, sample_time=T)
+            loop = steploop.CompiledLoop(*loaded, y, len(y), (), [(src, 1, (), T), (native, 1, (), T)])
+            try:
+                loop.run(ys.ctypes.data, k0, k0, k0 + n, 0.0, T)
+            except steploop.Failed as stop:
+                self.k = stop.k
+                raise stop.err from None
+            ys[n] = np.ctypeslib.as_array(y)
+        else:
+            u, step = self._u, self.slave.step
+            k = k0
+            try:
+                for i, row in enumerate(table[:, list(cols)].tolist()):
+                    for dst, v in zip(cols, row):
+                        u[dst] = v
+                    step(k * T, T)
+                    k += 1
+                    ys[i + 1] = y[:]
+            finally:
+                self.k = k
+        self.k = k0 + n
+        return ys[1:]
+
     def _differentiate(self) -> None:
         h, T = self._hist, self.T
         eta = self.eta()
