@@ -102,18 +102,23 @@ def _vessel_at_sea(slow: bool, seed: int = 5):
     Minv = np.linalg.inv(M)
 
     def tau(t):
-        return np.array([np.sum(a * np.sin(w * t + ph)) for w, a, ph in exc])
+        return np.array([(a * np.sin(w * t + ph)).sum() for w, a, ph in exc])
+
+    def taus(t):         # tau at each of the times t (n,): row i what tau(t[i]) gives, with the same operations
+        return np.column_stack([(a * np.sin(np.multiply.outer(t, w) + ph)).sum(axis=1) for w, a, ph in exc])
 
     def rhs(t, x):
         c, s = math.cos(x[5]), math.sin(x[5])
         nuc = np.array([c * vc[0] + s * vc[1], -s * vc[0] + c * vc[1], 0.0])
-        env = Fw * np.sum(np.sin(wl * t + wp)) + f_c + (Fs * np.sum(np.sin(sl * t + sp)) if slow else 0.0)
-        return np.r_[Minv @ (tau(t) + env - D @ (x[:3] - nuc)), c * x[0] - s * x[1], s * x[0] + c * x[1], x[2]]
+        env = Fw * np.sin(wl * t + wp).sum() + f_c + (Fs * np.sin(sl * t + sp).sum() if slow else 0.0)
+        nu_dot = Minv @ (tau(t) + env - D @ (x[:3] - nuc))
+        return np.array([nu_dot[0], nu_dot[1], nu_dot[2], c * x[0] - s * x[1], s * x[0] + c * x[1], x[2]])
     sol = solve_ivp(rhs, (0.0, n * T), np.zeros(6), method="DOP853", max_step=0.5, rtol=1e-9, atol=1e-9,
                     dense_output=True)
     tk = np.arange(n + 1) * T
     eta = sol.sol(tk)[3:].T + rng.normal(0.0, 1.0, (n + 1, 3)) * np.array([0.2, 0.2, math.radians(0.05)])
-    force = np.array([(tau(a) + 4 * tau(a + T / 2) + tau(a + T)) / 6 for a in tk[:-1]])   # the mean over each sample
+    t0 = tk[:-1]
+    force = (taus(t0) + 4 * taus(t0 + T / 2) + taus(t0 + T)) / 6          # the mean over each sample
     sig = LowFrequencySignals(T, 0.3, None, eta, force, None, pose=True)
     return sig, sig.window(n // 4, n, 10.0), (M, D)
 
