@@ -49,6 +49,7 @@ low-frequency model explains, as its share of the motion.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -74,9 +75,18 @@ def lowpass(x: np.ndarray, cutoff: float, T: float) -> np.ndarray:
     reference) that would leak into the first and last minutes.
     """
     x = np.asarray(x, float)
-    sos = scipy.signal.butter(ORDER, cutoff, fs=2.0 * math.pi / T, output="sos")
     pad = min(x.shape[0] - 1, max(1, int(6.0 / (cutoff * T))))
-    return scipy.signal.sosfiltfilt(sos, x, axis=0, padtype="even", padlen=pad)
+    return scipy.signal.sosfiltfilt(_butter(ORDER, cutoff, T).copy(), x, axis=0, padtype="even", padlen=pad)
+
+
+@functools.lru_cache(maxsize=32)
+def _butter(order: int, cutoff: float, T: float) -> np.ndarray:
+    """The Butterworth low-pass's sections, designed once per cutoff rather than per call (an
+    experiment filters with one cutoff some 180 times; a design costs 2.5 ms). Read-only: callers
+    pass a copy on (scipy's filter takes a writable buffer)."""
+    sos = scipy.signal.butter(order, cutoff, fs=2.0 * math.pi / T, output="sos")
+    sos.flags.writeable = False
+    return sos
 
 
 def band_rms(x: np.ndarray, lo: float, hi: float, T: float) -> np.ndarray:
