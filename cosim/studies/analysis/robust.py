@@ -29,7 +29,14 @@ from typing import Any
 
 import numpy as np
 
-from cosim.studies.analysis.closed_loop import LoopPlant, actuated_radius, controller_matrices, loop_radius
+from cosim.studies.analysis.closed_loop import (
+    LoopPlant,
+    actuated_loop_matrix,
+    actuated_radius,
+    controller_matrices,
+    loop_matrix,
+    loop_radius,
+)
 from cosim.vessel.nominal import NominalModel, matrix3
 
 __all__ = ["RobustResult", "robust_design", "plant_set", "worst_radius"]
@@ -68,8 +75,54 @@ def worst_radius(M: np.ndarray, D: np.ndarray, tde: int, plants: Mapping[str, An
     """(worst spectral radius over plants x gains, the plant where it is) for one design model.
 
     A plant is a discrete system (``u_p[i]`` -> ``v[i]``) or a :class:`LoopPlant` (its own actuator
-    lag and delivered force: the TDE takes what ``tde_input`` says, default the plant's)."""
+    lag and delivered force: the TDE takes what ``tde_input`` says, default the plant's).
+
+    Why batched: the search evaluates thousands of design models, each a dozen small loops, and
+    numpy's per-call overhead of ``eigvals`` is a third of an 18 x 18 matrix's cost. The loop
+    matrices are made as :func:`loop_radius` and :func:`actuated_radius` make them and their
+    eigenvalues computed in one stacked call per shape (LAPACK on each matrix alone: the same
+    radii to the bit); anything unusual (a matrix that is not finite, an error) goes the one-by-one
+    way, which raises what it raises."""
     A, B = _discrete(M, D, T)
+    try:
+        mats: list[np.ndarray] = []
+        labels: list[str] = []
+        for g in gains:
+            ctrl = controller_matrices(g, A, B, T, tde)
+            for label, P in plants.items():
+                if isinstance(P, LoopPlant):
+                    ti = P.tde_input(tde_input)
+                    if ti == "commanded" and P.actuator is None:
+                        with np.errstate(over="ignore", invalid="ignore"):
+                            mats.append(loop_matrix(P.system, ctrl))
+                    else:
+                        mats.append(actuated_loop_matrix(
+                            P.actuated(P.actuator), controller_matrices(g, A, B, T, tde, ti, P.delivered == "mean"),
+                            ti == "delivered"))
+                else:
+                    with np.errstate(over="ignore", invalid="ignore"):
+                        mats.append(loop_matrix(P, ctrl))
+                labels.append(label)
+        radii = [0.0] * len(mats)
+        for shape in {m.shape for m in mats}:
+            idx = [i for i, m in enumerate(mats) if m.shape == shape]
+            stack = np.stack([mats[i] for i in idx])
+            if not np.all(np.isfinite(stack)):
+                raise FloatingPointError
+            for i, r in zip(idx, np.max(np.abs(np.linalg.eigvals(stack)), axis=1).tolist()):
+                radii[i] = r
+    except Exception:        # noqa: BLE001 - the one-by-one evaluation raises (or answers) as it always did
+        return _worst_radius_one_by_one(A, B, tde, plants, gains, T, tde_input)
+    worst, where = -1.0, ""
+    for r, label in zip(radii, labels):
+        if r > worst:
+            worst, where = r, label
+    return worst, where
+
+
+def _worst_radius_one_by_one(A: np.ndarray, B: np.ndarray, tde: int, plants: Mapping[str, Any],
+                             gains: Sequence[Any], T: float, tde_input: str | None) -> tuple[float, str]:
+    """:func:`worst_radius` loop by loop (:func:`loop_radius`, :func:`actuated_radius`)."""
     worst, where = -1.0, ""
     for g in gains:
         ctrl = controller_matrices(g, A, B, T, tde)
