@@ -105,9 +105,15 @@ def test_f1_recovers_M_and_D_L_within_1_percent():
     assert np.all(q["one_step_rel"] < 1e-6) and q["stable"] and q["cond"] < 100
 
 
+@pytest.fixture(scope="module")
+def f2_at_rest():
+    """F2 identified at rest (two tests read it: computed once)."""
+    return identify_plant("nonlinear", points=[(0.0, 0.0, 0.0)])
+
+
 @pytest.mark.parametrize("nu0", [(0.0, 0.0, 0.0), (2.0, 0.0, 0.0)])
-def test_f2_agrees_with_the_jacobian_analyze_derives_within_2_percent(nu0):
-    ident = identify_plant("nonlinear", points=[nu0])
+def test_f2_agrees_with_the_jacobian_analyze_derives_within_2_percent(nu0, request):
+    ident = request.getfixturevalue("f2_at_rest") if nu0 == (0.0, 0.0, 0.0) else identify_plant("nonlinear", points=[nu0])
     e = ident.points[0].experiment
     M, D = jacobian_pair("nonlinear", nu0)
     assert entrywise_error(e.M, M) < 0.02 and entrywise_error(e.D, D) < 0.02
@@ -130,10 +136,10 @@ def test_the_mapped_pythonfmu_vessel_is_identified_through_its_frames_and_thrust
     assert entrywise_error(e.M, M) < 0.02 and entrywise_error(e.D, D) < 0.02
 
 
-def test_f3_fit_quality_says_how_far_a_linear_model_goes():
+def test_f3_fit_quality_says_how_far_a_linear_model_goes(f2_at_rest):
     from cosim.studies.designs.identify import poor
     f3 = identify_plant("actuated").points[0]
-    f2 = identify_plant("nonlinear").points[0]
+    f2 = f2_at_rest.points[0]
     assert poor(f3.quality) and not poor(f2.quality)
     assert any("actuators lag" in n for n in f3.experiment.notes)     # the motor lag is found
     assert np.mean(f3.quality["one_step_rel"]) > 100 * np.mean(f2.quality["one_step_rel"])
