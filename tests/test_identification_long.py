@@ -9,6 +9,7 @@ never arrives although the sea turns it.
 """
 from __future__ import annotations
 
+import ctypes
 import json
 import math
 
@@ -231,7 +232,6 @@ def test_an_open_loop_block_is_the_step_by_step_loop_to_the_bit(plant, compiled,
 
 
 def test_the_allocation_of_a_block_is_its_steps_to_the_bit():
-    import ctypes
     alloc = library_plant("supply:actuated").vessel.allocation()
     rng = np.random.default_rng(7)
     cap = thrust_capacity(alloc.core)
@@ -299,7 +299,6 @@ class _NoYaw(Slave):
         self._n = [p.name for p in inner.inputs].index("tau_N")
 
     def bind(self, u, y):
-        import ctypes
         super().bind(u, y)
         self._iu = (ctypes.c_double * len(self.inputs))()
         self.inner.bind(self._iu, y)
@@ -308,8 +307,8 @@ class _NoYaw(Slave):
         self.inner.start(t)
 
     def step(self, t, dt):
-        for i in range(len(self.inputs)):
-            self._iu[i] = 0.0 if i == self._n else self.u[i]
+        ctypes.memmove(self._iu, self.u, ctypes.sizeof(self._iu))      # every input as given, but tau_N
+        self._iu[self._n] = 0.0
         self.inner.step(t, dt)
 
     def reset(self):
