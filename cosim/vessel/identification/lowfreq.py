@@ -55,7 +55,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
-import scipy.signal
 
 from cosim.vessel.identification.fit import actuator_force, mean_velocity
 
@@ -74,6 +73,8 @@ def lowpass(x: np.ndarray, cutoff: float, T: float) -> np.ndarray:
     from a noisy pose is one noisy value (28 m/s of noise at 0.01 s for a 0.2 m position
     reference) that would leak into the first and last minutes.
     """
+    # imported here: scipy.signal costs a second to import, and a short experiment never filters
+    import scipy.signal
     x = np.asarray(x, float)
     pad = min(x.shape[0] - 1, max(1, int(6.0 / (cutoff * T))))
     return scipy.signal.sosfiltfilt(_butter(ORDER, cutoff, T).copy(), x, axis=0, padtype="even", padlen=pad)
@@ -84,6 +85,7 @@ def _butter(order: int, cutoff: float, T: float) -> np.ndarray:
     """The Butterworth low-pass's sections, designed once per cutoff rather than per call (an
     experiment filters with one cutoff some 180 times; a design costs 2.5 ms). Read-only: callers
     pass a copy on (scipy's filter takes a writable buffer)."""
+    import scipy.signal
     sos = scipy.signal.butter(order, cutoff, fs=2.0 * math.pi / T, output="sos")
     sos.flags.writeable = False
     return sos
@@ -91,6 +93,7 @@ def _butter(order: int, cutoff: float, T: float) -> np.ndarray:
 
 def band_rms(x: np.ndarray, lo: float, hi: float, T: float) -> np.ndarray:
     """RMS per column of the part of ``x`` between ``lo`` and ``hi`` rad/s (zero-phase band-pass)."""
+    import scipy.signal
     nyq = math.pi / T
     hi = min(hi, 0.9 * nyq)
     if not lo < hi:
