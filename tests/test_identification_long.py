@@ -9,6 +9,7 @@ never arrives although the sea turns it.
 """
 from __future__ import annotations
 
+import ctypes
 import json
 import math
 
@@ -102,18 +103,23 @@ def _vessel_at_sea(slow: bool, seed: int = 5):
     Minv = np.linalg.inv(M)
 
     def tau(t):
-        return np.array([np.sum(a * np.sin(w * t + ph)) for w, a, ph in exc])
+        return np.array([(a * np.sin(w * t + ph)).sum() for w, a, ph in exc])
+
+    def taus(t):         # tau at each of the times t (n,): row i what tau(t[i]) gives, with the same operations
+        return np.column_stack([(a * np.sin(np.multiply.outer(t, w) + ph)).sum(axis=1) for w, a, ph in exc])
 
     def rhs(t, x):
         c, s = math.cos(x[5]), math.sin(x[5])
         nuc = np.array([c * vc[0] + s * vc[1], -s * vc[0] + c * vc[1], 0.0])
-        env = Fw * np.sum(np.sin(wl * t + wp)) + f_c + (Fs * np.sum(np.sin(sl * t + sp)) if slow else 0.0)
-        return np.r_[Minv @ (tau(t) + env - D @ (x[:3] - nuc)), c * x[0] - s * x[1], s * x[0] + c * x[1], x[2]]
+        env = Fw * np.sin(wl * t + wp).sum() + f_c + (Fs * np.sin(sl * t + sp).sum() if slow else 0.0)
+        nu_dot = Minv @ (tau(t) + env - D @ (x[:3] - nuc))
+        return np.array([nu_dot[0], nu_dot[1], nu_dot[2], c * x[0] - s * x[1], s * x[0] + c * x[1], x[2]])
     sol = solve_ivp(rhs, (0.0, n * T), np.zeros(6), method="DOP853", max_step=0.5, rtol=1e-9, atol=1e-9,
                     dense_output=True)
     tk = np.arange(n + 1) * T
     eta = sol.sol(tk)[3:].T + rng.normal(0.0, 1.0, (n + 1, 3)) * np.array([0.2, 0.2, math.radians(0.05)])
-    force = np.array([(tau(a) + 4 * tau(a + T / 2) + tau(a + T)) / 6 for a in tk[:-1]])   # the mean over each sample
+    t0 = tk[:-1]
+    force = (taus(t0) + 4 * taus(t0 + T / 2) + taus(t0 + T)) / 6          # the mean over each sample
     sig = LowFrequencySignals(T, 0.3, None, eta, force, None, pose=True)
     return sig, sig.window(n // 4, n, 10.0), (M, D)
 
@@ -160,6 +166,88 @@ def test_the_wave_band_of_a_quiet_record():
     band = wave_band(w + 0.01 * np.outer(t / t[-1], [1, 1, 0]), T)     # and a slow drift
     assert 0.5 <= band["peak"] <= 1.0 and band["edge"] <= 0.6 and band["cutoff"] <= 0.5 * band["peak"]
     assert band["cutoff"] < 0.55 and wave_band(np.zeros((t.size, 3)), T)["peak"] is None
+
+
+# -- the experiment's open-loop blocks ---------------------------------------------------------------------
+def _sea_plant(name: str, tmp_path):
+    from cosim.vessel.plants import open_plant
+    from cosim.vessel.sea.environment import load_environment
+    from cosim.vessel.sea.plants import environment_start_values
+    env_file = tmp_path / "sea.toml"
+    env_file.write_text(SEA.format(seed=3))
+    slave = open_plant(name)
+    if library_plant(name) is not None:                 # our F3 takes a current only: calm here
+        slave.set_parameters(environment_start_values(slave.variable_names(), load_environment(env_file), name))
+    return slave
+
+
+@pytest.mark.parametrize("plant,compiled", [("supply:actuated", True), ("supply:actuated", False),
+                                            ("actuated", True), ("supply", True)])
+def test_an_open_loop_block_is_the_step_by_step_loop_to_the_bit(plant, compiled, tmp_path, monkeypatch):
+    """PlantRig.run_open_loop (the allocation of the whole block at once, the FMU stepped in the
+    compiled loop or, with it off, in a plain loop) against step, sampler and saturated called per
+    sample on a second instance: every sample, the saturated count and the state left behind equal,
+    with forces inside and beyond the thrusters' capacity (the allocation's quadratic program)."""
+    from cosim.vessel.identification.rig import PlantRig
+    if not compiled:
+        monkeypatch.setenv("VESSEL_COSIM_STEPLOOP", "0")
+    lib = library_plant(plant)
+    rigs = []
+    for _ in range(2):
+        alloc = lib.vessel.allocation() if lib is not None and lib.thruster_driven else None
+        rigs.append(PlantRig(_sea_plant(plant, tmp_path), 0.01, plant, allocation=alloc, pose_only=True))
+    ref, fast = rigs
+    try:
+        cap = ref.capacity()
+        scale = np.where(np.isfinite(cap.upper), cap.upper, [1e5, 1e5, 1e6])   # the supply's own scale
+        rng = np.random.default_rng(4)
+        blocks = [np.zeros((700, 3)), rng.uniform(-0.5, 0.5, (900, 3)) * scale,
+                  rng.uniform(-1.5, 1.5, (600, 3)) * scale]          # the last beyond the capacity
+        want, got = [], []
+        for rig in rigs:
+            rig.differencing = False
+            rig.start()
+        sample, n_ref = ref.sampler(), 0
+        for forces in blocks:
+            rows = []
+            for X, Y, N in forces.tolist():
+                ref.step(X, Y, N)
+                rows.append(sample())
+                n_ref += ref.saturated()
+            want.append(np.array(rows))
+        n_fast = 0
+        for forces in blocks:
+            rows, n = fast.run_open_loop(forces)
+            got.append(rows)
+            n_fast += n
+        for a, b in zip(want, got):
+            assert a.shape == b.shape and np.array_equal(a, b)
+        assert n_fast == n_ref and (plant == "supply" or n_ref > 0)
+        assert fast.k == ref.k == sum(len(b) for b in blocks)
+        assert fast.saturated() == ref.saturated() and fast.sampler()() == sample()
+        assert list(fast._u) == list(ref._u)
+    finally:
+        for rig in rigs:
+            rig.close()
+
+
+def test_the_allocation_of_a_block_is_its_steps_to_the_bit():
+    alloc = library_plant("supply:actuated").vessel.allocation()
+    rng = np.random.default_rng(7)
+    cap = thrust_capacity(alloc.core)
+    tau = rng.uniform(-1.3, 1.3, (400, 3)) * cap.upper
+    tau[::7] = 0.0
+    u, y = (ctypes.c_double * 3)(), (ctypes.c_double * len(alloc.outputs))()
+    alloc.bind(u, y)
+    alloc.start(0.0)
+    want = []
+    for X, Y, N in tau.tolist():
+        u[0], u[1], u[2] = X, Y, N
+        alloc.step(0.0, 0.01)
+        want.append(list(y))
+    got = alloc.step_rows(tau)
+    assert np.array_equal(np.array(want), got)
+    assert 0 < got[:, alloc.output_index("saturated")].sum() < len(tau)     # both paths taken
 
 
 # -- through the plant: the library vessels ---------------------------------------------------------------
@@ -211,7 +299,6 @@ class _NoYaw(Slave):
         self._n = [p.name for p in inner.inputs].index("tau_N")
 
     def bind(self, u, y):
-        import ctypes
         super().bind(u, y)
         self._iu = (ctypes.c_double * len(self.inputs))()
         self.inner.bind(self._iu, y)
@@ -220,8 +307,8 @@ class _NoYaw(Slave):
         self.inner.start(t)
 
     def step(self, t, dt):
-        for i in range(len(self.inputs)):
-            self._iu[i] = 0.0 if i == self._n else self.u[i]
+        ctypes.memmove(self._iu, self.u, ctypes.sizeof(self._iu))      # every input as given, but tau_N
+        self._iu[self._n] = 0.0
         self.inner.step(t, dt)
 
     def reset(self):
