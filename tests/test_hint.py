@@ -138,3 +138,12 @@ def test_a_plant_with_nothing_to_analyse_yet_does_not_load_python_control(tmp_pa
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["True", "False"]
+
+
+def test_an_overflowing_loop_of_the_fast_paths_matrices_is_gains_too_large(f2):
+    """loop_radius takes python-control systems and the fast path's Matrices (no name) alike."""
+    from cosim.studies.analysis.closed_loop import GainsTooLarge, Matrices
+    m = controller_lti(make_controller("dsta").gains, DesignModel.from_vessel(None, 0.01, "full"), 2)
+    huge = Matrices(np.full_like(m.A, np.inf), m.B, m.C, m.D)
+    with pytest.raises(GainsTooLarge, match="^the closed loop's state matrix with this plant overflows"):
+        loop_radius(f2, huge)

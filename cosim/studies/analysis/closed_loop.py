@@ -449,7 +449,9 @@ def loop_radius(plant: ct.StateSpace, controller: ct.StateSpace, estimator: ct.S
     with np.errstate(over="ignore", invalid="ignore"):
         A = loop_matrix(plant, controller, estimator)
     if not np.all(np.isfinite(A)):
-        raise GainsTooLarge(f"{controller.name}: the closed loop's state matrix with this plant overflows the "
+        # a python-control system has a name, the fast path's Matrices not (gains_of names the controller)
+        who = f"{controller.name}: " if getattr(controller, "name", None) else ""
+        raise GainsTooLarge(f"{who}the closed loop's state matrix with this plant overflows the "
                             "float range (entries beyond 1.8e308): gains too large")
     if estimator is None:
         return float(np.max(np.abs(np.linalg.eigvals(A))))
