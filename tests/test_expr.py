@@ -174,3 +174,20 @@ def test_non_finite_values_are_returned_not_raised():
     with np.errstate(all="raise"):
         out = f(np.array([0.0, 1.0]))
     assert not np.isfinite(out[0]) and out[1] == 1.0
+
+
+def test_sawtooth_and_square_are_scipys_formulas_to_the_bit():
+    """The evaluator writes scipy.signal's sawtooth and square out (their import costs ~1.3 s per
+    process); on the phases it gives them, every value is scipy's, bit for bit, invalid widths nan."""
+    from cosim.core.expr import _phase, _sawtooth, _square
+    rng = np.random.default_rng(5)
+    x = np.concatenate([rng.uniform(-300, 300, 50_000), 2 * np.pi * np.arange(-40, 40), np.pi * np.arange(-40, 40)])
+    for w in (1.0, 0.5, 0.0, 0.3, 1.2, -0.1, rng.uniform(0, 1, x.size)):
+        got, want = _sawtooth(x, w), scipy.signal.sawtooth(_phase(x), w)
+        assert np.array_equal(np.isnan(got), np.isnan(want))
+        assert np.array_equal(got[~np.isnan(got)].view(np.int64), want[~np.isnan(want)].view(np.int64))
+    for d in (0.5, 0.0, 1.0, 0.25, 1.5):
+        ph = _phase(x)
+        edge, tol = d * 2 * np.pi, 1e-12 * np.maximum(1.0, np.abs(x))
+        want = scipy.signal.square(np.where(np.abs(ph - edge) <= tol, edge, ph), d)
+        assert np.array_equal(_square(x, d), want, equal_nan=True)

@@ -56,15 +56,28 @@ def _phase(x) -> np.ndarray:
     return np.where((ph <= tol) | (_TWO_PI - ph <= tol), 0.0, ph)
 
 
+def _waveform(t, w) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(t mod 2 pi, w, the invalid-width mask, the rising part's mask) as scipy.signal's sawtooth and
+    square compute them, broadcast against each other."""
+    t, w = np.broadcast_arrays(np.asarray(t, dtype=float), np.asarray(w, dtype=float))
+    bad = (w > 1) | (w < 0)
+    tmod = np.mod(t, 2 * np.pi)
+    return tmod, w, bad, ~bad & (tmod < w * 2 * np.pi)
+
+
+# scipy.signal.sawtooth and square written out with their operations (the same floats, tested in
+# tests/test_expr.py): importing scipy.signal takes ~1.3 s, which every worker process that
+# samples paper_s2's references paid for two one-line formulas.
 def _sawtooth(x, width=1.0):
     """MATLAB's ``sawtooth(x, width)``: period 2 pi, -1 at x = 0 rising to +1 (0 at x = pi).
 
     Same as :func:`scipy.signal.sawtooth` away from the jumps; at a jump (x a multiple of
     2 pi, up to rounding) it takes the value after the jump, -1.
     """
-    # imported here: scipy.signal costs about a second to import, and few scenarios use it
-    import scipy.signal
-    return scipy.signal.sawtooth(_phase(x), width)
+    tmod, w, bad, rising = _waveform(_phase(x), width)
+    with np.errstate(divide="ignore", invalid="ignore"):      # the branch not taken (w = 0 or 1)
+        y = np.where(rising, tmod / (np.pi * w) - 1, (np.pi * (w + 1) - tmod) / (np.pi * (1 - w)))
+    return np.where(bad, np.nan, y)
 
 
 def _square(x, duty=0.5):
@@ -77,8 +90,8 @@ def _square(x, duty=0.5):
     edge = np.asarray(duty, dtype=float) * 2 * np.pi
     tol = 1e-12 * np.maximum(1.0, np.abs(np.asarray(x, dtype=float)))
     ph = np.where(np.abs(ph - edge) <= tol, edge, ph)
-    import scipy.signal
-    return scipy.signal.square(ph, duty)
+    _, _, bad, rising = _waveform(ph, duty)
+    return np.where(bad, np.nan, np.where(rising, 1.0, -1.0))
 
 
 # name -> (function, minimum number of arguments, maximum number of arguments)
