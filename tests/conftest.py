@@ -36,6 +36,27 @@ def short_scenario(tmp_path_factory):
     return p
 
 
+# -- executors shared by the modules that test through them -------------------------------------------
+@pytest.fixture(scope="session")
+def local2():
+    """A LocalExecutor with 2 worker processes, started once per session (each test that needs a
+    pool would otherwise pay its workers' start, ~1-2 s). Tests that kill its workers or set its
+    ``on_event`` leave it usable: a dead worker is replaced, ``on_event`` is set back to None."""
+    from cosim.parallel import LocalExecutor
+    with LocalExecutor(2) as ex:
+        yield ex
+
+
+@pytest.fixture(scope="session")
+def dask_local():
+    """A DaskExecutor on a 2-worker LocalCluster, started once per session (its start is ~3-5 s).
+    ``vessel-cosim compare --dask local`` (tests/test_compare.py) still starts its own, end to end."""
+    pytest.importorskip("distributed")
+    from cosim.parallel import DaskExecutor
+    with DaskExecutor("local", n_workers=2) as ex:
+        yield ex
+
+
 # -- external FMUs, each built once per session (tests/external_fmus.py) ----------------------------
 _CACHE: dict[str, Path] = {}
 

@@ -128,28 +128,32 @@ def test_gauss_markov_has_the_stated_std_and_correlation():
     assert rho == pytest.approx(np.exp(-1.0), abs=0.05)
 
 
-def test_same_matrix_in_process_and_on_two_workers(files):
+def test_same_matrix_in_process_and_on_two_workers(files, local2):
     settings = CompareSettings(plants=["nominal", "nonlinear"], controllers=["dsta", "dsmr"],
                                scenarios=[str(files / "short.toml")], samples=2,
                                perturbation=Perturbation.load(files / "perturb.toml"),
                                reference="causal", nominal="full")
-    with LocalExecutor(1) as one, LocalExecutor(2) as two:
+    with LocalExecutor(1) as one:
         a = run_matrix(settings, one, progress=False)
-        b = run_matrix(settings, two, progress=False)
+    b = run_matrix(settings, local2, progress=False)
     pd.testing.assert_frame_equal(a, b)
 
 
 @pytest.mark.dask
-def test_dask_local_cluster_gives_the_same_csv(files, tmp_path):
+def test_dask_local_cluster_gives_the_same_csv(files, compared, tmp_path):
+    """``--dask local`` end to end (its own LocalCluster) against the rows of the same cells in the
+    ``compared`` matrix, which ran on ``--workers 2``: a run's row depends only on its cell and
+    sample (each sample's perturbation is drawn from the file's seed and the sample's number)."""
     pytest.importorskip("distributed")
     args = ["compare", "--plants", "nominal,nonlinear", "--controllers", "dsta", "--scenarios",
             str(files / "short.toml"), "--reference", "causal", "--nominal", "full", "--samples", "2",
             "--perturb", str(files / "perturb.toml"), "--quiet", "--no-figures"]
-    assert main(args + ["--workers", "2", "--out", str(tmp_path / "local")]) == 0
     assert main(args + ["--dask", "local", "--out", str(tmp_path / "dask")]) == 0
-    a = pd.read_csv(tmp_path / "local" / "compare.csv")
+    a = pd.read_csv(compared / "compare.csv")
+    a = a[a.plant.isin(["nominal", "nonlinear"]) & (a.controller == "dsta") & (a["sample"] <= 2)]
     b = pd.read_csv(tmp_path / "dask" / "compare.csv")
-    pd.testing.assert_frame_equal(a, b)
+    assert len(b) == 2 * (1 + 2)
+    pd.testing.assert_frame_equal(a.reset_index(drop=True), b)
 
 
 @pytest.mark.parametrize("text, needle", [

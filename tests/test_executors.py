@@ -13,18 +13,6 @@ from cosim.parallel import DaskExecutor, Job, LocalExecutor, TaskFailure, make_e
 from cosim.studies.tuning import space_for
 
 
-@pytest.fixture(scope="session")
-def local2():
-    with LocalExecutor(2) as ex:
-        yield ex
-
-
-@pytest.fixture(scope="session")
-def dask_local():
-    with DaskExecutor("local", n_workers=2) as ex:
-        yield ex
-
-
 @dataclass(frozen=True)
 class EchoJob(Job):
     """Pure-Python job: returns (task**2, pid, context id); dies with os._exit on ``crash_on``."""

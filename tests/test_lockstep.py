@@ -290,44 +290,41 @@ def test_source_samples_that_are_not_finite(s2):
 
 
 # -- through the executors --------------------------------------------------------------------------
-def test_executor_batches_run_in_lockstep_with_the_same_results(s1, caplog):
+def test_executor_batches_run_in_lockstep_with_the_same_results(s1, caplog, local2):
     spec = LoopSpec.create(s1, "nonlinear", disturbance=False, nominal="full").resolved()
     tasks = [LoopTask(g) for g in _gains("dsta", 9, 21)]
     with LocalExecutor(1) as ex, caplog.at_level(logging.DEBUG, logger="cosim.loop.lockstep"):
         got = ex.map(ClosedLoopJob(spec, keep_series=False), tasks)
     assert any("in lockstep" in r.message for r in caplog.records)
-    with LocalExecutor(2) as ex:
-        two = ex.map(ClosedLoopJob(spec, keep_series=False), tasks)
-        alone = ex.map(ClosedLoopJob(spec, keep_series=False, lockstep=False), tasks)
+    two = local2.map(ClosedLoopJob(spec, keep_series=False), tasks)
+    alone = local2.map(ClosedLoopJob(spec, keep_series=False, lockstep=False), tasks)
     for a, b, c in zip(got, two, alone):
         assert_same(a, c)
         assert_same(b, c)
 
 
 @pytest.mark.dask
-def test_dask_batches_run_in_lockstep_with_the_same_results(s1):
+def test_dask_batches_run_in_lockstep_with_the_same_results(s1, dask_local):
     """On Dask a chunk is one task, run as one batch (cosim.parallel.job.run_chunk)."""
-    from cosim.parallel import DaskExecutor
     spec = LoopSpec.create(s1, "nonlinear", disturbance=False, nominal="full").resolved()
     tasks = [LoopTask(g) for g in _gains("dsta", 7, 41)]
-    with DaskExecutor("local", n_workers=2) as ex:
-        got = ex.map(ClosedLoopJob(spec, keep_series=False), tasks)
+    got = dask_local.map(ClosedLoopJob(spec, keep_series=False), tasks)
     with LocalExecutor(1) as ex:
         alone = ex.map(ClosedLoopJob(spec, keep_series=False, lockstep=False), tasks)
     for a, b in zip(got, alone):
         assert_same(a, b)
 
 
-def test_ga_finds_the_same_gains_in_lockstep(s1, tmp_path):
+def test_ga_finds_the_same_gains_in_lockstep(s1, tmp_path, local2):
     """A small GA tuning: the same candidates, costs and best gains with and without lockstep."""
     from cosim.studies.tuning import GASettings, tune
     spec = LoopSpec.create(s1, "nonlinear", disturbance=False, nominal="full").resolved()
     settings = GASettings(population=12, generations=3, seed=5)
     out = {}
     for lockstep in (True, False):
-        with LocalExecutor(2) as ex:
-            r = tune(spec, "dsta", settings, executor=ex, out=tmp_path / str(lockstep), lockstep=lockstep)
-        out[lockstep] = r
+        # one pool for both: ClosedLoopJob.run_batch reads its own lockstep flag before the
+        # worker's cached context, so the second tuning runs every candidate alone
+        out[lockstep] = tune(spec, "dsta", settings, executor=local2, out=tmp_path / str(lockstep), lockstep=lockstep)
     a, b = out[True], out[False]
     assert [_hex(x) for x in a.best_genes] == [_hex(x) for x in b.best_genes] and _hex(a.best_J) == _hex(b.best_J)
     assert [_hex(g.best_J) for g in a.history] == [_hex(g.best_J) for g in b.history]
@@ -335,8 +332,10 @@ def test_ga_finds_the_same_gains_in_lockstep(s1, tmp_path):
 
 
 # -- what falls back ---------------------------------------------------------------------------------
-def test_what_cannot_run_in_lockstep_says_why(s1, vendor_fmus, caplog):
-    mapped = LoopSpec.create(s1, vendor_fmus["earth"], disturbance=False, nominal="full",
+def test_what_cannot_run_in_lockstep_says_why(s1, short_scenario, vendor_fmus, caplog):
+    # the fallbacks' reasons and results do not depend on the length: the 2 s scenario for the
+    # mapped PythonFMU and the QP-allocated plant, each run 7 times here
+    mapped = LoopSpec.create(short_scenario, vendor_fmus["earth"], disturbance=False, nominal="full",
                              mapping=ROOT / "docs" / "examples" / "mappings" / "vendor_earth_velocity.toml").resolved()
     job = ClosedLoopJob(mapped, keep_series=False)
     ctx = job.setup()
@@ -350,7 +349,7 @@ def test_what_cannot_run_in_lockstep_says_why(s1, vendor_fmus, caplog):
         job.close(ctx)
 
     # a plant whose allocation solves a QP per member where a limit is hit: one at a time
-    library = LoopSpec.create(s1, "otter:actuated", disturbance=False).resolved()
+    library = LoopSpec.create(short_scenario, "otter:actuated", disturbance=False).resolved()
     job = ClosedLoopJob(library, keep_series=False)
     ctx = job.setup()
     try:

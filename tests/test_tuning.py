@@ -12,7 +12,7 @@ from controllers import load_gains, make_controller
 from cosim.cli.main import main
 from cosim.core.errors import ConfigError
 from cosim.loop.jobs import LoopSpec
-from cosim.parallel import DaskExecutor, LocalExecutor, TaskFailure
+from cosim.parallel import LocalExecutor, TaskFailure
 from cosim.studies.tuning import (
     CMASettings,
     DESettings,
@@ -46,14 +46,14 @@ def inline():
         yield ex
 
 
-@pytest.fixture(scope="module")
-def local2():
-    with LocalExecutor(2) as ex:
-        yield ex
-
-
 def _run(spec, executor, out=None, **kw):
     return tune(spec, "dsta", GASettings(**{**SMALL, **kw}), executor=executor, out=out)
+
+
+@pytest.fixture(scope="module")
+def small_inline(spec, inline):
+    """The SMALL tuning in this process, once for the tests that take it as their reference."""
+    return _run(spec, inline)
 
 
 # -- the GA -------------------------------------------------------------------------------------------
@@ -67,8 +67,8 @@ def test_table1_defaults_and_matlab_composition():
         GASettings(population=1)
 
 
-def test_small_ga_improves_on_its_initial_population(spec, inline):
-    res = _run(spec, inline)
+def test_small_ga_improves_on_its_initial_population(small_inline):
+    res = small_inline
     best = [h.best_J for h in res.history]
     assert len(res.history) == 4 and res.stop_reason == "generations"
     assert best[-1] < best[0]                            # improved on generation 0's best
@@ -77,8 +77,8 @@ def test_small_ga_improves_on_its_initial_population(spec, inline):
     assert res.evaluations == 48 and res.runs < 48       # elites and unmutated children are cached
 
 
-def test_same_seed_same_gains_whatever_the_local_executor(spec, inline, local2):
-    a = _run(spec, inline)
+def test_same_seed_same_gains_whatever_the_local_executor(spec, inline, local2, small_inline):
+    a = small_inline
     b = _run(spec, inline)
     c = _run(spec, local2)
     assert np.array_equal(a.best_genes, b.best_genes) and np.array_equal(a.best_genes, c.best_genes)
@@ -88,10 +88,9 @@ def test_same_seed_same_gains_whatever_the_local_executor(spec, inline, local2):
 
 
 @pytest.mark.dask
-def test_dask_local_cluster_gives_the_same_gains(spec, inline):
-    a = _run(spec, inline)
-    with DaskExecutor("local", n_workers=2) as ex:
-        b = _run(spec, ex)
+def test_dask_local_cluster_gives_the_same_gains(spec, small_inline, dask_local):
+    a = small_inline
+    b = _run(spec, dask_local)
     assert np.array_equal(a.best_genes, b.best_genes)
     assert [h.best_J for h in a.history] == [h.best_J for h in b.history]
 
