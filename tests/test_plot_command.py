@@ -12,10 +12,10 @@ def _pngs(folder):
     return sorted(p.name for p in folder.glob("*.png"))
 
 
-def test_plot_redraws_what_run_draws(tmp_path, short_scenario, capsys):
+def test_plot_redraws_what_run_draws(tmp_path, result_folders, capsys):
+    import shutil
     bare = tmp_path / "bare"
-    assert main(["run", str(short_scenario), "--plant", "nominal", "--controllers", "dsta,dsmr", "--reference",
-                 "causal", "--no-figures", "--out", str(bare)]) == 0
+    shutil.copytree(result_folders / "run", bare)      # run --no-figures (the fixture's command)
     assert _pngs(bare) == []
     assert main(["plot", str(bare)]) == 0
     kinds = ("control", "energy", "jumps", "path", "rmse", "tracking")      # what run draws for a plant
@@ -25,15 +25,15 @@ def test_plot_redraws_what_run_draws(tmp_path, short_scenario, capsys):
     assert main(["plot", str(bare), "--out", str(out)]) == 0 and _pngs(out) == _pngs(bare)
 
 
-def test_plot_redraws_compare_and_tune_folders(tmp_path, short_scenario):
+def test_plot_redraws_compare_and_tune_folders(tmp_path, result_folders):
+    import shutil
     cmp = tmp_path / "cmp"
-    assert main(["compare", "--plants", "nominal", "--controllers", "dsta,dsmr", "--scenarios", str(short_scenario),
-                 "--reference", "causal", "--no-figures", "--quiet", "--out", str(cmp)]) == 0
+    shutil.copytree(result_folders / "compare", cmp)   # compare --no-figures (the fixture's command)
+    assert _pngs(cmp) == []
     assert main(["plot", str(cmp)]) == 0
     assert {"heatmap_u_rmse.png", "bars_energy_fro.png", "heatmap_cost_J.png"} <= set(_pngs(cmp))
     tune = tmp_path / "tune"
-    assert main(["tune", str(short_scenario), "--controller", "dsmr", "--plant", "nominal", "--population", "4",
-                 "--generations", "1", "--workers", "1", "--quiet", "--out", str(tune)]) == 0
+    shutil.copytree(result_folders / "tune", tune)     # tune draws its convergence figure itself
     (tune / "convergence.png").unlink()
     assert main(["plot", str(tune)]) == 0 and (tune / "convergence.png").stat().st_size > 5000
 
@@ -76,11 +76,12 @@ def test_plot_redraws_a_reproduce_folder(tmp_path):
 # -- every value a reader uses is checked: one line naming file, column, line -----------------------------
 @pytest.fixture(scope="module")
 def result_folders(tmp_path_factory, short_scenario):
-    """A run, a compare and a tune folder of the short scenario, written once for the module."""
+    """A run, a compare and a tune folder of the short scenario, written once for the module; the
+    tests copy a folder before they edit or draw into it."""
     base = tmp_path_factory.mktemp("results")
     run = ["run", str(short_scenario), "--plant", "nominal", "--controllers", "dsta,dsmr", "--reference", "causal",
            "--no-figures", "--out", str(base / "run")]
-    cmp = ["compare", "--plants", "nominal", "--controllers", "dsta", "--scenarios", str(short_scenario),
+    cmp = ["compare", "--plants", "nominal", "--controllers", "dsta,dsmr", "--scenarios", str(short_scenario),
            "--reference", "causal", "--no-figures", "--quiet", "--out", str(base / "compare")]
     tune = ["tune", str(short_scenario), "--controller", "dsmr", "--plant", "nominal", "--population", "4",
             "--generations", "1", "--workers", "1", "--quiet", "--out", str(base / "tune")]

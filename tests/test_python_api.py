@@ -27,9 +27,20 @@ def _python(args, cwd, stdin=None, timeout=240):
                           timeout=timeout)
 
 
+@pytest.fixture(scope="module")
+def in_process_rmse(short_scenario) -> list[float]:
+    """u RMSE of the script's matrix run in this process (workers=1), once for the three ways."""
+    from cosim.parallel import LocalExecutor
+    from cosim.studies.compare.study import CompareSettings, run_matrix
+    with LocalExecutor(1) as one:
+        ref = run_matrix(CompareSettings(plants=["nominal"], controllers=["dsta", "dsmr"],
+                                         scenarios=[str(short_scenario)], reference="causal"), one, progress=False)
+    return ref.u_rmse.tolist()
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("how", ["script file", "standard input", "-c (no file, as a notebook kernel)"])
-def test_compare_from_a_script_without_main_guard(tmp_path, short_scenario, how):
+def test_compare_from_a_script_without_main_guard(tmp_path, short_scenario, in_process_rmse, how):
     code = COMPARE_SCRIPT.format(scenario=str(short_scenario))
     if how == "script file":
         (tmp_path / "study.py").write_text(code)
@@ -45,12 +56,7 @@ def test_compare_from_a_script_without_main_guard(tmp_path, short_scenario, how)
     assert list(df.controller) == ["dsta", "dsmr"]
     assert df.u_rmse.notna().all() and not df.failed.any() and not df.diverged.any()
     # the same numbers as an in-process run (workers=1): the workers really ran the loops
-    from cosim.parallel import LocalExecutor
-    from cosim.studies.compare.study import CompareSettings, run_matrix
-    with LocalExecutor(1) as one:
-        ref = run_matrix(CompareSettings(plants=["nominal"], controllers=["dsta", "dsmr"],
-                                         scenarios=[str(short_scenario)], reference="causal"), one, progress=False)
-    assert df.u_rmse.tolist() == pytest.approx(ref.u_rmse.tolist(), rel=1e-12)
+    assert df.u_rmse.tolist() == pytest.approx(in_process_rmse, rel=1e-12)
 
 
 def readme_python_blocks() -> list[str]:
