@@ -310,6 +310,21 @@ def J(psi: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+def held_state_derivative(nu_dot: PlainNuDotInCurrent, u: float, v: float, r: float, psi: float, X: float,
+                          Y: float, N: float, speed: float, beta: float, n_dot: list[float]) -> list[float]:
+    """[u_dot, v_dot, r_dot, x_dot, y_dot, psi_dot, *n_dot] of a 3-DOF hull in a current of ``speed``
+    m/s flowing towards ``beta`` (NED, rad; constant in NED, [u_c, v_c, 0] in BODY at heading psi),
+    with the force (X, Y, N) and the shaft accelerations ``n_dot`` already summed: the plain-float
+    references' common tail (:meth:`VesselODE.held_rhs`, the library's ``ReferenceODE.held_rhs``)."""
+    if speed:
+        u_c, v_c = speed * math.cos(beta - psi), speed * math.sin(beta - psi)
+    else:
+        u_c = v_c = 0.0
+    ud, vd, rd = nu_dot(u, v, r, X, Y, N, u_c, v_c)
+    c, s = math.cos(psi), math.sin(psi)
+    return [ud, vd, rd, c * u - s * v, s * u + c * v, r, *n_dot]
+
+
 @dataclass
 class VesselODE:
     """Right-hand side of a fidelity's ODE, for scipy and for analytic linearisation.
@@ -438,13 +453,7 @@ class VesselODE:
                 Y += b10 * T0 + b11 * T1 + b12 * T2
                 N += b20 * T0 + b21 * T1 + b22 * T2
                 n_dot = [(c0 - n0) / T_motor, (c1 - n1) / T_motor, (c2 - n2) / T_motor]
-            if speed:
-                u_c, v_c = speed * math.cos(beta - psi), speed * math.sin(beta - psi)
-            else:
-                u_c = v_c = 0.0
-            ud, vd, rd = nu_dot(u, v, r, X, Y, N, u_c, v_c)
-            c, s = math.cos(psi), math.sin(psi)
-            return [ud, vd, rd, c * u - s * v, s * u + c * v, r, *n_dot]
+            return held_state_derivative(nu_dot, u, v, r, psi, X, Y, N, speed, beta, n_dot)
 
         return x_dot
 

@@ -23,6 +23,7 @@ import numpy as np
 
 from cosim.vessel.library.thrusters import configuration_matrix, thrust
 from cosim.vessel.library.vessel import LibraryVessel
+from cosim.vessel.model import held_state_derivative
 
 __all__ = ["PlainNuDot", "PublishedHull", "ReferenceODE", "integrate_held"]
 
@@ -164,13 +165,7 @@ class ReferenceODE:
                 Y += by * T
                 N += bn * T
                 n_dot.append((nc - ni) / tn)
-            if speed:
-                u_c, v_c = speed * math.cos(beta - psi), speed * math.sin(beta - psi)
-            else:
-                u_c = v_c = 0.0
-            ud, vd, rd = nu_dot(u, v, r, X, Y, N, u_c, v_c)
-            c, s = math.cos(psi), math.sin(psi)
-            return [ud, vd, rd, c * u - s * v, s * u + c * v, r, *n_dot]
+            return held_state_derivative(nu_dot, u, v, r, psi, X, Y, N, speed, beta, n_dot)
 
         return x_dot
 
