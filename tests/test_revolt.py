@@ -273,6 +273,11 @@ def test_the_free_yaw_thrust_lines_pass_through_the_origin():
     assert "ThrusterBow.InputForce" not in {t.force.var for t in m.thrusters}      # idle: exactly 0
 
 
+#: yaw-rate error (after 3 s) over the reference's RMS that tells a controlled yaw (below) from a
+#: free one (above): measured 0.12-0.67 controlled, 0.78-1.34 free (the vendor's noise is unseeded)
+YAW_FOLLOWS = 0.75
+
+
 @pytest.fixture(scope="module")
 def identified_whole(tmp_path_factory):
     # the short experiment, asked for: auto hands over to the long one, since the short excitation needs
@@ -327,10 +332,11 @@ def test_the_three_controllers_track_surge_and_sway_through_the_whole_vessel(ide
         # 0.3 s after the start, which turns the heading): its rate stays small
         late = s.index >= 3.0
         assert np.sqrt(np.mean(s["r"][late] ** 2)) < 0.1, r.controller
-        # but it does not follow its reference: the error is about the reference itself (measured 0.97-1.26
-        # of its RMS), what the steered mapping's yaw is compared with below
+        # but it does not follow its reference: the error is about the reference itself (measured 0.90-1.34
+        # of its RMS over 27 runs, once 0.78: the vendor's noise is unseeded), against 0.13-0.40 (once
+        # 0.67) with the yaw controlled in the steered mapping below: YAW_FOLLOWS sits between the two
         e = np.sqrt(np.mean((s["r"] - s["r_d"])[late] ** 2))
-        assert e > 0.8 * np.sqrt(np.mean(s["r_d"][late] ** 2)), (r.controller, e)
+        assert e > YAW_FOLLOWS * np.sqrt(np.mean(s["r_d"][late] ** 2)), (r.controller, e)
 
 
 def test_a_moment_alone_spins_the_hull_through_the_vendor_thrusters():
@@ -399,10 +405,11 @@ def test_the_yaw_is_controlled_with_the_azimuths_held_on_their_lines(identified_
         assert m.u_rmse < 0.02 and m.v_rmse < 0.02, (r.controller, m)
         # the yaw rate follows its reference once the azimuths are on their lines (they turn there from
         # 0 deg in the first 0.3 s, which kicks the hull): measured 0.12-0.49 of the reference's RMS
-        # (0.035 rad/s) after 3 s; with the yaw free the error is 0.97-1.26 of it
+        # (0.035 rad/s) after 3 s over 35 runs, once DSMR 0.67 (unseeded vendor noise, in the design
+        # identified too); with the yaw free the error is 0.90-1.34 of it (see YAW_FOLLOWS)
         late = s.index >= 3.0
         e = np.sqrt(np.mean((s["r"] - s["r_d"])[late] ** 2))
-        assert e < 0.6 * np.sqrt(np.mean(s["r_d"][late] ** 2)), (r.controller, e)
+        assert e < YAW_FOLLOWS * np.sqrt(np.mean(s["r_d"][late] ** 2)), (r.controller, e)
 
 
 def test_identification_through_the_steered_mapping_says_why_it_cannot(capsys, tmp_path):
