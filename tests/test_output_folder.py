@@ -276,17 +276,20 @@ def test_stale_temporaries_are_removed_when_the_folder_is_taken(tmp_path):
      "loop.ssp"),
     (["export-controller", "--controller", "dsmr", "--plant", "nominal", "--nominal", "identified"], "c.fmu"),
 ])
-def test_a_file_output_gets_nothing_beside_it(capsys, tmp_path, argv, written):
+def test_a_file_output_gets_nothing_beside_it(capsys, tmp_path, monkeypatch, argv, written):
     """--nominal identified identifies the plant first; for an output that is one file (an .ssp
     archive, an FMU) its work goes to a temporary folder, not into the file's folder."""
     import tempfile
+    # this test's own temporary directory: the system's is shared with other tests running at once
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
     folder = tmp_path / "X"
     folder.mkdir()
-    before = {p.name for p in Path(tempfile.gettempdir()).glob("vessel-cosim-design-*")}
     assert main([*argv, "--out", str(folder / written)]) == 0
     assert sorted(p.name for p in folder.iterdir()) == [written]
     assert "identifying nominal (in a temporary folder, removed afterwards)" in capsys.readouterr().out
-    assert {p.name for p in Path(tempfile.gettempdir()).glob("vessel-cosim-design-*")} <= before
+    assert not list(tmp.glob("vessel-cosim-design-*"))
 
 
 @pytest.mark.slow

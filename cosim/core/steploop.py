@@ -220,6 +220,21 @@ def _fill(ffi: Any, s: Any, nat: NativeStep, m: int, dt: float, copies: Any, n_c
     s.t_start, s.sample_time = nat.t_start, nat.sample_time
 
 
+def _c_arrays(ffi: Any, keep: list[Any]) -> tuple[Callable[[Sequence[int]], Any], Callable[[Sequence[float]], Any]]:
+    """(ints, doubles): C arrays of int64 and double from Python values (a one-element array for an
+    empty list), each kept alive in ``keep`` for as long as the loop that points at them."""
+    def ints(values: Sequence[int]) -> Any:
+        arr = ffi.new("int64_t[]", list(values) or [0])
+        keep.append(arr)
+        return arr
+
+    def doubles(values: Sequence[float]) -> Any:
+        arr = ffi.new("double[]", list(values) or [0.0])
+        keep.append(arr)
+        return arr
+    return ints, doubles
+
+
 # -- one run ------------------------------------------------------------------------------------
 class CompiledLoop:
     """The C structures of one run: the slaves in stepping order, their copies, the 'pre' copies.
@@ -241,16 +256,7 @@ class CompiledLoop:
         self.ffi, self.lib = ffi, lib
         self.natives = [st[0] for st in steps]
         keep: list[Any] = []
-
-        def ints(values: Sequence[int]) -> Any:
-            arr = ffi.new("int64_t[]", list(values) or [0])
-            keep.append(arr)
-            return arr
-
-        def doubles(values: Sequence[float]) -> Any:
-            arr = ffi.new("double[]", list(values) or [0.0])
-            keep.append(arr)
-            return arr
+        ints, doubles = _c_arrays(ffi, keep)
 
         self.bus = ffi.cast("double *", ctypes.addressof(bus))
         self.width = width
@@ -330,16 +336,7 @@ class Lockstep:
         self.ffi, self.lib = ffi, lib
         self.natives = list(natives)
         keep: list[Any] = []
-
-        def ints(values: Sequence[int]) -> Any:
-            arr = ffi.new("int64_t[]", list(values) or [0])
-            keep.append(arr)
-            return arr
-
-        def doubles(values: Sequence[float]) -> Any:
-            arr = ffi.new("double[]", list(values) or [0.0])
-            keep.append(arr)
-            return arr
+        ints, doubles = _c_arrays(ffi, keep)
 
         n = len(natives)
         self.members = ffi.new("cosim_slave[]", max(n, 1))

@@ -241,7 +241,9 @@ class ClosedLoopJob(Job):
         return make_controller(task.controller, params=self.spec.design_source, T=context.loop.scenario.step,
                                name="ctrl", **self.spec.controller_options())
 
-    def run(self, context: _LoopContext, task: Any):
+    def _run_task(self, context: _LoopContext, task: Any) -> tuple[Any, Any]:
+        """(the RunResult with its series, the controller) of one task: its plant parameters
+        applied, its controller swapped in, the loop run."""
         if not isinstance(task, LoopTask):
             task = LoopTask(task)
         loop = context.loop
@@ -250,7 +252,10 @@ class ClosedLoopJob(Job):
         loop.set_controller(ctrl)
         # ClosedLoop.run reports divergence and a refused step (FMUError: failed, with the FMU
         # freed and re-created for the next run) as results; nothing to catch here
-        result = loop.run(plant=self.spec.plant_label, **dict(task.labels))
+        return loop.run(plant=self.spec.plant_label, **dict(task.labels)), ctrl
+
+    def run(self, context: _LoopContext, task: Any):
+        result, _ = self._run_task(context, task)
         if not self.keep_series:
             import pandas as pd
             result.series = pd.DataFrame()

@@ -199,15 +199,10 @@ class DPJob(ClosedLoopJob):
         return ctrl
 
     def run(self, context, task):
-        if not isinstance(task, LoopTask):
-            task = LoopTask(task)
-        loop = context.loop
-        self._apply_parameters(context, dict(task.plant_parameters))
-        ctrl = self._controller(context, task)
-        loop.set_controller(ctrl)
-        result = loop.run(plant=self.spec.plant_label, **dict(task.labels))
+        # the base job's run, whose series this job scores before it drops them
+        result, ctrl = self._run_task(context, task)
         m = result.metrics
-        sc = loop.scenario
+        sc = context.loop.scenario
         if self.cost is not None and m is not None:
             J = self.cost(result.series, sc.n_steps, sc.step, m.peak_thrust_demand, m.saturation_time)
             result.metrics = dataclasses.replace(m, cost_J=J)
