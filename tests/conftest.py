@@ -62,9 +62,35 @@ _CACHE: dict[str, Path] = {}
 
 
 def _once(key: str, factory, build: Callable[[Path], Path]) -> Path:
-    if key not in _CACHE or not _CACHE[key].exists():
+    """``build(folder)``'s result, built once per test session: under pytest-xdist by the first
+    worker that asks, the others waiting on a file lock and taking its result (the folder beside
+    every worker's base temp, as pytest-xdist's documentation does it), so that each PythonFMU or
+    C build is paid once and not once per worker. Without ``fcntl`` every worker builds its own."""
+    if key in _CACHE and _CACHE[key].exists():
+        return _CACHE[key]
+    import os
+    try:
+        import fcntl
+    except ImportError:
+        fcntl = None
+    if fcntl is None or "PYTEST_XDIST_WORKER" not in os.environ:
         _CACHE[key] = build(factory.mktemp(key))
-    return _CACHE[key]
+        return _CACHE[key]
+    shared = factory.getbasetemp().parent / "built-once" / key
+    shared.mkdir(parents=True, exist_ok=True)
+    with open(shared.with_suffix(".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        done = shared / "built.txt"             # what build returned, relative to its folder
+        if done.is_file() and (shared / done.read_text()).exists():
+            path = shared / done.read_text()
+        else:
+            import shutil
+            shutil.rmtree(shared / "out", ignore_errors=True)     # a failed build's leftovers
+            (shared / "out").mkdir()
+            path = build(shared / "out")
+            done.write_text(str(path.relative_to(shared)))
+    _CACHE[key] = path
+    return path
 
 
 @pytest.fixture(scope="session")
@@ -129,17 +155,20 @@ def fleet(tmp_path_factory, own_fmu) -> Path:
     import shutil
 
     from cosim.vessel.fmu_build import build_fmu
-    d = tmp_path_factory.mktemp("fleet") / "mixed_fleet"
-    shutil.copytree(SYSTEMS / "mixed_fleet", d)
-    res = d / "resources"
-    build_speed_pilot(res)
-    shutil.copy2(own_fmu, res / "vessel_nonlinear.fmu")
-    shutil.copy2(own_fmu.with_name("vessel_nonlinear_fmi3.fmu"), res / "vessel_nonlinear_fmi3.fmu")
-    build_fmu("linear", 1, ("CS",), out_dir=res)
-    me = build_fmu("nominal", 2, ("ME",), out_dir=res)
-    edit_fmu(me, res / "vessel_nominal_me_once.fmu", description=lambda xml: xml.replace(
-        'canBeInstantiatedOnlyOncePerProcess="false"', 'canBeInstantiatedOnlyOncePerProcess="true"'))
-    return d
+
+    def build(base: Path) -> Path:
+        d = base / "mixed_fleet"
+        shutil.copytree(SYSTEMS / "mixed_fleet", d)
+        res = d / "resources"
+        build_speed_pilot(res)
+        shutil.copy2(own_fmu, res / "vessel_nonlinear.fmu")
+        shutil.copy2(own_fmu.with_name("vessel_nonlinear_fmi3.fmu"), res / "vessel_nonlinear_fmi3.fmu")
+        build_fmu("linear", 1, ("CS",), out_dir=res)
+        me = build_fmu("nominal", 2, ("ME",), out_dir=res)
+        edit_fmu(me, res / "vessel_nominal_me_once.fmu", description=lambda xml: xml.replace(
+            'canBeInstantiatedOnlyOncePerProcess="false"', 'canBeInstantiatedOnlyOncePerProcess="true"'))
+        return d
+    return _once("fleet", tmp_path_factory, build)
 
 
 def strip_direct_dependencies(xml: str) -> str:
@@ -157,14 +186,17 @@ def dp_ring(tmp_path_factory) -> Path:
     import shutil
 
     from cosim.vessel.fmu_build import build_fmu
-    d = tmp_path_factory.mktemp("ring") / "dp_ring"
-    shutil.copytree(SYSTEMS / "dp_ring", d)
-    build = d / "build"
-    ship = build_fmu("nonlinear", 1, ("CS",), out_dir=build)
-    lag = build_fmu("matrix", 1, ("CS",), out_dir=build)
-    edit_fmu(ship, d / "ship_fmi1.fmu", description=strip_direct_dependencies)
-    edit_fmu(lag, d / "lag_fmi1.fmu", description=strip_direct_dependencies)
-    shutil.copy2(build_fmu("matrix", 2, ("CS",), out_dir=build), d / "reference_fmi2.fmu")
-    shutil.rmtree(build)
-    return d
+
+    def build(base: Path) -> Path:
+        d = base / "dp_ring"
+        shutil.copytree(SYSTEMS / "dp_ring", d)
+        tmp = d / "build"
+        ship = build_fmu("nonlinear", 1, ("CS",), out_dir=tmp)
+        lag = build_fmu("matrix", 1, ("CS",), out_dir=tmp)
+        edit_fmu(ship, d / "ship_fmi1.fmu", description=strip_direct_dependencies)
+        edit_fmu(lag, d / "lag_fmi1.fmu", description=strip_direct_dependencies)
+        shutil.copy2(build_fmu("matrix", 2, ("CS",), out_dir=tmp), d / "reference_fmi2.fmu")
+        shutil.rmtree(tmp)
+        return d
+    return _once("dp_ring", tmp_path_factory, build)
 

@@ -260,22 +260,37 @@ def plain_rk4(nu_dot: Callable[[float, float, float, float, float, float], tuple
     """Classical RK4 of [u, v, r, x, y, psi] (FRD/NED, SI) over ``dt`` s in ``substeps`` steps,
     the force held: the Python plant FMUs' doStep, in plain floats (see :func:`plain_nu_dot`)."""
     X, Y, N = force
-
-    def rhs(s: tuple[float, ...]) -> tuple[float, ...]:
-        u, v, r, _, _, psi = s
-        c, sn = math.cos(psi), math.sin(psi)
-        ud, vd, rd = nu_dot(u, v, r, X, Y, N)
-        return (ud, vd, rd, c * u - sn * v, sn * u + c * v, r)
-
+    cos, sin = math.cos, math.sin
     n = max(1, int(substeps))
     h = dt / n
+    h2, h6 = 0.5 * h, h / 6.0
+    u, v, r, xn, ye, psi = x
+    # written out, stage by stage, with the operations of the tuple form in the same order (the
+    # same floats): the PythonFMU test vessels spend most of a test's time here, and generator
+    # expressions over 6-tuples cost as much again as the arithmetic
     for _ in range(n):
-        k1 = rhs(x)
-        k2 = rhs(tuple(a + 0.5 * h * b for a, b in zip(x, k1)))
-        k3 = rhs(tuple(a + 0.5 * h * b for a, b in zip(x, k2)))
-        k4 = rhs(tuple(a + h * b for a, b in zip(x, k3)))
-        x = tuple(a + (h / 6.0) * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4))
-    return x
+        a1, b1, c1 = nu_dot(u, v, r, X, Y, N)
+        c, s = cos(psi), sin(psi)
+        d1, e1, f1 = c * u - s * v, s * u + c * v, r
+        u2, v2, r2, p2 = u + h2 * a1, v + h2 * b1, r + h2 * c1, psi + h2 * f1
+        a2, b2, c2 = nu_dot(u2, v2, r2, X, Y, N)
+        c, s = cos(p2), sin(p2)
+        d2, e2, f2 = c * u2 - s * v2, s * u2 + c * v2, r2
+        u3, v3, r3, p3 = u + h2 * a2, v + h2 * b2, r + h2 * c2, psi + h2 * f2
+        a3, b3, c3 = nu_dot(u3, v3, r3, X, Y, N)
+        c, s = cos(p3), sin(p3)
+        d3, e3, f3 = c * u3 - s * v3, s * u3 + c * v3, r3
+        u4, v4, r4, p4 = u + h * a3, v + h * b3, r + h * c3, psi + h * f3
+        a4, b4, c4 = nu_dot(u4, v4, r4, X, Y, N)
+        c, s = cos(p4), sin(p4)
+        d4, e4, f4 = c * u4 - s * v4, s * u4 + c * v4, r4
+        u = u + h6 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        v = v + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+        r = r + h6 * (c1 + 2.0 * c2 + 2.0 * c3 + c4)
+        xn = xn + h6 * (d1 + 2.0 * d2 + 2.0 * d3 + d4)
+        ye = ye + h6 * (e1 + 2.0 * e2 + 2.0 * e3 + e4)
+        psi = psi + h6 * (f1 + 2.0 * f2 + 2.0 * f3 + f4)
+    return (u, v, r, xn, ye, psi)
 
 
 @functools.cache

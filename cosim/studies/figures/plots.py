@@ -118,15 +118,38 @@ def _render(spec: FigureSpec) -> Path:
     return save(fn(*args), path)
 
 
-def render_all(specs: Sequence[FigureSpec], workers: int | None = None) -> list[Path]:
-    """Render figure specs, in forked worker processes when there are several cores (Agg
-    rendering is CPU-bound: two cores halve a report's figure time). Fork copies the figure data
-    without pickling it and never re-runs the caller's ``__main__``; where fork does not exist
-    the figures are rendered here."""
-    import multiprocessing
+def idle_cores() -> int:
+    """Usable cores not busy now, this process's included (at least 1): Linux's count of runnable
+    tasks (``/proc/loadavg``), the least of three reads a millisecond apart so that a passing
+    process does not count; all usable cores where the count does not exist.
+
+    A pool of figure workers pays only on idle cores: on busy ones its processes take turns with
+    the work already there, and each forked child warms matplotlib's font and text caches again
+    (measured on 2 cores with one busy: 1.6-1.8 times the CPU of rendering in this process, for no
+    gain in wall time). The 1-minute load average would count this command's own finished runs."""
     import os
+    import time
+    n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    busy = []
+    for _ in range(3):
+        try:
+            with open("/proc/loadavg") as f:
+                busy.append(int(f.read().split()[3].split("/")[0]) - 1)     # "running/total": not us
+        except (OSError, ValueError, IndexError):
+            return n
+        time.sleep(0.001)
+    return max(1, n - max(0, min(busy)))
+
+
+def render_all(specs: Sequence[FigureSpec], workers: int | None = None) -> list[Path]:
+    """Render figure specs, in forked worker processes when there are idle cores (Agg rendering
+    is CPU-bound: two idle cores nearly halve a report's figure time), else here (``workers``
+    sets the number; by default :func:`idle_cores`). Fork copies the figure data without
+    pickling it and never re-runs the caller's ``__main__``; where fork does not exist the
+    figures are rendered here."""
+    import multiprocessing
     specs = list(specs)
-    n = min(workers or os.cpu_count() or 1, len(specs))
+    n = min(workers or idle_cores(), len(specs))
     if n <= 1 or "fork" not in multiprocessing.get_all_start_methods():
         return [_render(s) for s in specs]
     from concurrent.futures import ProcessPoolExecutor
