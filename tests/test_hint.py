@@ -125,7 +125,8 @@ def test_a_design_models_actuator_lag_is_in_the_loop():
 
 def test_a_plant_with_nothing_to_analyse_yet_does_not_load_python_control(tmp_path):
     """A mapped FMU not identified yet gets no hint, and the hint then costs no python-control import
-    (~1.5 s of every such run's start-up): checked in a fresh interpreter."""
+    (~1.5 s of every such run's start-up), nor scipy.linalg's for the identification it looked for
+    (~0.3 s): checked in a fresh interpreter."""
     import subprocess
     import sys
 
@@ -134,10 +135,10 @@ def test_a_plant_with_nothing_to_analyse_yet_does_not_load_python_control(tmp_pa
             "from cosim.studies.analysis.hint import hint_before_running\n"
             f"h = hint_before_running({str(plant_fmu('nominal'))!r}, ['dsta'], nominal='full',\n"
             f"                        mapping={str(MAPPINGS / 'positions_only.toml')!r}, out={str(tmp_path)!r})\n"
-            "print(h is None, 'control' in sys.modules)\n")
+            "print(h is None, 'control' in sys.modules, 'scipy.linalg' in sys.modules)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.split() == ["True", "False"]
+    assert out.stdout.split() == ["True", "False", "False"]
 
 
 def test_an_overflowing_loop_of_the_fast_paths_matrices_is_gains_too_large(f2):

@@ -36,7 +36,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
+
+# scipy.linalg (0.2 s to import) is imported by the functions that fit: a run of an external FMU
+# loads this package to look for a cached identification and need not pay for it
 
 __all__ = ["DiscreteFit", "entrywise_error", "actuator_force", "fit_velocity", "fit_pose", "continuous_pair", "prediction_errors",
            "mean_velocity", "velocities_from_pose"]
@@ -123,6 +125,7 @@ def mean_velocity(eta: np.ndarray, T: float) -> np.ndarray:
 
 def _gammas(Ac: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:
     """(Gamma_1, Gamma_2) of the module doc, from one matrix exponential."""
+    import scipy.linalg
     Z = np.zeros((9, 9))
     Z[:3, :3] = Ac
     Z[:3, 3:6] = np.eye(3)
@@ -137,6 +140,7 @@ def fit_pose(eta: np.ndarray, tau: np.ndarray, T: float) -> DiscreteFit:
     Returns the fit in velocity terms (A, B, c) with ``G``, ``H``, ``h`` that give the mean
     velocity w = G nu + H tau + h.
     """
+    import scipy.linalg
     w = mean_velocity(eta, T)
     tau = np.asarray(tau, float)
     n = tau.shape[0]
@@ -169,6 +173,7 @@ def continuous_pair(fit: DiscreteFit, T: float) -> tuple[np.ndarray, np.ndarray,
     means a mode with a negative real eigenvalue (a sampled oscillation faster than Nyquist),
     which no continuous first-order model explains.
     """
+    import scipy.linalg
     Md = np.eye(7)
     Md[:3, :3] = fit.A
     Md[:3, 3:6] = fit.B

@@ -54,9 +54,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from cosim.vessel.identification.fit import actuator_force, mean_velocity
+
+# scipy.linalg is imported where it is used, as in cosim.vessel.identification.fit
 
 __all__ = ["LowFrequencySignals", "LowFrequencyFit", "fit_low_frequency", "simulate", "explained",
            "lowpass", "band_rms"]
@@ -201,6 +202,7 @@ def _project(Q: np.ndarray, X: np.ndarray) -> np.ndarray:
 
 def _foh(A: np.ndarray, B: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """x(k+1) = Phi x(k) + G0 u(k) + G1 u(k+1) for an input linear between the samples (exact)."""
+    import scipy.linalg
     n, m = A.shape[0], B.shape[1]
     Z = np.zeros((n + 2 * m, n + 2 * m))
     Z[:n, :n] = A * T
