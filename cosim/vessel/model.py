@@ -23,6 +23,7 @@ import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 
@@ -224,7 +225,7 @@ def plain_nu_dot_in_current(p: VesselParameters) -> PlainNuDotInCurrent:
     (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = mi
 
     def nu_dot(u: float, v: float, r: float, X: float, Y: float, N: float,
-               u_c: float, v_c: float) -> tuple[float, float, float]:
+               u_c: float = 0.0, v_c: float = 0.0) -> tuple[float, float, float]:
         ur, vr = u - u_c, v - v_c
         c = m * (xg * r + v)
         a = Y_vdot * vr + Y_rdot * r
@@ -246,12 +247,9 @@ def plain_nu_dot_in_current(p: VesselParameters) -> PlainNuDotInCurrent:
 def plain_nu_dot(p: VesselParameters) -> PlainNuDot:
     """F2's body acceleration ``nu_dot(u, v, r, X, Y, N)`` in plain floats, for Python plant FMUs:
     :func:`plain_nu_dot_in_current` in calm water (M nu_dot + C_RB nu + C_A nu + (D_L + D_NL) nu = tau)."""
-    f = plain_nu_dot_in_current(p)
-
-    def nu_dot(u: float, v: float, r: float, X: float, Y: float, N: float) -> tuple[float, float, float]:
-        return f(u, v, r, X, Y, N, 0.0, 0.0)
-
-    return nu_dot
+    # the same function: its current's arguments default to 0, so no wrapper call per evaluation
+    # (16 per doStep); the cast says what the alias of the 8-argument form cannot
+    return cast(PlainNuDot, plain_nu_dot_in_current(p))
 
 
 def plain_rk4(nu_dot: Callable[[float, float, float, float, float, float], tuple[float, float, float]],
