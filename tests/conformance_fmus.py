@@ -565,10 +565,14 @@ def build_all(cache: Path = CACHE, workers: int = 2) -> dict[tuple[str, int, str
             shutil.rmtree(old, ignore_errors=True)
     todo = [(m, v, k) for m in MODELS.values() for v, k in m.variants]
     paths = {(m.name, v, k): out_dir / f"{identifier(m, v, k)}.fmu" for m, v, k in todo}
-    missing = [(m, v, k) for m, v, k in todo if not paths[(m.name, v, k)].is_file()]
-    if missing:
-        with ThreadPoolExecutor(max_workers=workers) as pool:
-            list(pool.map(lambda a: build_variant(*a, out_dir, digest), missing))
+    if all(p.is_file() for p in paths.values()):
+        return paths
+    from cosim.core.cache import build_lock
+    with build_lock(out_dir):          # the other test worker may be building them: once, not twice
+        missing = [(m, v, k) for m, v, k in todo if not paths[(m.name, v, k)].is_file()]
+        if missing:
+            with ThreadPoolExecutor(max_workers=workers) as pool:
+                list(pool.map(lambda a: build_variant(*a, out_dir, digest), missing))
     return paths
 
 

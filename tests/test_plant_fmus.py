@@ -395,6 +395,22 @@ def test_build_is_incremental(plant_fmu_paths):
         fmu_build.build_fmus(["wobbly"])
 
 
+def test_two_processes_that_need_the_same_fmu_build_it_once(tmp_path):
+    """Both start together on an empty folder: the first builds, the second waits for the build
+    lock, finds the FMU current and returns it; had both compiled, each would have replaced the
+    file (a new inode each) and written its own build folder."""
+    import subprocess
+    import sys
+    code = ("import os, sys\nfrom cosim.vessel.fmu_build import build_fmu\n"
+            "p = build_fmu('nominal', 1, ('CS',), out_dir=sys.argv[1])\nprint(os.stat(p).st_ino)\n")
+    procs = [subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    out = [p.communicate(timeout=300) for p in procs]
+    assert all(p.returncode == 0 for p in procs), out
+    inodes = {o.strip() for o, _ in out}
+    assert len(inodes) == 1 and int(inodes.pop()) == os.stat(tmp_path / "vessel_nominal_fmi1.fmu").st_ino
+
+
 # -- where FMUs are found, and when they are rebuilt (cosim.vessel.fmu_build.builder) -------------
 def _copy_with_token(src: str, dst, new_token: str | None = None, keep_binaries: bool = True):
     """A copy of the FMU ``src`` at ``dst``, its token replaced or its binaries left out."""

@@ -24,6 +24,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
+from cosim.core.cache import build_lock
 from cosim.core.errors import FMUError
 from cosim.vessel.fmu_build.descriptions import (
     default_kinds,
@@ -277,15 +278,26 @@ def build_fmus(names: Sequence[str] | None = None, force: bool = False,
         if why:
             first = next(iter(why))
             what = _file_name(*first) if len(why) == 1 else f"{_file_name(*first)} and {len(why) - 1} more plant FMUs"
-            cmake = _toolchain(what, why[first])
+            cmake = _toolchain(what, why[first])       # before the lock: a missing compiler touches nothing
             out_dir = build_dir()
-            t0 = time.perf_counter()
-            workers = max(1, min(len(why), os.cpu_count() or 1))
-            with ThreadPoolExecutor(max_workers=workers) as pool:
-                futures = {key: pool.submit(_build_one_line, *key, out_dir / _file_name(*key), cmake) for key in why}
-                for key, f in futures.items():
-                    found[key] = f.result()
-            last_build_seconds = time.perf_counter() - t0
+            with build_lock(out_dir):
+                # another process may have built them while this one waited for the lock
+                for key in list(why):
+                    path, reason = (None, why[key]) if force else _locate(*key)
+                    if path is None:
+                        why[key] = reason
+                    else:
+                        found[key] = path
+                        del why[key]
+                if why:
+                    t0 = time.perf_counter()
+                    workers = max(1, min(len(why), os.cpu_count() or 1))
+                    with ThreadPoolExecutor(max_workers=workers) as pool:
+                        futures = {key: pool.submit(_build_one_line, *key, out_dir / _file_name(*key), cmake)
+                                   for key in why}
+                        for key, f in futures.items():
+                            found[key] = f.result()
+                    last_build_seconds = time.perf_counter() - t0
     return [found[k] for k in wanted]
 
 
@@ -326,9 +338,13 @@ def build_fmu(name: str, fmi_version: int = 2, kinds: Sequence[str] | None = Non
     d = build_dir() if out_dir is None else Path(out_dir)
     d.mkdir(parents=True, exist_ok=True)
     target = d / f"{model_identifier(name, fmi_version, kinds)}.fmu"
-    reason = "a rebuild was asked for" if force else stale_reason(target, _variant_token(name, fmi_version, kinds))
+    token = _variant_token(name, fmi_version, kinds)
+    reason = "a rebuild was asked for" if force else stale_reason(target, token)
     if reason is not None:
-        _build_one_line(name, fmi_version, target, _toolchain(target.name, reason), kinds)
+        cmake = _toolchain(target.name, reason)
+        with build_lock(d):
+            if force or stale_reason(target, token) is not None:    # not built meanwhile by another process
+                _build_one_line(name, fmi_version, target, cmake, kinds)
     return target
 
 
