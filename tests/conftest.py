@@ -28,6 +28,24 @@ pieces = [ { from = 0, to = 2, expr = "0.1" } ]
 """
 
 
+def pytest_configure(config):
+    """Byte-compile the package once, before any test worker starts.
+
+    The suite starts a few hundred Python processes (the CLI as a process, FMU worker processes,
+    executors' workers). Where ``PYTHONDONTWRITEBYTECODE`` is set, as on CI machines, none of them
+    writes the ``__pycache__`` of an editable checkout, so each would compile every module it
+    imports again: 0.3-0.4 s of each start (measured: a 0.5 s ``run`` of an external FMU took
+    1.05-1.45 s in a fresh clone against 0.76-0.83 s with the package compiled). ``compileall``
+    writes the files whatever that variable says; the pytest-xdist workers skip this (the
+    controller process has done it)."""
+    if hasattr(config, "workerinput"):
+        return
+    import compileall
+    root = Path(__file__).resolve().parents[1]
+    for package in ("cosim", "controllers"):
+        compileall.compile_dir(root / package, quiet=1)
+
+
 @pytest.fixture(scope="session")
 def short_scenario(tmp_path_factory):
     """A 2 s scenario file in the format of scenarios/paper_s1.toml."""
