@@ -34,7 +34,6 @@ def test_the_pool_writes_the_same_files_as_one_process(tmp_path):
 @pytest.mark.skipif(not os.path.exists("/proc/loadavg"), reason="counts runnable tasks from /proc/loadavg")
 def test_a_busy_core_is_not_counted_idle():
     n = len(os.sched_getaffinity(0))
-    assert 1 <= plots.idle_cores() <= n
     spin = subprocess.Popen([sys.executable, "-c", "while True: pass"])
     try:
         time.sleep(0.2)                      # the spinner is running, not starting

@@ -23,7 +23,7 @@ result says so, with the minimal worst radius and the plant that limits it.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -87,22 +87,13 @@ def worst_radius(M: np.ndarray, D: np.ndarray, tde: int, plants: Mapping[str, An
     try:
         mats: list[np.ndarray] = []
         labels: list[str] = []
-        for g in gains:
-            ctrl = controller_matrices(g, A, B, T, tde)
-            for label, P in plants.items():
-                if isinstance(P, LoopPlant):
-                    ti = P.tde_input(tde_input)
-                    if ti == "commanded" and P.actuator is None:
-                        with np.errstate(over="ignore", invalid="ignore"):
-                            mats.append(loop_matrix(P.system, ctrl))
-                    else:
-                        mats.append(actuated_loop_matrix(
-                            P.actuated(P.actuator), controller_matrices(g, A, B, T, tde, ti, P.delivered == "mean"),
-                            ti == "delivered"))
-                else:
-                    with np.errstate(over="ignore", invalid="ignore"):
-                        mats.append(loop_matrix(P, ctrl))
-                labels.append(label)
+        for label, actuated, system, ctrl, delivered in _loops(A, B, tde, plants, gains, T, tde_input):
+            if actuated:
+                mats.append(actuated_loop_matrix(system, ctrl, delivered))
+            else:
+                with np.errstate(over="ignore", invalid="ignore"):
+                    mats.append(loop_matrix(system, ctrl))
+            labels.append(label)
         radii = [0.0] * len(mats)
         for shape in {m.shape for m in mats}:
             idx = [i for i, m in enumerate(mats) if m.shape == shape]
@@ -112,7 +103,10 @@ def worst_radius(M: np.ndarray, D: np.ndarray, tde: int, plants: Mapping[str, An
             for i, r in zip(idx, np.max(np.abs(np.linalg.eigvals(stack)), axis=1).tolist()):
                 radii[i] = r
     except Exception:        # noqa: BLE001 - the one-by-one evaluation raises (or answers) as it always did
-        return _worst_radius_one_by_one(A, B, tde, plants, gains, T, tde_input)
+        labels, radii = [], []
+        for label, actuated, system, ctrl, delivered in _loops(A, B, tde, plants, gains, T, tde_input):
+            labels.append(label)
+            radii.append(actuated_radius(system, ctrl, delivered) if actuated else loop_radius(system, ctrl))
     worst, where = -1.0, ""
     for r, label in zip(radii, labels):
         if r > worst:
@@ -120,26 +114,24 @@ def worst_radius(M: np.ndarray, D: np.ndarray, tde: int, plants: Mapping[str, An
     return worst, where
 
 
-def _worst_radius_one_by_one(A: np.ndarray, B: np.ndarray, tde: int, plants: Mapping[str, Any],
-                             gains: Sequence[Any], T: float, tde_input: str | None) -> tuple[float, str]:
-    """:func:`worst_radius` loop by loop (:func:`loop_radius`, :func:`actuated_radius`)."""
-    worst, where = -1.0, ""
+def _loops(A: np.ndarray, B: np.ndarray, tde: int, plants: Mapping[str, Any], gains: Sequence[Any], T: float,
+           tde_input: str | None) -> Iterator[tuple[str, bool, Any, Any, bool]]:
+    """The loops of :func:`worst_radius`, gains by plants: (plant label, whether the plant's actuator
+    or delivered force is in the loop, the plant's system, the controller's matrices, whether the TDE
+    takes the delivered force) for :func:`loop_matrix` / :func:`loop_radius` or
+    :func:`actuated_loop_matrix` / :func:`actuated_radius`."""
     for g in gains:
         ctrl = controller_matrices(g, A, B, T, tde)
         for label, P in plants.items():
-            if isinstance(P, LoopPlant):
-                ti = P.tde_input(tde_input)
-                if ti == "commanded" and P.actuator is None:
-                    r = loop_radius(P.system, ctrl)
-                else:
-                    r = actuated_radius(P.actuated(P.actuator),
-                                        controller_matrices(g, A, B, T, tde, ti, P.delivered == "mean"),
-                                        ti == "delivered")
+            if not isinstance(P, LoopPlant):
+                yield label, False, P, ctrl, False
+                continue
+            ti = P.tde_input(tde_input)
+            if ti == "commanded" and P.actuator is None:
+                yield label, False, P.system, ctrl, False
             else:
-                r = loop_radius(P, ctrl)
-            if r > worst:
-                worst, where = r, label
-    return worst, where
+                yield (label, True, P.actuated(P.actuator),
+                       controller_matrices(g, A, B, T, tde, ti, P.delivered == "mean"), ti == "delivered")
 
 
 @dataclass
