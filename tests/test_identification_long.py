@@ -412,3 +412,25 @@ def test_a_long_fit_that_explains_nothing_is_poor_and_gives_no_design():
     q["explained"][0] = -2.0
     assert explains_nothing(q) == ["surge", "sway"]
     assert explains_nothing({"one_step_rel": [0.0] * 3, "free_run_rel": [0.0] * 3}) == []
+
+
+def test_a_fit_whose_exponential_overflows_explains_nothing_without_an_error():
+    """exp(A T_d) of a wildly unstable fit (a vendor's noise gave one) leaves the float range: the
+    free run and the one-step prediction are then inf, the share explained -inf, the model
+    unstable; the LinAlgError numpy's eig raised on the overflowed matrix no longer escapes."""
+    import dataclasses
+
+    from cosim.vessel.identification.lowfreq import LowFrequencySignals, explained, fit_low_frequency
+    rng = np.random.default_rng(3)
+    n, T = 4000, 0.1
+    applied = np.cumsum(rng.normal(size=(n, 3)), axis=0)
+    nu = np.vstack([np.zeros(3), 0.01 * applied])
+    sig = LowFrequencySignals(T, 0.05, nu, None, applied, None, pose=False)
+    rec = sig.window(0, n)
+    fit = fit_low_frequency(sig, rec)
+    sane = explained(fit, sig, rec)
+    assert np.all(np.isfinite(sane["free_run"])) and np.all(np.isfinite(sane["one_step"]))
+    for A in (np.diag([5e3, -1.0, -1.0]), np.diag([np.nan, -1.0, -1.0])):
+        q = explained(dataclasses.replace(fit, A=A), sig, rec)
+        assert np.all(np.isinf(q["free_run"])) and np.all(np.isinf(q["one_step"]))
+        assert np.all(q["explained"] == -np.inf) and q["stable"] is False

@@ -239,6 +239,12 @@ def _recursion(Phi: np.ndarray, v: np.ndarray, x0: np.ndarray) -> np.ndarray:
 def simulate(A: np.ndarray, B: np.ndarray, u: np.ndarray, T: float, x0: np.ndarray) -> np.ndarray:
     """x_dot = A x + B u with u (n, m) sampled every T and linear between samples, from x0: (n, 3) at the samples."""
     Phi, G0, G1 = _foh(A, B, T)
+    if not (np.all(np.isfinite(Phi)) and np.all(np.isfinite(G0)) and np.all(np.isfinite(G1))):
+        # a model so unstable (or so ill-fitted) that exp(A T) leaves the float range: its run does
+        # at once, which is what the caller's error measures say (inf), not a LinAlgError from eig
+        out = np.full((u.shape[0], A.shape[0]), np.inf)
+        out[0] = x0
+        return out
     v = u[:-1] @ G0.T + u[1:] @ G1.T
     return _recursion(Phi, v, x0)
 
@@ -325,14 +331,17 @@ def explained(fit: LowFrequencyFit, sig: LowFrequencySignals, rec: slice, refit_
     safe = np.where(sig_rms > 0, sig_rms, math.inf)
     free = np.sqrt(e2)
     u = np.hstack([sig.force(fit.actuator_tc)[rec], sig.z[rec]])
-    Phi, G0, G1 = _foh(fit.A, np.hstack([fit.B, fit.E]), sig.T_d)
-    pred = w[:-1] @ Phi.T + u[:-1] @ G0.T + u[1:] @ G1.T
-    one = np.sqrt(np.mean((w[1:] - pred) ** 2, axis=0))
+    with np.errstate(over="ignore", invalid="ignore"):
+        Phi, G0, G1 = _foh(fit.A, np.hstack([fit.B, fit.E]), sig.T_d)
+        pred = w[:-1] @ Phi.T + u[:-1] @ G0.T + u[1:] @ G1.T
+        one = np.sqrt(np.mean((w[1:] - pred) ** 2, axis=0))
+    one = np.where(np.isnan(one), math.inf, one)      # inf * 0 in an overflowed Phi: no prediction at all
+    finite = bool(np.all(np.isfinite(fit.A)))
     var = np.where(sig_rms > 0, sig_rms ** 2, math.inf)
     ve = 1.0 - e2 / var
     return {"explained": ve, "free_run": free, "one_step": one, "signal": sig_rms, "free_run_rel": free / safe,
             "one_step_rel": one / safe, "simulated": sim, "measured": w,
-            "one_step_pred": np.vstack([w[:1], pred]), "stable": bool(np.max(np.real(np.linalg.eigvals(fit.A))) < 0),
+            "one_step_pred": np.vstack([w[:1], pred]), "stable": finite and bool(np.max(np.real(np.linalg.eigvals(fit.A))) < 0),
             "window": w.shape[0] * sig.T_d}
 
 
