@@ -1,6 +1,7 @@
 """Fixtures shared by the test modules."""
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -26,6 +27,13 @@ pieces = [ { from = 0, to = 2, expr = "0.2*sin(0.5*t)" } ]
 [reference.r_d]
 pieces = [ { from = 0, to = 2, expr = "0.1" } ]
 """
+
+
+# pytest keeps the assertion-rewritten test modules in tests/__pycache__ only where bytecode may
+# be written; with PYTHONDONTWRITEBYTECODE set it rewrote all of them in every worker at every
+# run, 3-4 s of each worker's start. Set here, before the test modules are imported, it lets the
+# workers keep them (the variable still holds for the processes the tests start).
+sys.dont_write_bytecode = False
 
 
 def pytest_configure(config):

@@ -401,7 +401,9 @@ def test_two_processes_that_need_the_same_fmu_build_it_once(tmp_path):
     file (a new inode each) and written its own build folder."""
     import subprocess
     import sys
-    code = ("import os, sys\nfrom cosim.vessel.fmu_build import build_fmu\n"
+    # no copy to take from the build folder (fmu_search_dirs): both have to compile
+    code = ("import os, sys\nfrom cosim.vessel.fmu_build import build_fmu, builder\n"
+            "builder.fmu_search_dirs = lambda: []\n"
             "p = build_fmu('nominal', 1, ('CS',), out_dir=sys.argv[1])\nprint(os.stat(p).st_ino)\n")
     procs = [subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True) for _ in range(2)]
@@ -409,6 +411,24 @@ def test_two_processes_that_need_the_same_fmu_build_it_once(tmp_path):
     assert all(p.returncode == 0 for p in procs), out
     inodes = {o.strip() for o, _ in out}
     assert len(inodes) == 1 and int(inodes.pop()) == os.stat(tmp_path / "vessel_nominal_fmi1.fmu").st_ino
+
+
+def test_a_variant_built_before_is_copied_into_another_folder(tmp_path, monkeypatch):
+    """build_fmu of a variant into a second folder copies the current one kept in the build folder
+    (no compiler is called); an edit of the sources (another token) would compile again."""
+    first = fmu_build.build_fmu("linear", 1, ("CS",), out_dir=tmp_path / "a")
+    kept = fmu_build.build_dir() / first.name
+    assert fmu_build.read_token(kept) == fmu_build.read_token(first)
+
+    def no_compiler(what, why):
+        raise AssertionError(f"{what} compiled again ({why})")
+    monkeypatch.setattr(fmu_build.builder, "_toolchain", no_compiler)
+    second = fmu_build.build_fmu("linear", 1, ("CS",), out_dir=tmp_path / "b")
+    assert second.parent == tmp_path / "b" and second.read_bytes() == kept.read_bytes()
+    assert not list((tmp_path / "b").glob(".*.part"))
+    monkeypatch.setattr(fmu_build.builder, "_variant_token", lambda *a: "{another-token}")
+    with pytest.raises(AssertionError, match="compiled again"):
+        fmu_build.build_fmu("linear", 1, ("CS",), out_dir=tmp_path / "c")
 
 
 # -- where FMUs are found, and when they are rebuilt (cosim.vessel.fmu_build.builder) -------------

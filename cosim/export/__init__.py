@@ -126,10 +126,24 @@ def bundled_modules(script: str | Path) -> list[Path]:
         seen.add(name)
         parts = name.split(".")
         todo.extend(".".join(parts[:i]) for i in range(1, len(parts)))     # parent packages
-        path = _module_file(name)
-        tree = ast.parse(path.read_text(encoding="utf-8"), str(path))
-        todo.extend(_module_level_imports(tree, name, path.name == "__init__.py"))
+        todo.extend(_imports_of(name, _module_file(name)))
     return sorted({_module_file(n) for n in seen})
+
+
+_IMPORTS: dict[tuple[str, Path, int, int], frozenset[str]] = {}
+
+
+def _imports_of(name: str, path: Path) -> frozenset[str]:
+    """:func:`_module_level_imports` of the project module ``name`` (file ``path``), parsed once
+    per process while the file stays the same (size, modification time): every export walks the
+    same few dozen modules, and parsing them was most of an export's time before PythonFMU."""
+    st = path.stat()
+    key = (name, path, st.st_size, st.st_mtime_ns)
+    found = _IMPORTS.get(key)
+    if found is None:
+        tree = ast.parse(path.read_text(encoding="utf-8"), str(path))
+        found = _IMPORTS[key] = frozenset(_module_level_imports(tree, name, path.name == "__init__.py"))
+    return found
 
 
 # -- building -----------------------------------------------------------------------------------

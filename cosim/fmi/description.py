@@ -27,19 +27,43 @@ __all__ = ["read_description", "read_xml_root", "binary_platforms", "platform_he
 KIND_ELEMENT = {"cs": "coSimulation", "me": "modelExchange", "se": "scheduledExecution"}
 
 
+_READ: dict[tuple[str, int, int, int, int, int], ModelDescription] = {}
+"""The descriptions read from FMU files, by the file's identity (see :func:`read_description`)."""
+_READ_MAX = 64
+
+
 def read_description(path: str | Path) -> ModelDescription:
-    """Read and check an FMU's modelDescription; one-line FMUError on any problem."""
+    """Read and check an FMU's modelDescription; one-line FMUError on any problem.
+
+    An FMU file is read and checked once per process while it stays the same file: the result
+    is kept by the file's device, inode, size and modification and change times (ns), much as
+    Python's import cache judges a source file. Opening an FMU reads its description several times
+    (inspection, each instance, the mapping), and an ensemble instantiates the same FMU hundreds
+    of times; fmpy's parse takes 1.5-2 ms each time. The object returned is shared: read only.
+    An unzipped FMU (a directory) is read every time: its files can change without its XML."""
     path = Path(path)
     if not path.exists():
         raise FMUError(f"{path}: no such FMU file", path=str(path))
     if path.is_dir() and not (path / "modelDescription.xml").exists():
         raise FMUError(f"{path}: a directory without modelDescription.xml is not an FMU", path=str(path))
+    key = None
+    if path.is_file():
+        st = path.stat()
+        key = (str(path.resolve()), st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
+        md = _READ.get(key)
+        if md is not None:
+            return md
     check_archive(path)          # members, sizes, names: before anything is read from it
     try:
-        return read_model_description(str(path), validate=False)
+        md = read_model_description(str(path), validate=False)
     except Exception as e:  # fmpy raises zipfile/lxml/plain exceptions for corrupt files
         first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         raise FMUError(f"{path}: not a readable FMU ({first})", path=str(path)) from None
+    if key is not None:
+        if len(_READ) >= _READ_MAX:
+            _READ.pop(next(iter(_READ)))       # the oldest
+        _READ[key] = md
+    return md
 
 
 def read_xml_root(path: Path) -> ET.Element | None:

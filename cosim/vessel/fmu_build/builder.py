@@ -314,7 +314,9 @@ def build_fmu(name: str, fmi_version: int = 2, kinds: Sequence[str] | None = Non
     kinds : sequence of {"ME", "CS"}
         The interfaces the modelDescription declares (the binary always has both).
     out_dir : path, optional
-        Where to write the FMU (default :func:`build_dir`).
+        Where to write the FMU (default :func:`build_dir`). A current copy of the variant in the
+        search folders (:func:`cosim.vessel.resources.fmu_search_dirs`) is copied there instead
+        of compiled again; one compiled there is also kept in :func:`build_dir`.
     force : bool
         Rebuild even when the FMU in ``out_dir`` is current (same token as its sources give).
 
@@ -340,12 +342,54 @@ def build_fmu(name: str, fmi_version: int = 2, kinds: Sequence[str] | None = Non
     target = d / f"{model_identifier(name, fmi_version, kinds)}.fmu"
     token = _variant_token(name, fmi_version, kinds)
     reason = "a rebuild was asked for" if force else stale_reason(target, token)
-    if reason is not None:
-        cmake = _toolchain(target.name, reason)
+    if reason is None:
+        return target
+    built = None if force else _current_copy(target.name, token)
+    if built is not None:
         with build_lock(d):
-            if force or stale_reason(target, token) is not None:    # not built meanwhile by another process
-                _build_one_line(name, fmi_version, target, cmake, kinds)
+            if stale_reason(target, token) is not None:
+                _copy_file(built, target)
+        return target
+    cmake = _toolchain(target.name, reason)
+    with build_lock(d):
+        if force or stale_reason(target, token) is not None:    # not built meanwhile by another process
+            _build_one_line(name, fmi_version, target, cmake, kinds)
+    _keep_copy(target)
     return target
+
+
+# A variant built into a folder of the caller's is also kept in the build folder, and the next
+# build_fmu of the same variant into any folder copies it: compiling one takes 1-1.5 s of a C
+# compiler, a copy a few ms, and the token (a hash of the sources) says when a copy is current.
+def _current_copy(file_name: str, token: str) -> Path | None:
+    """A current FMU named ``file_name`` with ``token`` in the search folders, or None."""
+    for folder in fmu_search_dirs():
+        if stale_reason(folder / file_name, token) is None:
+            return folder / file_name
+    return None
+
+
+def _copy_file(src: Path, dst: Path) -> None:
+    """Copy ``src`` to ``dst`` by way of a temporary file beside it: no reader sees half a file."""
+    part = dst.with_name(f".{dst.name}.{os.getpid()}.{threading.get_ident()}.part")
+    try:
+        shutil.copyfile(src, part)
+        os.replace(part, dst)
+    finally:
+        part.unlink(missing_ok=True)
+
+
+def _keep_copy(built: Path) -> None:
+    """Keep a copy of ``built`` (a variant built outside the build folder) in the build folder;
+    a build folder that cannot be written only loses the shortcut."""
+    try:
+        home = build_dir()
+        if home.resolve() == built.parent.resolve():
+            return
+        with build_lock(home):
+            _copy_file(built, home / built.name)
+    except (OSError, FMUError):
+        pass
 
 
 def fmu_path(name: str, fmi_version: int = 2, build: bool = True) -> Path:
