@@ -241,3 +241,37 @@ def test_cli_errors_are_one_line(tmp_path, monkeypatch, capsys, argv, text):
 def test_api_rejects_a_bad_step(tmp_path):
     with pytest.raises(ConfigError, match="sampling time"):
         export_controller("dsta", tmp_path / "x.fmu", step=float("nan"))
+
+
+def test_ports_are_declared_with_the_pythonfmu_copy_the_model_derives_from():
+    """A process can hold two copies of PythonFMU (an exported FMU's bundled one is dropped from
+    sys.modules before the next export; models loaded earlier keep theirs). register_real_ports
+    declares a model's variables with its own copy's classes: with the copy sys.modules held,
+    set_integer and set_real refused them (isinstance against the other copy), and in a run the
+    vessel's fmi2SetInteger of substeps returned Fatal. A fresh process: sys.modules is edited."""
+    script = textwrap.dedent("""
+        import sys
+        from pythonfmu import Fmi2Slave
+        from cosim.export.pythonfmu_ports import register_real_ports
+
+        class Boat(Fmi2Slave):
+            def __init__(self, **kw):
+                super().__init__(**kw)
+                register_real_ports(self, [("f", "force")], [("u", "speed")], [("m", 1.0, "mass")], substeps=4)
+
+            def do_step(self, t, h):
+                return True
+
+        for name in [n for n in sys.modules if n == "pythonfmu" or n.startswith("pythonfmu.")]:
+            del sys.modules[name]
+        import pythonfmu
+        assert pythonfmu.Fmi2Slave is not Fmi2Slave        # two copies now
+        b = Boat(instance_name="b")
+        vr = {v.name: v.value_reference for v in b.vars.values()}
+        b.set_integer([vr["substeps"]], [3])
+        b.set_real([vr["f"], vr["m"]], [2.0, 5.0])
+        print(b.substeps, b.f, b.m, [v.name for v in b.vars.values() if v.causality.name == "output"])
+    """)
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["3", "2.0", "5.0", "['u']"]

@@ -19,7 +19,7 @@ def register_real_ports(slave: Any, inputs: Sequence[tuple[str, str]] = (), outp
     """Declare ``(name, description)`` inputs and outputs (Real, continuous, start 0) and
     ``(name, start, description)`` parameters (Real, fixed) on a PythonFMU ``slave``, each backed
     by the attribute of its name; with ``substeps``, also the Integer parameter ``substeps``."""
-    from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
+    Real, Integer, Fmi2Causality, Fmi2Variability = _pythonfmu_of(slave)
     groups = ((inputs, Fmi2Causality.input, Fmi2Variability.continuous),
               (outputs, Fmi2Causality.output, Fmi2Variability.continuous))
     for entries, causality, variability in groups:
@@ -34,3 +34,22 @@ def register_real_ports(slave: Any, inputs: Sequence[tuple[str, str]] = (), outp
         slave.substeps = substeps
         slave.register_variable(Integer("substeps", causality=Fmi2Causality.parameter,
                                         variability=Fmi2Variability.fixed, description="RK4 sub-steps per doStep"))
+
+
+def _pythonfmu_of(slave: Any) -> tuple[Any, Any, Any, Any]:
+    """``(Real, Integer, Fmi2Causality, Fmi2Variability)`` of the PythonFMU copy that ``slave``'s
+    class derives from, not of whichever copy ``sys.modules`` holds now.
+
+    A process can hold two copies: the installed PythonFMU and the one an exported FMU bundles in
+    its resources (:mod:`cosim.export` drops the bundled copy from ``sys.modules`` before it builds;
+    the FMUs running keep theirs). ``Fmi2Slave.set_real`` and ``set_integer`` check each variable
+    with ``isinstance`` against their own copy's classes, so a variable declared with the other
+    copy's was refused, and ``fmi2SetInteger``/``fmi2SetReal`` returned Fatal, in a process that
+    had exported an FMU before it loaded such a model."""
+    for cls in type(slave).__mro__:
+        setter = cls.__dict__.get("set_integer")
+        if cls.__name__ == "Fmi2Slave" and setter is not None:
+            g = setter.__globals__
+            return g["Real"], g["Integer"], g["Fmi2Causality"], g["Fmi2Variability"]
+    from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
+    return Real, Integer, Fmi2Causality, Fmi2Variability
