@@ -244,11 +244,12 @@ def test_api_rejects_a_bad_step(tmp_path):
 
 
 def test_ports_are_declared_with_the_pythonfmu_copy_the_model_derives_from():
-    """A process can hold two copies of PythonFMU (an exported FMU's bundled one is dropped from
-    sys.modules before the next export; models loaded earlier keep theirs). register_real_ports
-    declares a model's variables with its own copy's classes: with the copy sys.modules held,
-    set_integer and set_real refused them (isinstance against the other copy), and in a run the
-    vessel's fmi2SetInteger of substeps returned Fatal. A fresh process: sys.modules is edited."""
+    """A process can hold two copies of PythonFMU (an FMU's bundled one, imported from its
+    resources, and the installed one, which later imports put back in sys.modules; seen in a test
+    worker). register_real_ports declares a model's variables with its own copy's classes: with the
+    copy sys.modules held, set_integer and set_real refused them (isinstance against the other
+    copy), and the test vessels' fmi2SetInteger of substeps returned Fatal now and then in the
+    suite. A fresh process: sys.modules is edited."""
     script = textwrap.dedent("""
         import sys
         from pythonfmu import Fmi2Slave

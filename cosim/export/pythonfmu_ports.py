@@ -40,12 +40,14 @@ def _pythonfmu_of(slave: Any) -> tuple[Any, Any, Any, Any]:
     """``(Real, Integer, Fmi2Causality, Fmi2Variability)`` of the PythonFMU copy that ``slave``'s
     class derives from, not of whichever copy ``sys.modules`` holds now.
 
-    A process can hold two copies: the installed PythonFMU and the one an exported FMU bundles in
-    its resources (:mod:`cosim.export` drops the bundled copy from ``sys.modules`` before it builds;
-    the FMUs running keep theirs). ``Fmi2Slave.set_real`` and ``set_integer`` check each variable
-    with ``isinstance`` against their own copy's classes, so a variable declared with the other
-    copy's was refused, and ``fmi2SetInteger``/``fmi2SetReal`` returned Fatal, in a process that
-    had exported an FMU before it loaded such a model."""
+    A process can hold two copies: the installed PythonFMU and the one a PythonFMU-built FMU
+    bundles in its resources, which is imported from there when that FMU is the first to need
+    ``pythonfmu`` and which later imports can replace in ``sys.modules`` (:mod:`cosim.export` drops
+    it before it builds; the model modules loaded meanwhile keep theirs). ``Fmi2Slave.set_real``
+    and ``set_integer`` check each variable with ``isinstance`` against their own copy's classes,
+    so a variable declared with the other copy's was refused and ``fmi2SetInteger`` or
+    ``fmi2SetReal`` returned Fatal: the model's module was imported under one copy, a later
+    instance declared its ports under the other."""
     for cls in type(slave).__mro__:
         setter = cls.__dict__.get("set_integer")
         if cls.__name__ == "Fmi2Slave" and setter is not None:
