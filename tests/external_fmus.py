@@ -42,6 +42,24 @@ SEA_VESSEL_UNITS = {
 }
 
 
+_UNZIPPED: dict[str, tempfile.TemporaryDirectory] = {}
+
+
+def unzipped(path: str | Path) -> str:
+    """The folder ``path`` (an FMU) is unzipped in for tests that step it with fmpy directly:
+    one per FMU file and process, removed when the process ends (``fmpy.extract`` alone leaves
+    every folder it makes in the temporary directory)."""
+    import fmpy
+    p = Path(path).resolve()
+    st = p.stat()
+    key = f"{p}:{st.st_ino}:{st.st_size}:{st.st_mtime_ns}"     # a file rebuilt in its place is another FMU
+    if key not in _UNZIPPED:
+        folder = tempfile.TemporaryDirectory(prefix="vessel-cosim-test-fmu-")
+        fmpy.extract(str(p), folder.name)
+        _UNZIPPED[key] = folder
+    return _UNZIPPED[key].name
+
+
 def edit_fmu(src: Path, dst: Path, description: Callable[[str], str] | None = None,
              move_binaries: tuple[str, str, str] | None = None) -> Path:
     """Copy an FMU, rewriting its modelDescription.xml and/or moving its binaries.

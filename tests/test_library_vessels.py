@@ -17,7 +17,8 @@ import math
 
 import numpy as np
 import pytest
-from fmpy import extract, read_model_description
+from external_fmus import unzipped
+from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
@@ -50,7 +51,7 @@ class Driven:
         self.vars = {v.name: v for v in md.modelVariables}
         self.vr = {n: v.valueReference for n, v in self.vars.items()}
         cls = FMU3Slave if self.v3 else FMU2Slave
-        self.fmu = cls(guid=md.guid, unzipDirectory=extract(path), modelIdentifier=md.coSimulation.modelIdentifier,
+        self.fmu = cls(guid=md.guid, unzipDirectory=unzipped(path), modelIdentifier=md.coSimulation.modelIdentifier,
                        instanceName="plant")
         self.messages: list[str] = []
         if self.v3:

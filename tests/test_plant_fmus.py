@@ -97,31 +97,35 @@ class Plant:
         self.v3 = md.fmiVersion.startswith("3")
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         self.unzipdir = extract(path)
-        self.messages: list[str] = []
-        cls = FMU3Slave if self.v3 else FMU2Slave
-        self.fmu = cls(guid=md.guid, unzipDirectory=self.unzipdir,
-                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName="plant")
-        if self.v3:
-            def log(env, status, category, message):
-                self.messages.append(message.decode())
-            self.fmu.instantiate(logMessage=log)   # fmpy wraps and keeps the callback
-            self.fmu.enterInitializationMode(startTime=0.0)
-        else:
-            def log(env, name, status, category, message):
-                self.messages.append(message.decode())
-            cb = fmi2CallbackFunctions()
-            cb.logger = fmi2CallbackLoggerTYPE(log)
-            cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-            cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-            self._cb = cb
-            self.fmu.instantiate(callbacks=cb)
-            self.fmu.setupExperiment(startTime=0.0)
-            self.fmu.enterInitializationMode()
-        if substeps is not None:
-            (self.fmu.setInt32 if self.v3 else self.fmu.setInteger)([self.vr["substeps"]], [substeps])
-        if start:
-            self.set(start)
-        self.fmu.exitInitializationMode()
+        try:
+            self.messages: list[str] = []
+            cls = FMU3Slave if self.v3 else FMU2Slave
+            self.fmu = cls(guid=md.guid, unzipDirectory=self.unzipdir,
+                           modelIdentifier=md.coSimulation.modelIdentifier, instanceName="plant")
+            if self.v3:
+                def log(env, status, category, message):
+                    self.messages.append(message.decode())
+                self.fmu.instantiate(logMessage=log)   # fmpy wraps and keeps the callback
+                self.fmu.enterInitializationMode(startTime=0.0)
+            else:
+                def log(env, name, status, category, message):
+                    self.messages.append(message.decode())
+                cb = fmi2CallbackFunctions()
+                cb.logger = fmi2CallbackLoggerTYPE(log)
+                cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+                cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+                self._cb = cb
+                self.fmu.instantiate(callbacks=cb)
+                self.fmu.setupExperiment(startTime=0.0)
+                self.fmu.enterInitializationMode()
+            if substeps is not None:
+                (self.fmu.setInt32 if self.v3 else self.fmu.setInteger)([self.vr["substeps"]], [substeps])
+            if start:
+                self.set(start)
+            self.fmu.exitInitializationMode()
+        except BaseException:       # a refused start (the tests that expect one) leaves no folder behind
+            shutil.rmtree(self.unzipdir, ignore_errors=True)
+            raise
 
     def set(self, values: dict[str, float]) -> None:
         setter = self.fmu.setFloat64 if self.v3 else self.fmu.setReal
