@@ -48,10 +48,12 @@ def _pythonfmu_of(slave: Any) -> tuple[Any, Any, Any, Any]:
     so a variable declared with the other copy's was refused and ``fmi2SetInteger`` or
     ``fmi2SetReal`` returned Fatal: the model's module was imported under one copy, a later
     instance declared its ports under the other."""
+    names = ("Real", "Integer", "Fmi2Causality", "Fmi2Variability")
     for cls in type(slave).__mro__:
         setter = cls.__dict__.get("set_integer")
         if cls.__name__ == "Fmi2Slave" and setter is not None:
-            g = setter.__globals__
-            return g["Real"], g["Integer"], g["Fmi2Causality"], g["Fmi2Variability"]
+            g = setter.__globals__          # the namespace of that copy's pythonfmu.fmi2slave
+            if all(n in g for n in names):
+                return g["Real"], g["Integer"], g["Fmi2Causality"], g["Fmi2Variability"]
     from pythonfmu import Fmi2Causality, Fmi2Variability, Integer, Real
     return Real, Integer, Fmi2Causality, Fmi2Variability
