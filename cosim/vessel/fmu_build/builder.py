@@ -105,10 +105,15 @@ def stale_reason(fmu: Path, expected: str) -> str | None:
 
 def _locate(name: str, fmi_version: int) -> tuple[Path | None, str]:
     """The first current FMU of ``name`` in the search directories, or None and why not."""
-    expected = token(name, fmi_version)
+    return _find(_file_name(name, fmi_version), token(name, fmi_version))
+
+
+def _find(file_name: str, expected: str) -> tuple[Path | None, str]:
+    """The first current FMU named ``file_name`` with token ``expected`` in the search
+    directories (a default FMU or a :func:`build_fmu` variant), or None and why not."""
     why = "not built yet"
     for d in fmu_search_dirs():
-        p = d / _file_name(name, fmi_version)
+        p = d / file_name
         reason = stale_reason(p, expected)
         if reason is None:
             return p, ""
@@ -221,7 +226,7 @@ def _build_one(name: str, fmi_version: int, target: Path, cmake: str, kinds: Seq
         _run([cmake, "--build", cmake_dir.as_posix(), "--target", "install", "--config", "Release"], ident)
         if not any((unzip / "binaries").rglob(f"{ident}.*")):
             raise FMUError(f"building {ident} failed: cmake produced no binary")
-        part = target.with_name(f".{target.name}.{os.getpid()}.{threading.get_ident()}.part")
+        part = _part(target)
         with zipfile.ZipFile(part, "w", zipfile.ZIP_DEFLATED) as zf:
             for member in sorted(unzip.rglob("*")):
                 if member.is_file():
@@ -344,7 +349,7 @@ def build_fmu(name: str, fmi_version: int = 2, kinds: Sequence[str] | None = Non
     reason = "a rebuild was asked for" if force else stale_reason(target, token)
     if reason is None:
         return target
-    built = None if force else _current_copy(target.name, token)
+    built = None if force else _find(target.name, token)[0]
     if built is not None:
         with build_lock(d):
             if stale_reason(target, token) is not None:
@@ -358,20 +363,15 @@ def build_fmu(name: str, fmi_version: int = 2, kinds: Sequence[str] | None = Non
     return target
 
 
-# A variant built into a folder of the caller's is also kept in the build folder, and the next
-# build_fmu of the same variant into any folder copies it: compiling one takes 1-1.5 s of a C
-# compiler, a copy a few ms, and the token (a hash of the sources) says when a copy is current.
-def _current_copy(file_name: str, token: str) -> Path | None:
-    """A current FMU named ``file_name`` with ``token`` in the search folders, or None."""
-    for folder in fmu_search_dirs():
-        if stale_reason(folder / file_name, token) is None:
-            return folder / file_name
-    return None
+def _part(target: Path) -> Path:
+    """The temporary file beside ``target`` that is written first and then renamed onto it (no
+    reader sees half a file); named by process and thread, so parallel writers do not collide."""
+    return target.with_name(f".{target.name}.{os.getpid()}.{threading.get_ident()}.part")
 
 
 def _copy_file(src: Path, dst: Path) -> None:
-    """Copy ``src`` to ``dst`` by way of a temporary file beside it: no reader sees half a file."""
-    part = dst.with_name(f".{dst.name}.{os.getpid()}.{threading.get_ident()}.part")
+    """Copy ``src`` to ``dst`` by way of :func:`_part`."""
+    part = _part(dst)
     try:
         shutil.copyfile(src, part)
         os.replace(part, dst)
@@ -379,6 +379,9 @@ def _copy_file(src: Path, dst: Path) -> None:
         part.unlink(missing_ok=True)
 
 
+# A variant built into a folder of the caller's is also kept in the build folder, and the next
+# build_fmu of the same variant into any folder copies it: compiling one takes 1-1.5 s of a C
+# compiler, a copy a few ms, and the token (a hash of the sources) says when a copy is current.
 def _keep_copy(built: Path) -> None:
     """Keep a copy of ``built`` (a variant built outside the build folder) in the build folder;
     a build folder that cannot be written only loses the shortcut."""
